@@ -1,0 +1,86 @@
+"""Command line: `python -m chains run <experiment> ...`."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from controller.params import BrainParams
+
+EXPERIMENTS = ("vat",)
+
+
+def parse_assignments(pairs: list[str]) -> BrainParams:
+    """`--set tau_c=3 --set da_shape=tick` -> BrainParams, with clear errors."""
+    base = BrainParams()
+    fields = base.to_dict()
+    changes = {}
+    for pair in pairs:
+        if "=" not in pair:
+            raise SystemExit(f"error: --set expects NAME=VALUE, got {pair!r}")
+        name, raw = pair.split("=", 1)
+        if name not in fields:
+            raise SystemExit(f"error: --set {name}: unknown brain parameter; known: {', '.join(fields)}")
+        kind = type(fields[name])
+        try:
+            changes[name] = kind(raw) if kind is not bool else raw.lower() in ("1", "true", "yes")
+        except ValueError:
+            raise SystemExit(f"error: --set {name}={raw!r}: expected a {kind.__name__}") from None
+    try:
+        return base.replace(**changes)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
+
+
+def positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError("must be >= 1")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError("must be >= 0")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m chains", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run an experiment")
+    exp = run.add_subparsers(dest="experiment", required=True)
+
+    vat = exp.add_parser("vat", help="brain-in-a-vat learning test (thesis §4.1.3)")
+    vat.add_argument("--runs", type=positive_int, default=10, help="independent runs (default 10)")
+    vat.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first run; run i uses seed+i")
+    vat.add_argument("--out", required=True, help="output directory")
+    vat.add_argument("--rewarded", choices=("R", "L", "both"), default="R",
+                     help="rewarded response (default R, as in the thesis; both = alternate)")
+    vat.add_argument("--minutes", type=float, default=10.0, help="simulated minutes (default 10)")
+    vat.add_argument("--no-learning", action="store_true", help="freeze the weights (baseline)")
+    vat.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     help="override a brain parameter (see docs/model.md)")
+    vat.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "run" and args.experiment == "vat":
+        from . import vat_command
+
+        if args.minutes < 1:
+            raise SystemExit("error: --minutes must be at least 1 (rates are measured over the last minute)")
+        params = parse_assignments(args.set)
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        summary = vat_command.run(args, params)
+        print(vat_command.report(summary))
+        print(f"wrote {Path(args.out) / 'summary.json'}, runs.csv, responses.csv, final_states.npz, vat.png")
+        return 0
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

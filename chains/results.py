@@ -1,0 +1,40 @@
+"""Writing experiment outputs: atomic JSON/CSV, resolved configuration, versions."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import platform
+import sys
+from importlib import metadata
+from pathlib import Path
+
+from controller.state_io import atomic_write_bytes
+
+PACKAGES = ("epuck-transmission", "numpy", "numba", "matplotlib", "pymunk", "eclipse-zenoh")
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def write_json(path: Path, data) -> None:
+    atomic_write_bytes(path, (json.dumps(data, indent=2, sort_keys=False) + "\n").encode())
+
+
+def write_csv(path: Path, header: list[str], rows) -> None:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    atomic_write_bytes(path, buf.getvalue().encode())
+
+
+def command_line() -> str:
+    return " ".join(["python -m chains", *sys.argv[1:]])

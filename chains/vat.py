@@ -1,0 +1,112 @@
+"""Brain-in-a-vat experiment (thesis §4.1.3, Figs. 4.5-4.8).
+
+The input node is stimulated (I1 = 10) for 0.5 s, then left alone for 0.5 s,
+over and over. A "Right" response under stimulus is rewarded with DA = +1,
+a "Left" one punished with DA = -0.5, each delivered 3 s after the response.
+All runs of an experiment step together as one batch of brains.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.brain import Brain
+from controller.kernels import EVENT_L, EVENT_NONE, EVENT_NULL, EVENT_R
+from controller.params import BrainParams
+
+EVENT_LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
+
+
+@dataclass(frozen=True)
+class VatConfig:
+    minutes: float = 10.0
+    stimulus_on_s: float = 0.5
+    stimulus_off_s: float = 0.5
+    reward_delay_s: float = 3.0
+    da_reward: float = 1.0
+    da_punish: float = -0.5
+    learning: bool = True
+    record_every_s: float = 1.0
+
+
+@dataclass
+class VatResult:
+    seed: int
+    rewarded: str
+    responses: list = field(default_factory=list)       # (t_s, letter)
+    weights_t: np.ndarray | None = None                 # (samples,)
+    weights: np.ndarray | None = None                   # (samples, nodes, nodes)
+    t_wmax_s: float | None = None
+    final_weights: np.ndarray | None = None
+
+
+def _ticks(seconds: float, tick_s: float) -> int:
+    n = round(seconds / tick_s)
+    if n < 1 or abs(n * tick_s - seconds) > 1e-9:
+        raise ValueError(f"{seconds} s is not a whole number of {tick_s} s control ticks")
+    return n
+
+
+def run_vat(seeds, rewarded, config: VatConfig = VatConfig(), params: BrainParams | None = None,
+            progress=None) -> tuple[list[VatResult], Brain]:
+    """Run one vat per seed; ``rewarded[i]`` is "R" or "L" for run i."""
+    seeds = [int(s) for s in seeds]
+    rewarded = list(rewarded)
+    if len(rewarded) != len(seeds) or not set(rewarded) <= {"R", "L"}:
+        raise ValueError("rewarded must give 'R' or 'L' for every seed")
+    brain = Brain(seeds=seeds, params=params, learning=config.learning)
+    p = brain.params
+    tick_s = p.tick_s
+    on, off = _ticks(config.stimulus_on_s, tick_s), _ticks(config.stimulus_off_s, tick_s)
+    delay = _ticks(config.reward_delay_s, tick_s)
+    n_ticks = _ticks(config.minutes * 60.0, tick_s)
+    every = _ticks(config.record_every_s, tick_s)
+    n_runs = len(seeds)
+
+    reward_event = np.array([EVENT_R if r == "R" else EVENT_L for r in rewarded])
+    punish_event = np.array([EVENT_L if r == "R" else EVENT_R for r in rewarded])
+    pending = np.zeros((delay + 1, n_runs))       # ring buffer of future DA deliveries
+    results = [VatResult(seed=s, rewarded=r) for s, r in zip(seeds, rewarded)]
+    samples_t, samples_w = [], []
+    reached = np.zeros(n_runs, dtype=bool)
+    w_max = p.w_max
+    mask = brain.network.mask
+
+    for k in range(n_ticks):
+        proximity = np.full(n_runs, (k % (on + off)) < on)
+        slot = k % (delay + 1)
+        da = pending[slot].copy()
+        pending[slot] = 0.0
+        events = brain.tick(proximity, da)
+        t = (k + 1) * tick_s
+        if np.any(events != EVENT_NONE):
+            due = (k + delay) % (delay + 1)
+            pending[due] += np.where(events == reward_event, config.da_reward, 0.0)
+            pending[due] += np.where(events == punish_event, config.da_punish, 0.0)
+            for i in np.flatnonzero(events):
+                results[i].responses.append((round(t, 6), EVENT_LETTER[int(events[i])]))
+        at_max = np.any(np.abs(brain.state.w[:, mask]) >= w_max, axis=1) & ~reached
+        for i in np.flatnonzero(at_max):
+            results[i].t_wmax_s = round(t, 6)
+        reached |= at_max
+        if (k + 1) % every == 0:
+            samples_t.append(t)
+            samples_w.append(brain.state.w.copy())
+        if progress is not None:
+            progress(1)
+
+    t_arr = np.array(samples_t)
+    w_arr = np.stack(samples_w, axis=1) if samples_w else np.zeros((n_runs, 0) + mask.shape)
+    for i, res in enumerate(results):
+        res.weights_t = t_arr
+        res.weights = w_arr[i]
+        res.final_weights = brain.state.w[i].copy()
+    return results, brain
+
+
+def response_rates(responses, t_from: float, t_to: float) -> dict:
+    """Fractions of R, L and N among the responses with t_from < t <= t_to."""
+    letters = [r for t, r in responses if t_from < t <= t_to]
+    n = len(letters)
+    return {x: (letters.count(x) / n if n else None) for x in ("R", "L", "N")}

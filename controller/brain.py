@@ -1,0 +1,109 @@
+"""Brain: a thin stateful shell around the batched kernel in kernels.py."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import state_io
+from .kernels import brain_tick, seed_keys
+from .network import Network, dancer_network
+from .params import BrainParams
+from .state import NeuralState, StateError, validate
+
+
+def keys_from_seeds(seeds) -> np.ndarray:
+    seeds = np.atleast_1d(np.asarray(seeds, dtype=np.int64))
+    if np.any(seeds < 0):
+        raise ValueError("seeds must be non-negative integers")
+    out = np.empty(seeds.shape[0], dtype=np.uint64)
+    seed_keys(seeds.astype(np.uint64), out)
+    return out
+
+
+class Brain:
+    """A batch of CTRNN "tag & reward" brains sharing one network and parameter set.
+
+    ``tick(proximity, da)`` advances every agent by one control tick
+    (``params.steps_per_tick`` Euler steps) and returns response events
+    (kernels.EVENT_*), one per agent.
+    """
+
+    def __init__(self, seeds=(0,), network: Network | None = None, params: BrainParams | None = None,
+                 learning=True, state: NeuralState | None = None):
+        self.network = network or dancer_network()
+        self.params = params or BrainParams()
+        if state is None:
+            state = NeuralState.fresh(self.network, keys_from_seeds(seeds))
+        else:
+            validate(state, self.network, self.params)
+            state = state.copy()
+        self.state = state
+        self.learning = np.broadcast_to(np.asarray(learning, dtype=np.bool_), (state.n_agents,)).copy()
+        self._edges = self.network.edges
+        self._noisy = np.flatnonzero(self.network.noisy_nodes).astype(np.int64)
+        self._events = np.zeros(state.n_agents, dtype=np.int8)
+        self._zero_da = np.zeros(state.n_agents)
+        p = self.params
+        self._dy_scale = p.dy_time_unit_s / p.h
+
+    @property
+    def n_agents(self) -> int:
+        return self.state.n_agents
+
+    def tick(self, proximity, da=None) -> np.ndarray:
+        s, p, net = self.state, self.params, self.network
+        proximity = np.asarray(proximity, dtype=np.bool_)
+        da = self._zero_da if da is None else np.asarray(da, dtype=np.float64)
+        if proximity.shape != (s.n_agents,) or da.shape != (s.n_agents,):
+            raise ValueError(f"proximity and da must have shape ({s.n_agents},)")
+        brain_tick(
+            s.y, s.w, s.w_init, s.c, s.d, s.rng, s.behaviour, s.engaged,
+            proximity, da, self.learning,
+            self._edges[0], self._edges[1], self._noisy, net.input_node, net.right_node, net.left_node,
+            p.h, p.tau, p.theta, p.input_current, p.steps_per_tick, p.noise_std, p.noise_measured,
+            self._dy_scale, p.tau_c, p.tau_d, p.w_max, p.da_shape == "impulse",
+            p.theta_out, p.theta_diff, p.rest_iterations,
+            self._events,
+        )
+        s.ticks += 1
+        return self._events
+
+    # ---- state ---------------------------------------------------------------
+    def snapshot(self) -> NeuralState:
+        return self.state.copy()
+
+    def restore(self, state: NeuralState) -> None:
+        """Replace the whole batch's state; a rejected state changes nothing."""
+        validate(state, self.network, self.params)
+        if state.n_agents != self.n_agents:
+            raise StateError(f"state holds {state.n_agents} agents, this brain {self.n_agents}")
+        for name, value in state.arrays().items():
+            getattr(self.state, name)[...] = value
+
+    def replace_agent(self, index: int, state: NeuralState) -> None:
+        """Overwrite one agent (virtual agent replacement); a rejected state changes nothing."""
+        validate(state, self.network, self.params)
+        if state.n_agents != 1:
+            raise StateError(f"replace_agent takes a one-agent state, got {state.n_agents}")
+        for name, value in state.arrays().items():
+            getattr(self.state, name)[index] = value[0]
+
+    def to_bytes(self, agents=None, meta: dict | None = None) -> bytes:
+        state = self.state if agents is None else self.state.select(agents)
+        return state_io.to_bytes(state, self.network, self.params, meta)
+
+    def save(self, path, agents=None, meta: dict | None = None) -> None:
+        state_io.atomic_write_bytes(path, self.to_bytes(agents, meta))
+
+    @classmethod
+    def load(cls, path, learning=True) -> "Brain":
+        state, network, params, _ = state_io.load(path)
+        return cls(network=network, params=params, learning=learning, state=state)
+
+    def load_state(self, data: bytes, source: str = "<bytes>") -> None:
+        """Restore from a payload made by another brain with this network and parameters."""
+        state, network, params, _ = state_io.from_bytes(data, source)
+        if network.to_dict() != self.network.to_dict():
+            raise StateError(f"{source}: network {network.name!r} differs from this brain's {self.network.name!r}")
+        if params != self.params:
+            raise StateError(f"{source}: brain parameters differ from this brain's")
+        self.restore(state)

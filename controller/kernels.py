@@ -1,0 +1,195 @@
+"""The brain's arithmetic: compiled, batched, pure functions over state arrays.
+
+One call advances every agent of a batch by one control tick (thesis §4.1.2):
+
+  A. inputs: stimulus current from proximity, fresh noise on hidden nodes, DA;
+  B. ``steps_per_tick`` Euler steps of the CTRNN (Eq. 4.1), dopamine (Eq. 4.5),
+     tags (Eqs. 4.3a/b, 4.4) and weights (Eq. 4.6);
+  C. output control (Eqs. 4.2a/b) with the behaviour lock.
+
+Arrays are shaped ``(agents, ...)``; a single agent is a batch of one, so one
+code path serves a robot in real time and thousands of agents in a sweep.
+The functions mutate the state arrays they are given and hold no state of
+their own. Set NUMBA_DISABLE_JIT=1 to run them as plain Python (slow) for
+debugging or coverage.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# Behaviour codes (state) and response-event codes (output of a tick).
+BEHAVIOUR_NONE, BEHAVIOUR_R, BEHAVIOUR_L = 0, 1, 2
+EVENT_NONE, EVENT_R, EVENT_L, EVENT_NULL = 0, 1, 2, 3
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+_ONE, _TWO = np.uint64(1), np.uint64(2)
+_TWO_POW_M53 = 1.0 / 9007199254740992.0
+
+
+@njit(cache=True, inline="always")
+def mix64(z):
+    """SplitMix64 finaliser: a bijective 64-bit hash."""
+    z = (z ^ (z >> _S30)) * _MIX1
+    z = (z ^ (z >> _S27)) * _MIX2
+    return z ^ (z >> _S31)
+
+
+@njit(cache=True)
+def gaussian(rng, a):
+    """One standard normal from agent ``a``'s counter-based generator.
+
+    ``rng[a] = (key, counter)``; value k of the stream is mix64(key + k*golden)
+    (the SplitMix64 sequence), so an agent's noise depends only on its own key
+    and counter, never on the batch it runs in. Box-Muller on two uniforms.
+    """
+    key = rng[a, 0]
+    k = rng[a, 1]
+    x1 = mix64(key + (k + _ONE) * _GOLDEN)
+    x2 = mix64(key + (k + _TWO) * _GOLDEN)
+    rng[a, 1] = k + _TWO
+    u1 = (np.float64(x1 >> _S11) + 1.0) * _TWO_POW_M53     # (0, 1]
+    u2 = np.float64(x2 >> _S11) * _TWO_POW_M53             # [0, 1)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+@njit(cache=True, inline="always")
+def sigmoid(x):
+    return 1.0 / (1.0 + math.exp(-x))
+
+
+@njit(cache=True)
+def resting_activation(w, a, theta, iterations, out):
+    """||y||: the fixed point of Eq. 4.1 with no stimulus and no noise.
+
+    Solves y_i = sum_j w_ji sigma(y_j + theta) by fixed-point iteration from 0.
+    """
+    n = out.shape[0]
+    for i in range(n):
+        out[i] = 0.0
+    s = np.empty(n)
+    for _ in range(iterations):
+        for j in range(n):
+            s[j] = sigmoid(out[j] + theta)
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += w[a, j, i] * s[j]
+            out[i] = acc
+
+
+@njit(cache=True, inline="always")
+def dominates(ya, yb, theta_diff):
+    """Eq. 4.2b, y_a / y_b > theta_diff, extended to y_b <= 0 (then: y_a > 0)."""
+    if yb > 0.0:
+        return ya > theta_diff * yb
+    return ya > 0.0
+
+
+@njit(cache=True)
+def brain_tick(
+    y, w, w_init, c, d, rng, behaviour, engaged,
+    proximity, da, learning,
+    pre, post, noisy_nodes, input_node, right_node, left_node,
+    h, tau, theta, input_current, n_steps, noise_std, noise_measured,
+    dy_scale, tau_c, tau_d, w_max, da_impulse,
+    theta_out, theta_diff, rest_iterations,
+    events,
+):
+    n_agents, n = y.shape
+    n_edges = pre.shape[0]
+    k_y = h / tau
+    s = np.empty(n)
+    y_new = np.empty(n)
+    dy = np.empty(n)
+    inp = np.empty(n)
+    rest = np.empty(n)
+    for a in range(n_agents):
+        # A. inputs for this tick
+        for i in range(n):
+            inp[i] = 0.0
+        if proximity[a]:
+            inp[input_node] = input_current
+        if noise_measured:
+            # SNR against the power of the signal each node receives right now
+            for j in range(n):
+                s[j] = sigmoid(y[a, j] + theta)
+        for m in range(noisy_nodes.shape[0]):
+            i = noisy_nodes[m]
+            scale = noise_std
+            if noise_measured:
+                acc = inp[i]
+                for j in range(n):
+                    acc += w[a, j, i] * s[j]
+                scale = noise_std * abs(acc)
+            inp[i] += scale * gaussian(rng, a)
+        da_held = da[a]
+        if da_impulse:
+            d[a] += da[a]
+            da_held = 0.0
+        learns = learning[a]
+
+        # B. Euler steps
+        for _ in range(n_steps):
+            for j in range(n):
+                s[j] = sigmoid(y[a, j] + theta)
+            for i in range(n):
+                acc = inp[i]
+                for j in range(n):
+                    acc += w[a, j, i] * s[j]
+                y_new[i] = y[a, i] + k_y * (acc - y[a, i])            # Eq. 4.1
+                dy[i] = (y_new[i] - y[a, i]) * dy_scale
+            d[a] += h * (da_held - d[a] / tau_d)                      # Eq. 4.5
+            frozen = False
+            for e in range(n_edges):
+                i, j = pre[e], post[e]
+                ca = dy[i] * abs(dy[j]) * y_new[j]                    # Eq. 4.3a
+                ca = math.atan(ca) if ca > 0.0 else 0.0               # Eq. 4.3b
+                c[a, i, j] += h * (ca - c[a, i, j] / tau_c)           # Eq. 4.4
+                if abs(w[a, i, j]) >= w_max:
+                    frozen = True
+            if learns:
+                for e in range(n_edges):                              # Eq. 4.6
+                    i, j = pre[e], post[e]
+                    dw = h * c[a, i, j] * d[a]    # change of the weight's magnitude
+                    if dw > 0.0 and frozen:
+                        continue
+                    lo = abs(w_init[a, i, j])
+                    mag = abs(w[a, i, j]) + dw
+                    if mag < lo:
+                        mag = lo
+                    elif mag > w_max:
+                        mag = w_max
+                    w[a, i, j] = mag if w_init[a, i, j] > 0.0 else -mag
+            for i in range(n):
+                y[a, i] = y_new[i]
+
+        # C. output control with the behaviour lock
+        events[a] = EVENT_NONE
+        if proximity[a]:
+            if behaviour[a] == BEHAVIOUR_NONE:
+                resting_activation(w, a, theta, rest_iterations, rest)
+                yr, yl = y[a, right_node], y[a, left_node]
+                if yr - rest[right_node] > theta_out and dominates(yr, yl, theta_diff):
+                    behaviour[a] = BEHAVIOUR_R
+                    events[a] = EVENT_R
+                elif yl - rest[left_node] > theta_out and dominates(yl, yr, theta_diff):
+                    behaviour[a] = BEHAVIOUR_L
+                    events[a] = EVENT_L
+        else:
+            if engaged[a] and behaviour[a] == BEHAVIOUR_NONE:
+                events[a] = EVENT_NULL
+            behaviour[a] = BEHAVIOUR_NONE
+        engaged[a] = proximity[a]
+
+
+@njit(cache=True)
+def seed_keys(seeds, out):
+    """Noise-generator keys from integer seeds (decorrelated by hashing)."""
+    for a in range(seeds.shape[0]):
+        out[a] = mix64(np.uint64(seeds[a]) * _GOLDEN + _ONE)

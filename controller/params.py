@@ -1,0 +1,76 @@
+"""Constants of the CTRNN "tag & reward" brain (thesis §4.1).
+
+Every value here is documented, with its source or the evidence behind it,
+in docs/model.md. A BrainParams is shared by every agent of a batch.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+DA_SHAPES = ("tick", "impulse")
+
+
+@dataclass(frozen=True)
+class BrainParams:
+    # CTRNN (Eq. 4.1)
+    h: float = 0.01                 # Euler step, simulated seconds
+    tau: float = 0.1                # node time constant (all nodes)
+    theta: float = -4.0             # node bias (all nodes)
+    input_current: float = 10.0     # I on the input node while proximity is detected
+    steps_per_tick: int = 10        # Euler steps between sensor/noise/output updates (§4.1.2)
+    # Noise (§4.1.1): white Gaussian on hidden-node inputs, SNR against a reference power
+    snr_db: float = 10.0
+    noise_reference: str = "signal"   # "signal": each node's own input power; "fixed": noise_reference_power
+    noise_reference_power: float = 1.0
+    # Tag & reward (Eqs. 4.3-4.6)
+    dy_time_unit_s: float = 0.025    # dy in CA is the rate of change per this many seconds (h = per-step change)
+    tau_c: float = 2.0              # eligibility-tag time constant, s
+    tau_d: float = 0.2              # dopamine time constant, s
+    w_max: float = 10.0             # weight magnitude ceiling
+    da_shape: str = "impulse"       # a DA delivery is a Dirac impulse (d jumps by DA) or is held for one tick
+    # Output control (Eq. 4.2)
+    theta_out: float = 0.3
+    theta_diff: float = 1.1
+    rest_iterations: int = 40       # fixed-point iterations for the resting activation ||y||
+
+    def __post_init__(self) -> None:
+        positive = ("h", "tau", "dy_time_unit_s", "tau_c", "tau_d", "w_max", "noise_reference_power", "theta_diff")
+        for name in positive:
+            value = getattr(self, name)
+            if not value > 0:
+                raise ValueError(f"BrainParams.{name} must be > 0, got {value!r}")
+        if self.steps_per_tick < 1 or self.rest_iterations < 1:
+            raise ValueError("BrainParams.steps_per_tick and rest_iterations must be >= 1")
+        if self.noise_reference not in ("signal", "fixed"):
+            raise ValueError(f"BrainParams.noise_reference must be 'signal' or 'fixed', got {self.noise_reference!r}")
+        if self.da_shape not in DA_SHAPES:
+            raise ValueError(f"BrainParams.da_shape must be one of {DA_SHAPES}, got {self.da_shape!r}")
+
+    @property
+    def noise_std(self) -> float:
+        """Standard deviation of the additive noise: reference power / 10^(SNR/10)."""
+        ref = 1.0 if self.noise_measured else self.noise_reference_power
+        return (ref / 10 ** (self.snr_db / 10)) ** 0.5
+
+    @property
+    def noise_measured(self) -> bool:
+        return self.noise_reference == "signal"
+
+    @property
+    def tick_s(self) -> float:
+        return self.h * self.steps_per_tick
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "BrainParams":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"unknown brain parameter(s): {', '.join(sorted(unknown))}")
+        return cls(**data)
+
+    def replace(self, **changes) -> "BrainParams":
+        return dataclasses.replace(self, **changes)

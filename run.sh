@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# One entry point for a fresh machine: creates .venv (if needed), installs the
+# toolkit into it, then runs the demo or the test suite.
+#   bash run.sh demo   -> brain-in-a-vat learning demo into results/demo/
+#   bash run.sh test   -> the whole test suite
+set -euo pipefail
+cd "$(dirname "$0")"
+VENV="${VENV:-.venv}"
+PY="${PYTHON:-python3}"
+if [[ ! -x "$VENV/bin/python" ]]; then
+  "$PY" -m venv "$VENV"
+fi
+stamp="$VENV/.installed-$(sha1sum pyproject.toml | cut -c1-12)"
+if [[ ! -f "$stamp" ]]; then
+  "$VENV/bin/python" -m pip install --quiet --upgrade pip
+  "$VENV/bin/python" -m pip install --quiet -e ".[test]"
+  touch "$stamp"
+fi
+case "${1:-}" in
+  demo)
+    shift
+    exec "$VENV/bin/python" -m chains run vat --runs 10 --seed 0 --out results/demo "$@"
+    ;;
+  test)
+    shift
+    exec "$VENV/bin/python" -m pytest -n 2 "$@"
+    ;;
+  *)
+    echo "usage: bash run.sh demo|test [extra arguments]" >&2
+    exit 2
+    ;;
+esac
