@@ -38,6 +38,7 @@ class VatResult:
     weights_t: np.ndarray | None = None                 # (samples,)
     weights: np.ndarray | None = None                   # (samples, nodes, nodes)
     t_wmax_s: float | None = None
+    first_wmax_weight: str | None = None              # e.g. "w12"
     final_weights: np.ndarray | None = None
 
 
@@ -89,6 +90,8 @@ def run_vat(seeds, rewarded, config: VatConfig = VatConfig(), params: BrainParam
         at_max = np.any(np.abs(brain.state.w[:, mask]) >= w_max, axis=1) & ~reached
         for i in np.flatnonzero(at_max):
             results[i].t_wmax_s = round(t, 6)
+            pre, post = np.unravel_index(np.argmax(np.abs(brain.state.w[i])), mask.shape)
+            results[i].first_wmax_weight = brain.network.weight_name(pre, post)
         reached |= at_max
         if (k + 1) % every == 0:
             samples_t.append(t)

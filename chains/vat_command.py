@@ -36,6 +36,7 @@ def run(args, params: BrainParams) -> dict:
             "rates_last_minute": response_rates(res.responses, t_end - 60.0, t_end),
             "rates_first_minute": response_rates(res.responses, 0.0, 60.0),
             "t_wmax_s": res.t_wmax_s,
+            "first_wmax_weight": res.first_wmax_weight,
             "n_responses": len(res.responses),
             "final_weights": {
                 brain.network.weight_name(i, j): float(res.final_weights[i, j])

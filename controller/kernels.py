@@ -92,6 +92,16 @@ def dominates(ya, yb, theta_diff):
 
 
 @njit(cache=True)
+def select_behaviour(yr, yl, rest_r, rest_l, theta_out, theta_diff):
+    """Eqs. 4.2a/b: R, L or none from the output activations and their resting values."""
+    if yr - rest_r > theta_out and dominates(yr, yl, theta_diff):
+        return BEHAVIOUR_R
+    if yl - rest_l > theta_out and dominates(yl, yr, theta_diff):
+        return BEHAVIOUR_L
+    return BEHAVIOUR_NONE
+
+
+@njit(cache=True)
 def brain_tick(
     y, w, w_init, c, d, rng, behaviour, engaged,
     proximity, da, learning,
@@ -174,13 +184,10 @@ def brain_tick(
         if proximity[a]:
             if behaviour[a] == BEHAVIOUR_NONE:
                 resting_activation(w, a, theta, rest_iterations, rest)
-                yr, yl = y[a, right_node], y[a, left_node]
-                if yr - rest[right_node] > theta_out and dominates(yr, yl, theta_diff):
-                    behaviour[a] = BEHAVIOUR_R
-                    events[a] = EVENT_R
-                elif yl - rest[left_node] > theta_out and dominates(yl, yr, theta_diff):
-                    behaviour[a] = BEHAVIOUR_L
-                    events[a] = EVENT_L
+                chosen = select_behaviour(y[a, right_node], y[a, left_node], rest[right_node],
+                                          rest[left_node], theta_out, theta_diff)
+                behaviour[a] = chosen
+                events[a] = chosen       # EVENT_R == BEHAVIOUR_R, EVENT_L == BEHAVIOUR_L
         else:
             if engaged[a] and behaviour[a] == BEHAVIOUR_NONE:
                 events[a] = EVENT_NULL

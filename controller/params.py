@@ -20,7 +20,7 @@ class BrainParams:
     input_current: float = 10.0     # I on the input node while proximity is detected
     steps_per_tick: int = 10        # Euler steps between sensor/noise/output updates (§4.1.2)
     # Noise (§4.1.1): white Gaussian on hidden-node inputs, SNR against a reference power
-    snr_db: float = 10.0
+    snr_db: float = 10.0            # float("inf") switches the noise off
     noise_reference: str = "signal"   # "signal": each node's own input power; "fixed": noise_reference_power
     noise_reference_power: float = 1.0
     # Tag & reward (Eqs. 4.3-4.6)

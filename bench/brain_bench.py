@@ -1,0 +1,148 @@
+"""Brain throughput benchmark: agent-steps/s of controller.brain.Brain on one core.
+
+    python bench/brain_bench.py [--repeats 7] [--seconds 0.5] [--json]
+
+One agent-step is one Euler step of one agent (a tick is params.steps_per_tick
+steps). Input pattern: the vat stimulus (proximity 5 ticks on, 5 off) and a
+dopamine delivery every 30 ticks (+1 for even agents, -0.5 for odd ones), with
+learning on. JIT compilation is excluded (warm-up). A script, not a test.
+"""
+from __future__ import annotations
+
+import os
+
+for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import numpy as np  # noqa: E402
+
+from controller.brain import Brain  # noqa: E402
+from controller.kernels import brain_tick  # noqa: E402
+
+SIZES = (1, 64, 1024)
+GOALS = {1: 50_000, 1024: 2_000_000}   # agent-steps/s; 1 agent: 500x real time (100 steps = 1 s)
+PERIOD = 30                            # the input pattern repeats every 30 ticks
+
+
+def inputs(n):
+    """One period of (proximity, da) per tick: vat stimulus and occasional dopamine."""
+    da_value = np.where(np.arange(n) % 2 == 0, 1.0, -0.5)
+    zero = np.zeros(n)
+    return [(np.full(n, t % 10 < 5), da_value if t % PERIOD == PERIOD - 1 else zero) for t in range(PERIOD)]
+
+
+def kernel_args(b, proximity, da):
+    """Exactly the arguments Brain.tick passes to kernels.brain_tick."""
+    s, p, net = b.state, b.params, b.network
+    return (s.y, s.w, s.w_init, s.c, s.d, s.rng, s.behaviour, s.engaged,
+            proximity, da, b.learning,
+            b._edges[0], b._edges[1], b._noisy, net.input_node, net.right_node, net.left_node,
+            p.h, p.tau, p.theta, p.input_current, p.steps_per_tick, p.noise_std, p.noise_measured,
+            b._dy_scale, p.tau_c, p.tau_d, p.w_max, p.da_shape == "impulse",
+            p.theta_out, p.theta_diff, p.rest_iterations,
+            b._events)
+
+
+def timed(fn, calls):
+    t0 = time.perf_counter()
+    fn(calls)
+    return time.perf_counter() - t0
+
+
+def repeats_of(fn, calls, repeats):
+    return [timed(fn, calls) for _ in range(repeats)]
+
+
+def calibrate(fn, seconds):
+    """Number of calls (a multiple of PERIOD) that takes about ``seconds``."""
+    calls = PERIOD
+    while (dt := timed(fn, calls)) < 0.05:
+        calls *= 4
+    return max(PERIOD, int(calls * seconds / dt) // PERIOD * PERIOD)
+
+
+def brain_loop(b, pattern):
+    def run(calls):
+        tick = b.tick
+        for t in range(calls):
+            tick(*pattern[t % PERIOD])
+    return run
+
+
+def kernel_loop(arg_sets):
+    def run(calls):
+        for t in range(calls):
+            brain_tick(*arg_sets[t % PERIOD])
+    return run
+
+
+def summary(values):
+    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--seconds", type=float, default=0.5, help="time budget of one repeat")
+    ap.add_argument("--json", action="store_true", help="print one JSON line instead of a table")
+    args = ap.parse_args(argv)
+
+    out = {"repeats": args.repeats, "seconds": args.seconds, "throughput": {}}
+    for n in SIZES:
+        b = Brain(seeds=range(n), learning=True)
+        steps = b.params.steps_per_tick
+        run = brain_loop(b, inputs(n))
+        run(PERIOD * 10)                                    # warm-up: JIT load/compile, caches
+        calls = calibrate(run, args.seconds)
+        rates = [n * steps * calls / dt for dt in repeats_of(run, calls, args.repeats)]
+        row = summary(rates)
+        row["ticks_per_repeat"] = calls
+        if n in GOALS:
+            row["goal"] = GOALS[n]
+            row["ratio"] = row["median"] / GOALS[n]
+            row["met"] = row["median"] >= GOALS[n]
+        out["throughput"][str(n)] = row
+
+    # Single agent: latency of one Brain.tick, split into Python shell, numba dispatch, compiled work.
+    b = Brain(seeds=[0], learning=True)
+    pattern = inputs(1)
+    arg_sets = [kernel_args(b, prox, da) for prox, da in pattern]
+    per_agent = set(range(11)) | {32}       # state, inputs and events; a zero-agent call costs only dispatch
+    empty = [tuple(a[:0] if i in per_agent else a for i, a in enumerate(args_)) for args_ in arg_sets]
+    loops = {"tick": brain_loop(b, pattern), "kernel": kernel_loop(arg_sets), "dispatch": kernel_loop(empty)}
+    for fn in loops.values():
+        fn(PERIOD * 10)
+    calls = calibrate(loops["tick"], args.seconds / 3)
+    us = {k: statistics.median(repeats_of(fn, calls, args.repeats)) / calls * 1e6 for k, fn in loops.items()}
+    out["latency_us"] = {
+        "brain_tick": us["tick"],
+        "kernel_call": us["kernel"],
+        "python_shell": us["tick"] - us["kernel"],
+        "numba_dispatch": us["dispatch"],
+        "compiled_work": us["kernel"] - us["dispatch"],
+    }
+
+    if args.json:
+        print(json.dumps(out))
+        return
+    print(f"Brain agent-steps/s, one core, median of {args.repeats} repeats (~{args.seconds}s each)")
+    print(f"{'agents':>7} {'median':>12} {'min':>12} {'max':>12} {'goal':>12} {'ratio':>7}  met")
+    for n, r in out["throughput"].items():
+        goal = f"{r['goal']:>12,} {r['ratio']:>7.2f}  {'yes' if r['met'] else 'NO'}" if "goal" in r else ""
+        print(f"{n:>7} {r['median']:>12,.0f} {r['min']:>12,.0f} {r['max']:>12,.0f} {goal}")
+    lat = out["latency_us"]
+    print("\nOne Brain.tick, 1 agent (median, microseconds):")
+    for k, v in lat.items():
+        print(f"  {k:<15} {v:8.2f}")
+
+
+if __name__ == "__main__":
+    main()

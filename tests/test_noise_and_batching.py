@@ -1,0 +1,37 @@
+"""Noise statistics, determinism and batch independence."""
+import numpy as np
+
+from controller.brain import Brain, keys_from_seeds
+from controller.kernels import gaussian
+
+
+def test_generator_gives_standard_normals():
+    rng = np.zeros((1, 2), dtype=np.uint64)
+    rng[0, 0] = keys_from_seeds([7])[0]
+    x = np.array([gaussian(rng, 0) for _ in range(100_000)])
+    assert abs(x.mean()) < 0.02 and abs(x.std() - 1) < 0.02
+    assert abs(np.corrcoef(x[:-1], x[1:])[0, 1]) < 0.02
+    assert rng[0, 1] == 200_000
+
+
+def test_noise_has_the_requested_snr():
+    from controller.params import BrainParams
+    p = BrainParams(noise_reference="fixed", noise_reference_power=4.0)
+    assert p.noise_std == np.sqrt(4.0 / 10.0)
+    assert BrainParams().noise_std == np.sqrt(0.1)  # "signal": 10 dB below each node's own input
+
+
+def test_same_seed_same_numbers_and_batch_independence():
+    def run(seeds):
+        brain = Brain(seeds=seeds)
+        for k in range(600):
+            prox = np.full(len(seeds), k % 10 < 5)
+            da = np.where(np.arange(len(seeds)) % 2 == 0, 1.0, -0.5) if k % 30 == 0 else None
+            brain.tick(prox, da)
+        return brain.state
+    alone = run([5])
+    again = run([5])
+    batch = run([1, 2, 5, 9])
+    assert alone.equals(again)
+    assert alone.equals(batch.select(2))       # agent 5 in a batch == agent 5 alone, bit for bit
+    assert not alone.equals(batch.select(0))
