@@ -9,8 +9,6 @@ learning on. --no-reward delivers dopamine once, before the warm-up only, so
 the measured ticks see d decayed to subnormal floats (an extinction/test phase).
 JIT compilation and the first WARMUP ticks are excluded. A script, not a test.
 """
-from __future__ import annotations
-
 import os
 
 for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
@@ -46,14 +44,9 @@ def warm_up(b, run, first_da):
 
 def kernel_args(b, proximity, da):
     """Exactly the arguments Brain.tick passes to kernels.brain_tick."""
-    s, p, net = b.state, b.params, b.network
+    s = b.state
     return (s.y, s.w, s.w_init, s.c, s.d, s.rng, s.behaviour, s.engaged,
-            proximity, da, b.learning,
-            b._edges[0], b._edges[1], b._noisy, net.input_node, net.right_node, net.left_node,
-            p.h, p.tau, p.theta, p.input_current, p.steps_per_tick, p.noise_std, p.noise_measured,
-            b._dy_scale, p.tau_c, p.tau_d, p.w_max, p.da_shape == "impulse",
-            p.theta_out, p.theta_diff, p.rest_iterations,
-            b._events)
+            proximity, da, b.learning, *b._consts, s.ticks, b._events)
 
 
 def timed(fn, calls):

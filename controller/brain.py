@@ -42,29 +42,26 @@ class Brain:
         self._noisy = np.flatnonzero(self.network.noisy_nodes).astype(np.int64)
         self._events = np.zeros(state.n_agents, dtype=np.int8)
         self._zero_da = np.zeros(state.n_agents)
-        p = self.params
-        self._dy_scale = p.dy_time_unit_s / p.h
+        p, net = self.params, self.network
+        self._consts = (
+            self._edges[0], self._edges[1], self._noisy, net.input_node, net.right_node, net.left_node,
+            p.h, p.tau, p.theta, p.input_current, p.steps_per_tick, p.noise_std, p.noise_measured,
+            p.dy_time_unit_s / p.h, p.tau_c, p.tau_d, p.w_max, p.da_shape == "impulse",
+            p.theta_out, p.theta_diff, p.rest_iterations,
+        )
 
     @property
     def n_agents(self) -> int:
         return self.state.n_agents
 
     def tick(self, proximity, da=None) -> np.ndarray:
-        s, p, net = self.state, self.params, self.network
+        s = self.state
         proximity = np.asarray(proximity, dtype=np.bool_)
         da = self._zero_da if da is None else np.asarray(da, dtype=np.float64)
-        if proximity.shape != (s.n_agents,) or da.shape != (s.n_agents,):
+        if proximity.shape != self._events.shape or da.shape != self._events.shape:
             raise ValueError(f"proximity and da must have shape ({s.n_agents},)")
-        brain_tick(
-            s.y, s.w, s.w_init, s.c, s.d, s.rng, s.behaviour, s.engaged,
-            proximity, da, self.learning,
-            self._edges[0], self._edges[1], self._noisy, net.input_node, net.right_node, net.left_node,
-            p.h, p.tau, p.theta, p.input_current, p.steps_per_tick, p.noise_std, p.noise_measured,
-            self._dy_scale, p.tau_c, p.tau_d, p.w_max, p.da_shape == "impulse",
-            p.theta_out, p.theta_diff, p.rest_iterations,
-            self._events,
-        )
-        s.ticks += 1
+        brain_tick(s.y, s.w, s.w_init, s.c, s.d, s.rng, s.behaviour, s.engaged,
+                   proximity, da, self.learning, *self._consts, s.ticks, self._events)
         return self._events
 
     # ---- state ---------------------------------------------------------------

@@ -30,6 +30,7 @@ _MIX2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
 _ONE, _TWO = np.uint64(1), np.uint64(2)
 _TWO_POW_M53 = 1.0 / 9007199254740992.0
+_TINY = 1e-200  # |d| and c below this are zero for every purpose (Δw = h·c·d)
 
 
 @njit(cache=True, inline="always")
@@ -109,7 +110,7 @@ def brain_tick(
     h, tau, theta, input_current, n_steps, noise_std, noise_measured,
     dy_scale, tau_c, tau_d, w_max, da_impulse,
     theta_out, theta_diff, rest_iterations,
-    events,
+    ticks, events,
 ):
     n_agents, n = y.shape
     n_edges = pre.shape[0]
@@ -155,12 +156,16 @@ def brain_tick(
                 y_new[i] = y[a, i] + k_y * (acc - y[a, i])            # Eq. 4.1
                 dy[i] = (y_new[i] - y[a, i]) * dy_scale
             d[a] += h * (da_held - d[a] / tau_d)                      # Eq. 4.5
+            if abs(d[a]) < _TINY:     # flush: subnormal floats make every later step ~4x slower
+                d[a] = 0.0
             frozen = False
             for e in range(n_edges):
                 i, j = pre[e], post[e]
                 ca = dy[i] * abs(dy[j]) * y_new[j]                    # Eq. 4.3a
                 ca = math.atan(ca) if ca > 0.0 else 0.0               # Eq. 4.3b
                 c[a, i, j] += h * (ca - c[a, i, j] / tau_c)           # Eq. 4.4
+                if c[a, i, j] < _TINY:
+                    c[a, i, j] = 0.0
                 if abs(w[a, i, j]) >= w_max:
                     frozen = True
             if learns:
@@ -193,6 +198,7 @@ def brain_tick(
                 events[a] = EVENT_NULL
             behaviour[a] = BEHAVIOUR_NONE
         engaged[a] = proximity[a]
+        ticks[a] += 1
 
 
 @njit(cache=True)
