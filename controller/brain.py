@@ -4,19 +4,15 @@ from __future__ import annotations
 import numpy as np
 
 from . import state_io
-from .kernels import brain_tick, seed_keys
+from . import rng
+from .kernels import brain_tick
 from .network import Network, dancer_network
 from .params import BrainParams
 from .state import NeuralState, StateError, validate
 
 
 def keys_from_seeds(seeds) -> np.ndarray:
-    seeds = np.atleast_1d(np.asarray(seeds, dtype=np.int64))
-    if np.any(seeds < 0):
-        raise ValueError("seeds must be non-negative integers")
-    out = np.empty(seeds.shape[0], dtype=np.uint64)
-    seed_keys(seeds.astype(np.uint64), out)
-    return out
+    return rng.new_state(seeds)[:, 0].copy()
 
 
 class Brain:

@@ -20,43 +20,13 @@ import math
 import numpy as np
 from numba import njit
 
+from .rng import gaussian
+
 # Behaviour codes (state) and response-event codes (output of a tick).
 BEHAVIOUR_NONE, BEHAVIOUR_R, BEHAVIOUR_L = 0, 1, 2
 EVENT_NONE, EVENT_R, EVENT_L, EVENT_NULL = 0, 1, 2, 3
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
-_MIX2 = np.uint64(0x94D049BB133111EB)
-_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
-_ONE, _TWO = np.uint64(1), np.uint64(2)
-_TWO_POW_M53 = 1.0 / 9007199254740992.0
 _TINY = 1e-200  # |d| and c below this are zero for every purpose (Δw = h·c·d)
-
-
-@njit(cache=True, inline="always")
-def mix64(z):
-    """SplitMix64 finaliser: a bijective 64-bit hash."""
-    z = (z ^ (z >> _S30)) * _MIX1
-    z = (z ^ (z >> _S27)) * _MIX2
-    return z ^ (z >> _S31)
-
-
-@njit(cache=True)
-def gaussian(rng, a):
-    """One standard normal from agent ``a``'s counter-based generator.
-
-    ``rng[a] = (key, counter)``; value k of the stream is mix64(key + k*golden)
-    (the SplitMix64 sequence), so an agent's noise depends only on its own key
-    and counter, never on the batch it runs in. Box-Muller on two uniforms.
-    """
-    key = rng[a, 0]
-    k = rng[a, 1]
-    x1 = mix64(key + (k + _ONE) * _GOLDEN)
-    x2 = mix64(key + (k + _TWO) * _GOLDEN)
-    rng[a, 1] = k + _TWO
-    u1 = (np.float64(x1 >> _S11) + 1.0) * _TWO_POW_M53     # (0, 1]
-    u2 = np.float64(x2 >> _S11) * _TWO_POW_M53             # [0, 1)
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
 @njit(cache=True, inline="always")
@@ -199,10 +169,3 @@ def brain_tick(
             behaviour[a] = BEHAVIOUR_NONE
         engaged[a] = proximity[a]
         ticks[a] += 1
-
-
-@njit(cache=True)
-def seed_keys(seeds, out):
-    """Noise-generator keys from integer seeds (decorrelated by hashing)."""
-    for a in range(seeds.shape[0]):
-        out[a] = mix64(np.uint64(seeds[a]) * _GOLDEN + _ONE)

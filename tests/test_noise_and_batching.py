@@ -2,7 +2,7 @@
 import numpy as np
 
 from controller.brain import Brain, keys_from_seeds
-from controller.kernels import gaussian
+from controller.rng import fill_normals, gaussian, new_state
 
 
 def test_generator_gives_standard_normals():
@@ -12,6 +12,16 @@ def test_generator_gives_standard_normals():
     assert abs(x.mean()) < 0.02 and abs(x.std() - 1) < 0.02
     assert abs(np.corrcoef(x[:-1], x[1:])[0, 1]) < 0.02
     assert rng[0, 1] == 200_000
+
+
+def test_rows_are_independent_of_the_batch():
+    big = new_state([3, 4, 5])
+    out = np.empty((3, 7))
+    fill_normals(big, out)
+    alone = new_state([4])
+    one = np.empty((1, 7))
+    fill_normals(alone, one)
+    assert np.array_equal(out[1], one[0]) and not np.array_equal(out[0], out[1])
 
 
 def test_noise_has_the_requested_snr():
