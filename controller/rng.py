@@ -71,3 +71,13 @@ def new_state(seeds) -> np.ndarray:
     seed_keys(seeds.astype(np.uint64), keys)
     state[:, 0] = keys
     return state
+
+
+@njit(cache=True)
+def fill_uniforms(rng, out):
+    """out[k, :] <- uniforms in [0, 1) from row k's generator, for every row k."""
+    for k in range(out.shape[0]):
+        key = rng[k, 0]
+        for m in range(out.shape[1]):
+            rng[k, 1] += _ONE
+            out[k, m] = np.float64(mix64(key + rng[k, 1] * _GOLDEN) >> _S11) * _TWO_POW_M53

@@ -1,0 +1,258 @@
+"""Reward observer ("reward server") for the L/R dancing task (thesis §3.1.4, §3.6, §4.2.1).
+
+Two e-pucks meet; each dances Left (counter-clockwise around its partner,
+partner on its left) or Right (clockwise, partner on its right). Same
+direction: they circle each other, a *dance*, rewarded with DA = +1 to both.
+Opposite directions: they *crash*, punished with DA = -0.5 to both. Anything
+else (a pass-by, a null response) gives nothing.
+
+The observer judges from poses alone -- (x, y, heading) per robot and the
+time -- never from simulator internals, so the same code runs on simulator
+truth and on overhead-camera tracks. Every rule uses a stretch of samples
+(fitted rotations, displacements over a quarter of the window, contact held
+for some time), never a single-tick difference, so millimetre/degree
+tracking noise does not flip decisions. The rules and the reasons for every
+default are in docs/task.md. Pairs are independent; all of them are judged
+together with numpy.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+OUTCOME_NONE, OUTCOME_DANCE, OUTCOME_CRASH = 0, 1, 2
+LEFT, RIGHT = 1, -1        # counter-clockwise ("L") and clockwise ("R") dances
+
+
+@dataclass(frozen=True)
+class TaskParams:
+    """Detection rules of the L/R dancing task. Distances are between robot centres (m)."""
+    robot_radius: float = 0.0355      # e-puck body radius
+    meet_distance: float = 0.16       # an interaction starts when the robots come closer than this
+    leave_distance: float = 0.22      # ... and ends when they are farther than this (hysteresis)
+    crash_distance: float = 0.075     # bodies touching: 2 * radius + 4 mm of tracking margin
+    crash_hold_s: float = 0.1         # contact must last this long (every sample below crash_distance)
+    dance_window_s: float = 2.0       # the dance rules are judged over the last window of the interaction
+    dance_bearing_deg: float = 60.0   # min net rotation of the line joining the robots over the window
+    dance_heading_deg: float = 30.0   # min net heading change of EACH robot, in the same sense, over the window
+    min_speed: float = 0.02           # each robot's mean speed over the window (m/s), so spinning on the spot is no dance
+    repeat_dance_s: float | None = None  # reward a continuing dance again every this many s; None: once per interaction
+    da_reward: float = 1.0            # DA to both robots on a dance
+    da_punish: float = -0.5           # DA to both robots on a crash
+
+    def __post_init__(self) -> None:
+        def check(ok: bool, message: str) -> None:
+            if not ok:
+                raise ValueError(f"TaskParams: {message}")
+
+        for name, value in vars(self).items():
+            if value is not None:
+                check(isinstance(value, (int, float)) and math.isfinite(value),
+                      f"{name} must be a finite number, got {value!r}")
+        for name in ("robot_radius", "dance_window_s", "dance_bearing_deg", "dance_heading_deg"):
+            check(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("crash_hold_s", "min_speed"):
+            check(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)!r}")
+        check(self.crash_distance >= 2 * self.robot_radius,
+              f"crash_distance ({self.crash_distance}) must be >= 2 * robot_radius ({2 * self.robot_radius:g}): "
+              "bodies cannot come closer than that, so contact would never be seen")
+        check(self.crash_distance < self.meet_distance < self.leave_distance,
+              f"need crash_distance < meet_distance < leave_distance, got "
+              f"{self.crash_distance} / {self.meet_distance} / {self.leave_distance}")
+        check(self.repeat_dance_s is None or self.repeat_dance_s > 0,
+              f"repeat_dance_s must be None or > 0, got {self.repeat_dance_s!r}")
+
+
+@dataclass(frozen=True)
+class Outcomes:
+    """What the observer decided for each pair this tick."""
+    outcome: np.ndarray      # int8 (n_pairs,): OUTCOME_NONE / OUTCOME_DANCE / OUTCOME_CRASH
+    direction: np.ndarray    # int8 (n_pairs,): LEFT (+1, CCW) or RIGHT (-1, CW) for a dance, else 0
+    da: np.ndarray           # float (n_pairs,): DA to deliver to BOTH robots of the pair this tick
+    interacting: np.ndarray  # bool (n_pairs,): the pair is inside an interaction
+
+
+# --- pure geometry on poses of shape (..., 2, 3): robot 0 and 1, (x, y, heading) ----------
+
+def wrap(angle):
+    """Angles wrapped to (-pi, pi]."""
+    return np.arctan2(np.sin(angle), np.cos(angle))
+
+
+def centre_distance(poses) -> np.ndarray:
+    """Distance between the two robot centres, shape (...)."""
+    p = np.asarray(poses, dtype=float)
+    return np.hypot(p[..., 1, 0] - p[..., 0, 0], p[..., 1, 1] - p[..., 0, 1])
+
+
+def relative_bearing(poses) -> np.ndarray:
+    """World-frame angle (rad, (-pi, pi]) of the line from robot 0 to robot 1, shape (...)."""
+    p = np.asarray(poses, dtype=float)
+    return np.arctan2(p[..., 1, 1] - p[..., 0, 1], p[..., 1, 0] - p[..., 0, 0])
+
+
+def partner_bearing(poses) -> np.ndarray:
+    """Bearing (rad, (-pi, pi]) of the partner in each robot's own frame, shape (..., 2).
+
+    Positive: the partner is on the robot's left; negative: on its right.
+    """
+    p = np.asarray(poses, dtype=float)
+    line = relative_bearing(p)
+    return wrap(np.stack([line - p[..., 0, 2], line + np.pi - p[..., 1, 2]], axis=-1))
+
+
+def fitted_change(t, angles) -> np.ndarray:
+    """Net change of angle series over their time span, from a least-squares line.
+
+    angles: (..., W) samples at times t (W,), any wrapping (they are unwrapped
+    along the last axis). Returns (...): fitted rate * (t[-1] - t[0]). Unlike
+    last-minus-first it averages the noise of every sample.
+    """
+    t = np.asarray(t, dtype=float)
+    a = np.unwrap(np.asarray(angles, dtype=float), axis=-1)
+    tc = t - t.mean()
+    rate = (a * tc).sum(axis=-1) / (tc * tc).sum()
+    return rate * (t[-1] - t[0])
+
+
+def mean_speed(t, xy) -> np.ndarray:
+    """Mean speed of each robot (m/s): displacement over quarter-window strides.
+
+    xy: (..., W, 2, 2) positions at times t (W,). Strides of a quarter window
+    keep millimetre noise from adding up as it would along a tick-by-tick path.
+    Returns (..., 2).
+    """
+    t = np.asarray(t, dtype=float)
+    s = max(1, (len(t) - 1) // 4)
+    step = xy[..., s:, :, :] - xy[..., :-s, :, :]
+    dt = (t[s:] - t[:-s])[:, None]
+    return (np.hypot(step[..., 0], step[..., 1]) / dt).mean(axis=-2)
+
+
+def dance_direction(t, window, params: TaskParams) -> np.ndarray:
+    """LEFT / RIGHT if the pair danced over this window, else 0. int8 (k,).
+
+    window: (k, W, 2, 3) chronological poses at times t (W,). A dance needs,
+    all in the same rotational sense: the joining line turned at least
+    dance_bearing_deg, each robot's heading turned at least dance_heading_deg,
+    each robot kept the partner on that side on average; and each robot moved
+    at min_speed or faster.
+    """
+    bearing = fitted_change(t, relative_bearing(window))                      # (k,)
+    sense = np.sign(bearing)
+    turned = sense * bearing
+    heading = sense[:, None] * fitted_change(t, np.swapaxes(window[..., 2], -1, -2))  # (k, 2)
+    side = sense[:, None] * np.sin(partner_bearing(window)).mean(axis=-2)     # (k, 2)
+    speed = mean_speed(t, window[..., :2])                                    # (k, 2)
+    ok = ((turned >= math.radians(params.dance_bearing_deg))
+          & (heading >= math.radians(params.dance_heading_deg)).all(axis=-1)
+          & (side > 0).all(axis=-1)
+          & (speed >= params.min_speed).all(axis=-1))
+    return np.where(ok, sense, 0).astype(np.int8)
+
+
+class RewardObserver:
+    """Judges n_pairs independent robot pairs, one update per tick.
+
+    Per interaction (meet_distance in, leave_distance out): the first dance is
+    rewarded, and again every repeat_dance_s while it goes on if that is set.
+    Contact is a crash, punished once, unless the pair has danced within the
+    last dance_window_s (a graze while circling is not a crash); after a crash
+    nothing more is judged until the interaction ends. Call reset() for pairs
+    whose robots are teleported (episode resets).
+    """
+
+    def __init__(self, n_pairs: int, params: TaskParams = TaskParams(), tick_s: float = 0.1):
+        if isinstance(n_pairs, bool) or not isinstance(n_pairs, (int, np.integer)) or n_pairs < 1:
+            raise ValueError(f"RewardObserver: n_pairs must be a positive integer, got {n_pairs!r}")
+        if not isinstance(params, TaskParams):
+            raise ValueError(f"RewardObserver: params must be a TaskParams, got {type(params).__name__}")
+        if not (isinstance(tick_s, (int, float)) and math.isfinite(tick_s) and tick_s > 0):
+            raise ValueError(f"RewardObserver: tick_s must be a positive number of seconds, got {tick_s!r}")
+        if params.dance_window_s < 2 * tick_s:
+            raise ValueError(f"RewardObserver: dance_window_s ({params.dance_window_s}) must span at least "
+                             f"2 ticks of tick_s = {tick_s}")
+        self.n_pairs, self.params, self.tick_s = int(n_pairs), params, float(tick_s)
+        self.window_n = round(params.dance_window_s / tick_s) + 1     # samples spanning the dance window
+        self.hold_n = round(params.crash_hold_s / tick_s) + 1         # samples spanning the contact hold
+        size = max(self.window_n, self.hold_n)
+        self._poses = np.zeros((self.n_pairs, size, 2, 3))            # ring buffer, newest at self._head
+        self._dist = np.zeros((self.n_pairs, size))
+        self._t = np.zeros(size)
+        self._head = -1
+        self._last_t = -math.inf
+        n = self.n_pairs
+        self._n_in = np.zeros(n, dtype=np.int64)           # samples of the current interaction in the ring (0: none)
+        self._danced = np.zeros(n, dtype=bool)             # a dance was rewarded in this interaction
+        self._crashed = np.zeros(n, dtype=bool)            # a crash was punished in this interaction
+        self._last_dance_t = np.full(n, -math.inf)         # last time the dance rules held
+        self._last_reward_t = np.full(n, -math.inf)        # last time a dance was rewarded
+
+    @property
+    def interacting(self) -> np.ndarray:
+        return self._n_in > 0
+
+    def reset(self, pairs=None) -> None:
+        """End the interactions of `pairs` (indices or a boolean mask; None: all) and forget their poses."""
+        mask = np.ones(self.n_pairs, dtype=bool) if pairs is None else np.zeros(self.n_pairs, dtype=bool)
+        if pairs is not None:
+            mask[np.asarray(pairs)] = True
+        self._n_in[mask] = 0
+        self._danced[mask] = self._crashed[mask] = False
+        self._last_dance_t[mask] = self._last_reward_t[mask] = -math.inf
+
+    def update(self, t: float, poses) -> Outcomes:
+        """Judge every pair at time t (s) from poses (n_pairs, 2, 3): x, y (m), heading (rad, any wrapping)."""
+        poses = np.asarray(poses, dtype=float)
+        if poses.shape != (self.n_pairs, 2, 3):
+            raise ValueError(f"RewardObserver.update: poses must have shape (n_pairs, 2, 3) = "
+                             f"({self.n_pairs}, 2, 3) for (pair, robot, x/y/heading), got {poses.shape}")
+        if not np.isfinite(poses).all():
+            raise ValueError("RewardObserver.update: poses contain NaN or infinity "
+                             f"(pairs {np.flatnonzero(~np.isfinite(poses).all(axis=(1, 2))).tolist()})")
+        if not (math.isfinite(t) and t > self._last_t):
+            raise ValueError(f"RewardObserver.update: t must increase from call to call, got {t!r} "
+                             f"after {self._last_t!r}")
+        p = self.params
+        self._last_t = t
+        size = len(self._t)
+        self._head = (self._head + 1) % size
+        self._poses[:, self._head] = poses
+        self._dist[:, self._head] = d = centre_distance(poses)
+        self._t[self._head] = t
+
+        # Interactions: start below meet_distance, end above leave_distance.
+        was_in = self._n_in > 0
+        self.reset(was_in & (d > p.leave_distance))
+        now_in = (was_in & (d <= p.leave_distance)) | (~was_in & (d < p.meet_distance))
+        self._n_in = np.where(now_in, np.minimum(self._n_in + 1, size), 0)
+
+        outcome = np.zeros(self.n_pairs, dtype=np.int8)
+        direction = np.zeros(self.n_pairs, dtype=np.int8)
+        da = np.zeros(self.n_pairs)
+        ring = (self._head - np.arange(size)[::-1]) % size            # chronological ring order
+
+        # Dances: the rules over the last dance window, all of it inside the interaction.
+        judge = np.flatnonzero(now_in & ~self._crashed & (self._n_in >= self.window_n))
+        if judge.size:
+            order = ring[-self.window_n:]
+            sense = dance_direction(self._t[order], self._poses[judge[:, None], order], p)
+            dancing = judge[sense != 0]
+            self._last_dance_t[dancing] = t
+            due = ~self._danced[dancing]
+            if p.repeat_dance_s is not None:
+                due |= t - self._last_reward_t[dancing] >= p.repeat_dance_s - self.tick_s / 2
+            rewarded = dancing[due]
+            outcome[rewarded], direction[rewarded], da[rewarded] = OUTCOME_DANCE, sense[sense != 0][due], p.da_reward
+            self._danced[rewarded] = True
+            self._last_reward_t[rewarded] = t
+
+        # Crashes: contact held for crash_hold_s, not while (or just after) dancing.
+        touching = (self._dist[:, ring[-self.hold_n:]] < p.crash_distance).all(axis=1)
+        crashed = (now_in & ~self._crashed & (self._n_in >= self.hold_n) & touching
+                   & (t - self._last_dance_t > p.dance_window_s))
+        outcome[crashed], da[crashed] = OUTCOME_CRASH, p.da_punish
+        self._crashed |= crashed
+        return Outcomes(outcome, direction, da, now_in)

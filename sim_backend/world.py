@@ -1,0 +1,155 @@
+"""A pymunk world of many independent arenas, each with walls and e-pucks.
+
+Arenas are tiled far apart in ONE pymunk Space (faster than separate Spaces;
+no shape of one arena is ever near another's). Each arena is the rectangle
+[0, W] x [0, H] in its own frame; poses are reported in that frame.
+
+Drive: the Chipmunk "tank" pattern. Each robot is a dynamic disc dragged by a
+kinematic control body through a pivot joint and a gear joint with bounded
+force and torque. Before every physics step the control bodies get the
+velocity the wheels command (in the world frame, from the robot's current
+heading); contacts are then solved by pymunk, so walls and other robots stop
+a robot. (Overwriting the robot's own velocity before a step would drive it
+through walls: see shared reference libraries.md §2.6.) Control-body
+velocities are written for all bodies at once with pymunk.batch.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+import pymunk.batch as pb
+
+from .epuck import EpuckGeometry
+
+_READ = pb.BodyFields.BODY_ID | pb.BodyFields.ANGLE | pb.BodyFields.POSITION | pb.BodyFields.VELOCITY \
+    | pb.BodyFields.ANGULAR_VELOCITY
+_WRITE = pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
+_WALL_RADIUS = 0.005
+
+
+class World:
+    def __init__(self, n_arenas: int = 1, robots_per_arena: int = 2, arena_size=(1.0, 1.0),
+                 geometry: EpuckGeometry = EpuckGeometry(), physics_dt: float = 0.02, gap: float = 1.0):
+        if n_arenas < 1 or robots_per_arena < 1:
+            raise ValueError("a world needs at least one arena and one robot per arena")
+        width, height = (float(v) for v in arena_size)
+        if not (width > 4 * geometry.body_radius and height > 4 * geometry.body_radius):
+            raise ValueError(f"arena {arena_size} is too small for e-pucks")
+        if not physics_dt > 0:
+            raise ValueError("physics_dt must be > 0")
+        self.n_arenas, self.robots_per_arena = n_arenas, robots_per_arena
+        self.arena_size = (width, height)
+        self.geometry = geometry
+        self.physics_dt = physics_dt
+        self.time = 0.0
+        self._steps = 0
+        self.offsets = np.array([[k * (width + gap), 0.0] for k in range(n_arenas)])
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.space.iterations = 10
+        self._bodies: list[pymunk.Body] = []
+        self._controls: list[pymunk.Body] = []
+        for k in range(n_arenas):
+            self._add_walls(self.offsets[k])
+            for m in range(robots_per_arena):
+                x = width * (m + 1) / (robots_per_arena + 1)
+                self._add_robot(self.offsets[k] + (x, height / 2), 0.0)
+        self.commands = np.zeros((self.n_robots, 2))   # (v m/s, omega rad/s) per robot
+        self._index_bodies()
+
+    # ---- construction -----------------------------------------------------------
+    def _add_walls(self, origin) -> None:
+        w, h = self.arena_size
+        corners = [origin + c for c in ((0, 0), (w, 0), (w, h), (0, h))]
+        for a, b in zip(corners, corners[1:] + corners[:1]):
+            seg = pymunk.Segment(self.space.static_body, tuple(a), tuple(b), _WALL_RADIUS)
+            seg.friction, seg.elasticity = 0.3, 0.0
+            # the wall's surface is the arena border: push the segment out by its radius
+            normal = np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
+            seg.unsafe_set_endpoints(tuple(a - normal * _WALL_RADIUS), tuple(b - normal * _WALL_RADIUS))
+            self.space.add(seg)
+
+    def _add_robot(self, position, heading) -> None:
+        g = self.geometry
+        body = pymunk.Body()
+        disc = pymunk.Circle(body, g.body_radius)
+        disc.mass, disc.friction, disc.elasticity = g.mass, 0.5, 0.0
+        body.position, body.angle = tuple(position), heading
+        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        control.position = body.position
+        pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
+        pivot.max_bias, pivot.max_force = 0.0, g.max_force
+        gear = pymunk.GearJoint(control, body, 0.0, 1.0)
+        gear.max_bias, gear.max_force = 0.0, g.max_torque
+        self.space.add(body, disc, control, pivot, gear)
+        self._bodies.append(body)
+        self._controls.append(control)
+
+    def _index_bodies(self) -> None:
+        """Rows of our bodies in pymunk's native iteration order (stable until add/remove)."""
+        buf = pb.Buffer()
+        pb.get_space_bodies(self.space, _READ, buf)
+        row = {int(i): r for r, i in enumerate(np.frombuffer(buf.int_buf(), dtype=np.uintp))}
+        self._robot_rows = np.array([row[b.id] for b in self._bodies])
+        self._control_rows = np.array([row[c.id] for c in self._controls])
+        self._n_records = len(row)
+
+    # ---- state ------------------------------------------------------------------
+    @property
+    def n_robots(self) -> int:
+        return len(self._bodies)
+
+    def _records(self) -> np.ndarray:
+        buf = pb.Buffer()
+        pb.get_space_bodies(self.space, _READ, buf)
+        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self._n_records, 6)
+
+    def poses(self) -> np.ndarray:
+        """(n_arenas, robots_per_arena, 3) local (x, y, heading in (-pi, pi])."""
+        rec = self._records()[self._robot_rows]
+        xy = rec[:, 1:3].reshape(self.n_arenas, self.robots_per_arena, 2) - self.offsets[:, None, :]
+        heading = np.arctan2(np.sin(rec[:, 0]), np.cos(rec[:, 0])).reshape(self.n_arenas, self.robots_per_arena, 1)
+        return np.concatenate([xy, heading], axis=2)
+
+    def place(self, robot: int, pose) -> None:
+        x, y, heading = (float(v) for v in pose)
+        w, h = self.arena_size
+        r = self.geometry.body_radius
+        if not (r <= x <= w - r and r <= y <= h - r) or not math.isfinite(heading):
+            raise ValueError(f"pose {pose} is outside arena [0, {w}] x [0, {h}] (robot radius {r})")
+        arena = robot // self.robots_per_arena
+        for body in (self._bodies[robot], self._controls[robot]):
+            body.position = tuple(self.offsets[arena] + (x, y))
+            body.angle = heading
+            body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
+        self.space.reindex_shapes_for_body(self._bodies[robot])
+
+    def set_commands(self, v, omega) -> None:
+        self.commands[:, 0] = v
+        self.commands[:, 1] = omega
+
+    # ---- time -------------------------------------------------------------------
+    def step(self) -> None:
+        """One physics step of physics_dt with the current commands."""
+        rec = self._records()
+        heading = rec[self._robot_rows, 0]
+        out = rec[:, 3:6].copy()                     # every body's velocity, unchanged...
+        v = self.commands[:, 0]
+        out[self._control_rows, 0] = v * np.cos(heading)   # ...except the control bodies'
+        out[self._control_rows, 1] = v * np.sin(heading)
+        out[self._control_rows, 2] = self.commands[:, 1]
+        buf = pb.Buffer()
+        buf.set_float_buf(out.ravel())
+        pb.set_space_bodies(self.space, _WRITE, buf)
+        self.space.step(self.physics_dt)
+        self._steps += 1
+        self.time = self._steps * self.physics_dt
+
+    def advance(self, dt: float) -> None:
+        n = round(dt / self.physics_dt)
+        if n < 0 or abs(n * self.physics_dt - dt) > 1e-9:
+            raise ValueError(f"dt = {dt} s is not a whole number of physics steps of {self.physics_dt} s")
+        for _ in range(n):
+            self.step()
