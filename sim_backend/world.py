@@ -49,6 +49,7 @@ class World:
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self.space.iterations = 10
+        self.space.collision_slop = 0.0002   # m of overlap tolerated (pymunk's default 0.1 suits pixels)
         self._bodies: list[pymunk.Body] = []
         self._controls: list[pymunk.Body] = []
         for k in range(n_arenas):

@@ -1,0 +1,139 @@
+"""Isolated learner-expert pairs (thesis §4.2): learning time and success rate.
+
+Every run is one arena of a simulated world: an expert (agent0, R or L) and a
+learner (agent1) start facing each other, out of sensor range (thesis
+Fig. 4.9a), and are put back there every t_reset. The reward observer judges
+each interaction from the two robots' poses only and delivers DA to both.
+All runs step together as one batch (one pymunk space, one brain batch).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.agent import Agents
+from controller.behaviours import ActionParams
+from controller.kernels import EVENT_L, EVENT_NULL, EVENT_R
+from controller.params import BrainParams
+from sim_backend.backend import SimBackend
+
+from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
+
+LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
+TICK_S = 0.1
+
+
+@dataclass(frozen=True)
+class PairConfig:
+    t_learn_s: float = 12 * 60.0
+    t_reset_s: float = 15.0
+    learning: bool = True
+    arena_size: tuple = (2.0, 2.0)       # m; large enough that walls are rarely met within an episode
+    start_separation: float = 0.25       # m between the robots' centres at each reset (gap 18 cm > IR range)
+    success_window: int = 10             # success = rolling mean of the last 10 responses
+    final_window_s: float = 120.0        # final success = mean success over the last 2 minutes
+    task: TaskParams = field(default_factory=TaskParams)
+    action: ActionParams = field(default_factory=ActionParams)
+
+
+@dataclass
+class PairRun:
+    seed: int
+    expert: str
+    responses: list = field(default_factory=list)   # (t_s, episode, letter) of every learner response
+    outcomes: list = field(default_factory=list)    # (t_s, episode, "dance" | "crash", da)
+    episode_success: list = field(default_factory=list)   # (t_end_s, success or None) after each episode
+    episode_weights: list = field(default_factory=list)   # weights at each episode end
+    final_success: float | None = None
+    final_weights: np.ndarray | None = None
+
+
+def start_poses(config: PairConfig) -> tuple[tuple, tuple]:
+    w, h = config.arena_size
+    half = config.start_separation / 2
+    return (w / 2 - half, h / 2, 0.0), (w / 2 + half, h / 2, math.pi)
+
+
+def success_series(responses, expert: str, episode_ends, window: int):
+    """Rolling success after each episode: share of the last `window` responses equal to the expert's."""
+    out = []
+    letters = [(t, x) for t, _, x in responses]
+    for t_end in episode_ends:
+        past = [x for t, x in letters if t <= t_end][-window:]
+        out.append((t_end, (sum(x == expert for x in past) / len(past)) if past else None))
+    return out
+
+
+def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: BrainParams | None = None,
+              progress=None) -> tuple[list[PairRun], Agents]:
+    seeds = [int(s) for s in seeds]
+    experts = list(experts)
+    if len(experts) != len(seeds) or not set(experts) <= {"R", "L"}:
+        raise ValueError("experts must give 'R' or 'L' for every seed")
+    n = len(seeds)
+    n_ticks = round(config.t_learn_s / TICK_S)
+    reset_every = round(config.t_reset_s / TICK_S)
+    if n_ticks < 1 or reset_every < 1 or abs(n_ticks * TICK_S - config.t_learn_s) > 1e-6:
+        raise ValueError("t_learn and t_reset must be positive multiples of 0.1 s")
+
+    world = SimBackend(n_arenas=n, robots_per_arena=2, arena_size=config.arena_size, arena_seeds=seeds)
+    kinds = [k for e in experts for k in (e, "learner")]
+    agent_seeds = [s for seed in seeds for s in (2 * seed + 1, seed)]   # the learner's brain is keyed by the run seed
+    agents = Agents(kinds, agent_seeds, learning=config.learning, brain_params=brain_params,
+                    action_params=config.action)
+    observer = RewardObserver(n, config.task, TICK_S)
+    expert_pose, learner_pose = start_poses(config)
+    runs = [PairRun(seed=s, expert=e) for s, e in zip(seeds, experts)]
+    learner_rows = agents.learner_idx                 # robot index of each run's learner (2k + 1)
+    da_robots = np.zeros(2 * n)
+    episode_ends = []
+
+    def reset_all():
+        for k in range(n):
+            world.place(2 * k, expert_pose)
+            world.place(2 * k + 1, learner_pose)
+        agents.reset_body()
+        observer.reset()
+        world.stop()
+
+    for tick in range(n_ticks):
+        if tick % reset_every == 0:
+            reset_all()
+        episode = tick // reset_every
+        wheels = agents.tick(world.read_proximity(), da_robots)
+        world.set_wheel_speeds(wheels)
+        world.advance(TICK_S)
+        t = round((tick + 1) * TICK_S, 6)
+        events = agents.events[learner_rows]
+        for k in np.flatnonzero(events):
+            runs[k].responses.append((t, episode, LETTER[int(events[k])]))
+        judged = observer.update(t, world.poses().reshape(n, 2, 3))
+        da_robots = np.repeat(judged.da, 2)
+        for k in np.flatnonzero(judged.outcome):
+            kind = "dance" if judged.outcome[k] == OUTCOME_DANCE else "crash" if judged.outcome[k] == OUTCOME_CRASH else "?"
+            runs[k].outcomes.append((t, episode, kind, float(judged.da[k])))
+        if (tick + 1) % reset_every == 0 or tick + 1 == n_ticks:
+            episode_ends.append(t)
+            w = agents.brain.state.w
+            for k, run in enumerate(runs):
+                run.episode_weights.append(w[k].copy())
+        if progress is not None:
+            progress(1)
+
+    t_end = n_ticks * TICK_S
+    for k, run in enumerate(runs):
+        run.episode_success = success_series(run.responses, run.expert, episode_ends, config.success_window)
+        tail = [s for t, s in run.episode_success if t > t_end - config.final_window_s and s is not None]
+        run.final_success = float(np.mean(tail)) if tail else None
+        run.final_weights = agents.brain.state.w[k].copy()
+    return runs, agents
+
+
+def episode_responses(run: PairRun, n_episodes: int) -> list:
+    """The learner's first response in each episode (None where it gave none)."""
+    first = {}
+    for t, ep, x in run.responses:
+        first.setdefault(ep, x)
+    return [first.get(ep) for ep in range(n_episodes)]
