@@ -78,7 +78,7 @@ def brain_tick(
     proximity, da, learning,
     pre, post, noisy_nodes, input_node, right_node, left_node,
     h, tau, theta, input_current, n_steps, noise_std, noise_measured,
-    dy_scale, tau_c, tau_d, w_max, da_impulse,
+    dy_scale, tau_c, tau_d, w_max, da_impulse, inhibitory_plasticity,
     theta_out, theta_diff, rest_iterations,
     ticks, events,
 ):
@@ -141,6 +141,8 @@ def brain_tick(
             if learns:
                 for e in range(n_edges):                              # Eq. 4.6
                     i, j = pre[e], post[e]
+                    if w_init[a, i, j] < 0.0 and not inhibitory_plasticity:
+                        continue
                     dw = h * c[a, i, j] * d[a]    # change of the weight's magnitude
                     if dw > 0.0 and frozen:
                         continue

@@ -28,6 +28,7 @@ class BrainParams:
     tau_c: float = 2.0              # eligibility-tag time constant, s
     tau_d: float = 0.2              # dopamine time constant, s
     w_max: float = 10.0             # weight magnitude ceiling
+    inhibitory_plasticity: bool = True  # inhibitory weights learn (in magnitude) like excitatory ones
     da_shape: str = "impulse"       # a DA delivery is a Dirac impulse (d jumps by DA) or is held for one tick
     # Output control (Eq. 4.2)
     theta_out: float = 0.3
