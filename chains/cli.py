@@ -7,7 +7,9 @@ from pathlib import Path
 
 from controller.params import BrainParams
 
-EXPERIMENTS = ("vat",)
+from .durations import seconds, seconds_list
+
+EXPERIMENTS = ("vat", "pair")
 
 
 def parse_assignments(pairs: list[str]) -> BrainParams:
@@ -63,6 +65,25 @@ def build_parser() -> argparse.ArgumentParser:
     vat.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                      help="override a brain parameter (see docs/model.md)")
     vat.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    pair = exp.add_parser("pair", help="isolated learner-expert pairs (thesis §4.2)")
+    pair.add_argument("--runs", type=positive_int, default=10, help="independent pairs (default 10)")
+    pair.add_argument("--t-learn", type=seconds_list, default=[12 * 60.0],
+                      help="learning time(s), e.g. 12m or 5m,7m,10m,12m (default 12m)")
+    pair.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first run; run i uses seed+i")
+    pair.add_argument("--out", required=True, help="output directory")
+    pair.add_argument("--expert", choices=("R", "L", "both"), default="both",
+                      help="expert direction (default both: half R, half L)")
+    pair.add_argument("--no-learning", action="store_true", help="freeze the learner's weights (baseline)")
+    pair.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
+    pair.add_argument("--da-reward", type=float, default=1.0, help="DA on a dance (default 1)")
+    pair.add_argument("--da-punish", type=float, default=-0.5, help="DA on a crash (default -0.5)")
+    pair.add_argument("--repeat-dance", type=seconds, default=None, metavar="DURATION",
+                      help="reward a continuing dance again every DURATION (default: once per interaction)")
+    pair.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
+    pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
+    pair.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
+    pair.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
@@ -78,6 +99,15 @@ def main(argv=None) -> int:
         summary = vat_command.run(args, params)
         print(vat_command.report(summary))
         print(f"wrote {Path(args.out) / 'summary.json'}, runs.csv, responses.csv, final_states.npz, vat.png")
+        return 0
+    if args.command == "run" and args.experiment == "pair":
+        from . import pair_command
+
+        params = parse_assignments(args.set)
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        summary = pair_command.run(args, params)
+        print(pair_command.report(summary))
+        print(f"wrote {Path(args.out)}/summary.json and per-run files (episodes.csv, run0.png, renderings)")
         return 0
     return 2
 

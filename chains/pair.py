@@ -66,8 +66,21 @@ def success_series(responses, expert: str, episode_ends, window: int):
     return out
 
 
+@dataclass
+class EpisodeRecording:
+    """What one arena did during one episode, tick by tick (for rendering)."""
+    run: int
+    episode: int
+    t: list = field(default_factory=list)
+    poses: list = field(default_factory=list)       # (2, 3) per tick
+    ir: list = field(default_factory=list)          # (2, 8) raw per tick
+    behaviour: list = field(default_factory=list)   # (2,) codes per tick
+    outcome: list = field(default_factory=list)     # observer outcome per tick
+
+
 def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: BrainParams | None = None,
-              progress=None) -> tuple[list[PairRun], Agents]:
+              progress=None, record=()) -> tuple[list[PairRun], Agents]:
+    """Run every (seed, expert) pair for config.t_learn_s; ``record`` lists (run, episode) to record."""
     seeds = [int(s) for s in seeds]
     experts = list(experts)
     if len(experts) != len(seeds) or not set(experts) <= {"R", "L"}:
@@ -89,6 +102,8 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     learner_rows = agents.learner_idx                 # robot index of each run's learner (2k + 1)
     da_robots = np.zeros(2 * n)
     episode_ends = []
+    recordings = {(r, e): EpisodeRecording(r, e) for r, e in record}
+    runs_recorded = {r for r, _ in record}
 
     def reset_all():
         for k in range(n):
@@ -102,7 +117,8 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
         if tick % reset_every == 0:
             reset_all()
         episode = tick // reset_every
-        wheels = agents.tick(world.read_proximity(), da_robots)
+        raw = world.read_proximity()
+        wheels = agents.tick(raw, da_robots)
         world.set_wheel_speeds(wheels)
         world.advance(TICK_S)
         t = round((tick + 1) * TICK_S, 6)
@@ -111,6 +127,16 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
             runs[k].responses.append((t, episode, LETTER[int(events[k])]))
         judged = observer.update(t, world.poses().reshape(n, 2, 3))
         da_robots = np.repeat(judged.da, 2)
+        if runs_recorded:
+            poses = world.poses()
+            for k in runs_recorded:
+                rec = recordings.get((k, episode))
+                if rec is not None:
+                    rec.t.append(t)
+                    rec.poses.append(poses[2 * k: 2 * k + 2].copy())
+                    rec.ir.append(raw[2 * k: 2 * k + 2].copy())
+                    rec.behaviour.append(agents.behaviour[2 * k: 2 * k + 2].copy())
+                    rec.outcome.append(int(judged.outcome[k]))
         for k in np.flatnonzero(judged.outcome):
             kind = "dance" if judged.outcome[k] == OUTCOME_DANCE else "crash" if judged.outcome[k] == OUTCOME_CRASH else "?"
             runs[k].outcomes.append((t, episode, kind, float(judged.da[k])))
@@ -128,6 +154,7 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
         tail = [s for t, s in run.episode_success if t > t_end - config.final_window_s and s is not None]
         run.final_success = float(np.mean(tail)) if tail else None
         run.final_weights = agents.brain.state.w[k].copy()
+    agents.recordings = [recordings[key] for key in record]
     return runs, agents
 
 

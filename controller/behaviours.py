@@ -99,12 +99,11 @@ class ActionModule:
     def _random_walk(self) -> tuple[np.ndarray, np.ndarray]:
         p = self.p
         due = self.walk_left <= 0.0
-        if np.any(due):
-            crng.fill_uniforms(self.rng, self._u)      # every robot draws: batch-independent streams
-            u = self._u
-            self.turn = np.where(due, p.walk_turn_max * (2.0 * u[:, 0] - 1.0), self.turn)
-            lo, hi = p.walk_change_s
-            self.walk_left = np.where(due, lo + (hi - lo) * u[:, 1], self.walk_left)
+        crng.fill_uniforms(self.rng, self._u)   # every robot draws every tick: its stream ignores the batch
+        u = self._u
+        self.turn = np.where(due, p.walk_turn_max * (2.0 * u[:, 0] - 1.0), self.turn)
+        lo, hi = p.walk_change_s
+        self.walk_left = np.where(due, lo + (hi - lo) * u[:, 1], self.walk_left)
         self.walk_left -= p.tick_s
         return np.full(self.turn.shape, p.walk_speed), self.turn.copy()
 

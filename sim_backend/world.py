@@ -2,7 +2,8 @@
 
 Arenas are tiled far apart in ONE pymunk Space (faster than separate Spaces;
 no shape of one arena is ever near another's). Each arena is the rectangle
-[0, W] x [0, H] in its own frame; poses are reported in that frame.
+[0, W] x [0, H] in its own frame; poses are reported in that frame, and an
+arena's numbers do not depend on how many arenas share the space.
 
 Drive: the Chipmunk "tank" pattern. Each robot is a dynamic disc dragged by a
 kinematic control body through a pivot joint and a gear joint with bounded
@@ -27,6 +28,10 @@ _READ = pb.BodyFields.BODY_ID | pb.BodyFields.ANGLE | pb.BodyFields.POSITION | p
     | pb.BodyFields.ANGULAR_VELOCITY
 _WRITE = pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
 _WALL_RADIUS = 0.005
+# Every arena lies in [2^20, 2^21) m on both axes: one floating-point binade, so translating an arena
+# changes no rounding and an arena gives bit-identical physics whatever its index or batch (positions
+# are then resolved to 2^-32 m = 0.2 nm). Arena offsets are multiples of that resolution.
+_BASE = 2.0 ** 20
 
 
 class World:
@@ -45,7 +50,8 @@ class World:
         self.physics_dt = physics_dt
         self.time = 0.0
         self._steps = 0
-        self.offsets = np.array([[k * (width + gap), 0.0] for k in range(n_arenas)])
+        pitch = _BASE * 2.0 ** -40 * math.ceil((width + gap) / (_BASE * 2.0 ** -40))
+        self.offsets = np.array([[_BASE + k * pitch, _BASE] for k in range(n_arenas)])
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self.space.iterations = 10

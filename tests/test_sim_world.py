@@ -92,8 +92,7 @@ def test_same_seed_same_world_and_arena_alone_equals_arena_in_batch():
     batch_ir, batch_pose = run(3, [5, 7, 9])
     assert np.array_equal(alone_ir, again_ir) and np.array_equal(alone_pose, again_pose)
     assert np.array_equal(alone_ir[:, :, :], batch_ir[:, 2:4, :])
-    # poses are reported in the arena's frame: subtracting the arena's offset rounds the last bits
-    assert np.allclose(alone_pose, batch_pose[2:4], rtol=0, atol=1e-12)
+    assert np.array_equal(alone_pose, batch_pose[2:4])      # bit for bit: arenas share one binade
 
 
 def test_place_rejects_poses_outside_the_arena():

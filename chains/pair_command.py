@@ -1,0 +1,144 @@
+"""`python -m chains run pair`: isolated learner-expert pairs, summaries, figures, renderings."""
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import statistics
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from controller.params import BrainParams
+
+from . import pair_figures, results
+from .durations import label
+from .observer import TaskParams
+from .pair import PairConfig, episode_responses, run_pairs
+from .progress import progress_bar
+
+
+def experts_for(choice: str, n: int) -> list[str]:
+    if choice == "both":                       # half R-experts, half L-experts, alternating
+        return ["R" if i % 2 == 0 else "L" for i in range(n)]
+    return [choice] * n
+
+
+def _chunk_job(seeds, experts, config, params, record):
+    runs, agents = run_pairs(seeds, experts, config, params, record=record)
+    state = agents.brain.snapshot() if agents.brain is not None else None
+    return runs, state, agents.recordings
+
+
+def run_condition(seeds, experts, config, params, workers: int, progress, record) -> tuple[list, object, list]:
+    """All runs of one t_learn, in one batch or split over worker processes (same numbers either way)."""
+    if workers <= 1 or len(seeds) < 2:
+        runs, agents = run_pairs(seeds, experts, config, params, progress=progress, record=record)
+        return runs, agents.brain.snapshot(), agents.recordings
+    chunks = np.array_split(np.arange(len(seeds)), min(workers, len(seeds)))
+    ctx = multiprocessing.get_context("spawn")
+    out_runs, states, recordings = [], [], []
+    with ProcessPoolExecutor(max_workers=len(chunks), mp_context=ctx) as pool:
+        futures = [pool.submit(_chunk_job, [seeds[i] for i in c], [experts[i] for i in c], config, params,
+                               [(r - c[0], e) for r, e in record if c[0] <= r <= c[-1]]) for c in chunks]
+        for c, fut in zip(chunks, futures):
+            runs, state, recs = fut.result()
+            out_runs += runs
+            states.append(state)
+            for rec in recs:
+                rec.run += int(c[0])
+            recordings += recs
+            progress(round(config.t_learn_s / 0.1) * len(c) / len(seeds))
+    from controller.state import NeuralState
+    return out_runs, NeuralState.stack(states), recordings
+
+
+def summarise(runs, config: PairConfig) -> dict:
+    finals = [r.final_success for r in runs if r.final_success is not None]
+    n_episodes = round(config.t_learn_s / config.t_reset_s + 0.4999)
+    return {
+        "t_learn_s": config.t_learn_s,
+        "mean_final_success": statistics.fmean(finals) if finals else None,
+        "std_final_success": statistics.pstdev(finals) if len(finals) > 1 else 0.0,
+        "runs_without_responses": len(runs) - len(finals),
+        "runs": [{
+            "seed": r.seed,
+            "expert": r.expert,
+            "final_success": r.final_success,
+            "responses": episode_responses(r, n_episodes),
+            "n_dances": sum(k == "dance" for _, _, k, _ in r.outcomes),
+            "n_crashes": sum(k == "crash" for _, _, k, _ in r.outcomes),
+            "final_weights": [float(x) for x in r.final_weights.ravel()],
+        } for r in runs],
+    }
+
+
+def write_condition(out: Path, runs, state, recordings, config, params, brain_network, header: dict) -> dict:
+    from chains.render import render_gif, render_strip
+    from controller import state_io
+
+    summary = {**header, **summarise(runs, config)}
+    results.write_json(out / "summary.json", summary)
+    rows = []
+    for r in runs:
+        by_episode = {}
+        for t, ep, x in r.responses:
+            by_episode.setdefault(ep, []).append(x)
+        verdicts = {}
+        for t, ep, kind, da in r.outcomes:
+            verdicts.setdefault(ep, []).append((kind, da))
+        for ep, (t_end, success) in enumerate(r.episode_success):
+            v = verdicts.get(ep, [])
+            rows.append([r.seed, r.expert, ep, round(ep * config.t_reset_s, 3), "".join(by_episode.get(ep, [])) or "-",
+                         ";".join(k for k, _ in v) or "-", round(sum(da for _, da in v), 6), success])
+    results.write_csv(out / "episodes.csv", ["seed", "expert", "episode", "t_start_s", "learner_responses",
+                                             "observer", "da_total", "success_after"], rows)
+    state_io.save(out / "final_states.npz", state, brain_network, params,
+                  meta={"experiment": "pair", "seeds": [r.seed for r in runs]})
+    pair_figures.run_figure(runs[0], brain_network, config, out / "run0.png")
+    for rec in recordings:
+        stem = f"run{rec.run}_episode{rec.episode}"
+        render_strip(rec, out / f"{stem}.png")
+        render_gif(rec, out / f"{stem}.gif", every=2)
+    return summary
+
+
+def run(args, params: BrainParams) -> dict:
+    out = Path(args.out)
+    task = TaskParams(da_reward=args.da_reward, da_punish=args.da_punish, repeat_dance_s=args.repeat_dance)
+    seeds = [args.seed + i for i in range(args.runs)]
+    experts = experts_for(args.expert, args.runs)
+    conditions = []
+    total_ticks = sum(round(t / 0.1) for t in args.t_learn)
+    header_base = {"experiment": "pair", "command": results.command_line(), "seed": args.seed,
+                   "versions": results.versions()}
+    with progress_bar(total_ticks, f"pair x{args.runs}", enabled=not args.no_progress) as update:
+        for t_learn in args.t_learn:
+            config = PairConfig(t_learn_s=t_learn, t_reset_s=args.t_reset, learning=not args.no_learning, task=task)
+            n_episodes = round(t_learn / args.t_reset + 0.4999)
+            record = [(0, 0), (0, n_episodes - 1)] if args.render else []
+            runs, state, recordings = run_condition(seeds, experts, config, params, args.workers, update, record)
+            sub = out if len(args.t_learn) == 1 else out / f"t_learn_{label(t_learn)}"
+            header = {**header_base, "config": {
+                "pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
+                "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
+                "brain": params.to_dict(), "runs": args.runs, "expert": args.expert, "workers": args.workers}}
+            from controller.network import dancer_network
+            conditions.append(write_condition(sub, runs, state, recordings, config, params, dancer_network(), header))
+    if len(conditions) > 1:
+        top = {**header_base, "conditions": [
+            {k: c[k] for k in ("t_learn_s", "mean_final_success", "std_final_success")} for c in conditions]}
+        results.write_json(out / "summary.json", top)
+        pair_figures.success_vs_time_figure(top["conditions"], out / "success_vs_t_learn.png")
+        return top
+    return conditions[0]
+
+
+def report(summary: dict) -> str:
+    conds = summary.get("conditions", [summary])
+    lines = []
+    for c in conds:
+        m = c["mean_final_success"]
+        lines.append(f"pair t_learn {label(c['t_learn_s'])}: mean final success "
+                     + ("n/a" if m is None else f"{m:.2f} (sd {c['std_final_success']:.2f})"))
+    return "\n".join(lines)
