@@ -84,11 +84,18 @@ def build_parser() -> argparse.ArgumentParser:
     pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
     pair.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
     pair.add_argument("--no-progress", action="store_true", help="no progress bar")
+    bench = sub.add_parser("bench", help="speed of the pair simulation (see docs/performance.md)")
+    bench.add_argument("--json", action="store_true", help="one JSON line")
+    bench.add_argument("--repeats", type=positive_int, default=3)
     return parser
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command == "bench":
+        from . import bench
+
+        return bench.main(args)
     if args.command == "run" and args.experiment == "vat":
         from . import vat_command
 

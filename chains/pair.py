@@ -79,8 +79,12 @@ class EpisodeRecording:
 
 
 def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: BrainParams | None = None,
-              progress=None, record=()) -> tuple[list[PairRun], Agents]:
-    """Run every (seed, expert) pair for config.t_learn_s; ``record`` lists (run, episode) to record."""
+              progress=None, record=(), partners=None) -> tuple[list[PairRun], Agents]:
+    """Run every (seed, expert) pair for config.t_learn_s; ``record`` lists (run, episode) to record.
+
+    ``partners`` gives agent1's kind per run ("learner" by default, or "R"/"L" for expert-expert checks);
+    responses are logged for agent1 either way.
+    """
     seeds = [int(s) for s in seeds]
     experts = list(experts)
     if len(experts) != len(seeds) or not set(experts) <= {"R", "L"}:
@@ -92,14 +96,15 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
         raise ValueError("t_learn and t_reset must be positive multiples of 0.1 s")
 
     world = SimBackend(n_arenas=n, robots_per_arena=2, arena_size=config.arena_size, arena_seeds=seeds)
-    kinds = [k for e in experts for k in (e, "learner")]
+    partners = ["learner"] * n if partners is None else list(partners)
+    kinds = [k for e, p in zip(experts, partners) for k in (e, p)]
     agent_seeds = [s for seed in seeds for s in (2 * seed + 1, seed)]   # the learner's brain is keyed by the run seed
     agents = Agents(kinds, agent_seeds, learning=config.learning, brain_params=brain_params,
                     action_params=config.action)
     observer = RewardObserver(n, config.task, TICK_S)
     expert_pose, learner_pose = start_poses(config)
     runs = [PairRun(seed=s, expert=e) for s, e in zip(seeds, experts)]
-    learner_rows = agents.learner_idx                 # robot index of each run's learner (2k + 1)
+    learner_rows = np.arange(n) * 2 + 1               # agent1 of each run (the learner)
     da_robots = np.zeros(2 * n)
     episode_ends = []
     recordings = {(r, e): EpisodeRecording(r, e) for r, e in record}
@@ -142,9 +147,10 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
             runs[k].outcomes.append((t, episode, kind, float(judged.da[k])))
         if (tick + 1) % reset_every == 0 or tick + 1 == n_ticks:
             episode_ends.append(t)
-            w = agents.brain.state.w
-            for k, run in enumerate(runs):
-                run.episode_weights.append(w[k].copy())
+            if agents.brain is not None and len(agents.learner_idx) == n:
+                w = agents.brain.state.w
+                for k, run in enumerate(runs):
+                    run.episode_weights.append(w[k].copy())
         if progress is not None:
             progress(1)
 
@@ -153,7 +159,8 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
         run.episode_success = success_series(run.responses, run.expert, episode_ends, config.success_window)
         tail = [s for t, s in run.episode_success if t > t_end - config.final_window_s and s is not None]
         run.final_success = float(np.mean(tail)) if tail else None
-        run.final_weights = agents.brain.state.w[k].copy()
+        if run.episode_weights:
+            run.final_weights = agents.brain.state.w[k].copy()
     agents.recordings = [recordings[key] for key in record]
     return runs, agents
 

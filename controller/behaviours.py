@@ -87,14 +87,14 @@ class ActionModule:
         self.rng = crng.new_state(seeds)
         self.turn = np.zeros(n_robots)
         self.walk_left = np.zeros(n_robots)       # seconds until the next random turn change
-        self.recovery_left = np.zeros(n_robots)   # seconds of backing off still to do
+        self.recovery_left = np.zeros(n_robots, dtype=np.int64)   # ticks of backing off still to do
         self._u = np.empty((n_robots, 2))
 
     def reset(self, robots=None) -> None:
         robots = slice(None) if robots is None else robots
         self.turn[robots] = 0.0
         self.walk_left[robots] = 0.0
-        self.recovery_left[robots] = 0.0
+        self.recovery_left[robots] = 0
 
     def _random_walk(self) -> tuple[np.ndarray, np.ndarray]:
         p = self.p
@@ -118,11 +118,12 @@ class ActionModule:
             dv, domega = dance(raw, side, p)
             v, omega = np.where(dancing, dv, v), np.where(dancing, domega, omega)
         imminent = raw[:, FRONT].max(axis=1) > p.recovery_raw
-        self.recovery_left = np.where(imminent & (self.recovery_left <= 0), p.recovery_s, self.recovery_left)
+        ticks = max(1, round(p.recovery_s / p.tick_s))
+        self.recovery_left = np.where(imminent & (self.recovery_left <= 0), ticks, self.recovery_left)
         backing = self.recovery_left > 0
         v = np.where(backing, -p.recovery_speed, v)
         omega = np.where(backing, 0.0, omega)
-        self.recovery_left = np.maximum(self.recovery_left - p.tick_s, 0.0)
+        self.recovery_left = np.maximum(self.recovery_left - 1, 0)
         return p.wheel_speeds(v, omega)
 
 
