@@ -45,7 +45,7 @@ class ActionParams:
     search_turn: float = 1.2         # rad/s towards the lost object's side
     recovery_raw: float = 1200.0     # a front reading above this: contact imminent (~1 cm; head-on contact reads ~1700)
     recovery_speed: float = 0.05     # m/s backwards
-    recovery_s: float = 0.6
+    recovery_s: float = 0.8
     tick_s: float = 0.1
 
     def wheel_speeds(self, v, omega) -> np.ndarray:
