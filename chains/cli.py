@@ -96,25 +96,17 @@ def main(argv=None) -> int:
         from . import bench
 
         return bench.main(args)
-    if args.command == "run" and args.experiment == "vat":
-        from . import vat_command
+    if args.command == "run":
+        import importlib
 
-        if args.minutes < 1:
+        if args.experiment == "vat" and args.minutes < 1:
             raise SystemExit("error: --minutes must be at least 1 (rates are measured over the last minute)")
+        command = importlib.import_module(f".{args.experiment}_command", __package__)
         params = parse_assignments(args.set)
         Path(args.out).mkdir(parents=True, exist_ok=True)
-        summary = vat_command.run(args, params)
-        print(vat_command.report(summary))
-        print(f"wrote {Path(args.out) / 'summary.json'}, runs.csv, responses.csv, final_states.npz, vat.png")
-        return 0
-    if args.command == "run" and args.experiment == "pair":
-        from . import pair_command
-
-        params = parse_assignments(args.set)
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-        summary = pair_command.run(args, params)
-        print(pair_command.report(summary))
-        print(f"wrote {Path(args.out)}/summary.json and per-run files (episodes.csv, run0.png, renderings)")
+        summary = command.run(args, params)
+        print(command.report(summary))
+        print(f"wrote {Path(args.out) / 'summary.json'} and the files it lists")
         return 0
     return 2
 

@@ -100,6 +100,8 @@ def write_condition(out: Path, runs, state, recordings, config, params, brain_ne
         stem = f"run{rec.run}_episode{rec.episode}"
         render_strip(rec, out / f"{stem}.png")
         render_gif(rec, out / f"{stem}.gif", every=2)
+    summary["files"] = sorted(p.name for p in out.iterdir() if p.is_file() and p.name != "summary.json")
+    results.write_json(out / "summary.json", summary)
     return summary
 
 
