@@ -27,17 +27,20 @@ two e-pucks touching head-on read about 1720 on ps0/ps7 (8.1 mm along the
 ray); a wall touching the front reads about 2030 on ps0/ps7, 2330 on a
 side sensor; at most about 3300 for a sensor aimed square at the wall.
 
-Everything is numpy and vectorised over K arenas x M robots x 8 sensors.
+Ray casting and counts are compiled loops over K arenas x M robots x 8 sensors.
 Noise normals come from ``controller.rng`` (one counter-based stream per
 arena), so an arena's readings depend only on its own seed, never on the
 batch it runs in.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from controller.backend import IR_MAX_RAW, N_IR
-from controller.rng import fill_normals
+from controller.rng import gaussian
 
 
 def _frozen(values) -> np.ndarray:
@@ -111,29 +114,85 @@ def sensor_rays(poses):
     return x + c * px - s * py, y + s * px + c * py, c * ux - s * uy, s * ux + c * uy
 
 
-def _wall_distances(ox, oy, dx, dy, width, height):
-    """Distance along each ray to where it leaves the rectangle.
+@njit(cache=True, error_model="numpy")
+def _cast(poses, sizes, radius, max_range, positions, units, out):
+    """Compiled ray casting: out[k, m, s] = distance from sensor s of robot m in arena k to its first hit.
 
-    A sensor outside the rectangle (its robot pushed into a wall) is inside
-    the wall: distance 0, like a sensor inside another robot.
+    Walls: where the ray leaves [0, W] x [0, H] (a sensor outside the rectangle is inside the wall: 0).
+    Other robots of the arena: circles (a sensor inside one: 0); the robot's own body is ignored.
+    Beyond max_range: inf.
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # the wall ahead on each axis; by sign bit, so a +-0 component gives +inf
-        tx = (np.where(np.signbit(dx), 0.0, width) - ox) / dx
-        ty = (np.where(np.signbit(dy), 0.0, height) - oy) / dy
-    t = np.fmin(tx, ty)               # fmin: a 0/0 (ray along a wall) is ignored
-    outside = (ox < 0) | (ox > width) | (oy < 0) | (oy > height)
-    return np.where(outside, 0.0, t)
+    n_arenas, n_robots = poses.shape[0], poses.shape[1]
+    r2 = radius * radius
+    for k in range(n_arenas):
+        width, height = sizes[k, 0], sizes[k, 1]
+        for m in range(n_robots):
+            c, sn = math.cos(poses[k, m, 2]), math.sin(poses[k, m, 2])
+            for s in range(positions.shape[0]):
+                px, py = positions[s, 0], positions[s, 1]
+                ox = poses[k, m, 0] + c * px - sn * py
+                oy = poses[k, m, 1] + sn * px + c * py
+                dx = c * units[s, 0] - sn * units[s, 1]
+                dy = sn * units[s, 0] + c * units[s, 1]
+                if ox < 0.0 or ox > width or oy < 0.0 or oy > height:
+                    t = 0.0
+                else:
+                    t = math.inf
+                    if dx != 0.0:                      # a ray along a wall never meets it
+                        t = ((0.0 if dx < 0.0 else width) - ox) / dx
+                    if dy != 0.0:
+                        t = min(t, ((0.0 if dy < 0.0 else height) - oy) / dy)
+                for o in range(n_robots):
+                    if o == m:
+                        continue
+                    fx, fy = ox - poses[k, o, 0], oy - poses[k, o, 1]
+                    b = fx * dx + fy * dy
+                    cc = fx * fx + fy * fy - r2
+                    if cc <= 0.0:
+                        t = 0.0
+                    else:
+                        disc = b * b - cc
+                        if disc >= 0.0:
+                            hit = -b - math.sqrt(disc)
+                            if 0.0 <= hit < t:
+                                t = hit
+                out[k, m, s] = math.inf if t > max_range else t
 
 
-def _circle_distances(ox, oy, dx, dy, cx, cy, radius):
-    """Distance along unit rays to a circle at (cx, cy); 0 if starting inside."""
-    fx, fy = ox - cx, oy - cy
-    b = fx * dx + fy * dy                         # f . d
-    c = fx * fx + fy * fy - radius * radius       # > 0: origin outside
-    disc = b * b - c
-    t = -b - np.sqrt(np.maximum(disc, 0.0))       # nearer root of |f + t d| = r
-    return np.where(c <= 0, 0.0, np.where((disc >= 0) & (t >= 0), t, np.inf))
+@njit(cache=True)
+def _interp(x, xp, fp):
+    """np.interp for increasing xp (clamped at both ends)."""
+    if x <= xp[0]:
+        return fp[0]
+    last = xp.shape[0] - 1
+    if x >= xp[last]:
+        return fp[last]
+    i = 1
+    while xp[i] < x:
+        i += 1
+    f = (x - xp[i - 1]) / (xp[i] - xp[i - 1])
+    return fp[i - 1] + f * (fp[i] - fp[i - 1])
+
+
+@njit(cache=True)
+def _raw_counts(distances, rng, table_d, table_v, table_f, out):
+    """Noisy raw counts from distances; arena k's normals come from rng row k, in (robot, sensor) order."""
+    for k in range(distances.shape[0]):
+        for m in range(distances.shape[1]):
+            for s in range(distances.shape[2]):
+                d = distances[k, m, s]
+                value = _interp(d, table_d, table_v)
+                noisy = value * (1.0 + _interp(d, table_d, table_f) * gaussian(rng, k))
+                out[k, m, s] = min(max(np.rint(noisy), 0.0), float(IR_MAX_RAW))
+
+
+def _checked_poses(poses) -> np.ndarray:
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[2] != 3:
+        raise ValueError(f"poses must be (arenas, robots, 3), got {poses.shape}")
+    if not np.all(np.isfinite(poses)):
+        raise ValueError("poses must be finite")
+    return poses
 
 
 def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M):
@@ -143,19 +202,12 @@ def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M):
     the arena's own frame. ``arena_size`` = (W, H), or (K, 2) per arena.
     Returns (K, M, 8) float64; ``inf`` where nothing is within ``max_range``.
     """
-    poses = np.asarray(poses, dtype=np.float64)
-    if poses.ndim != 3 or poses.shape[2] != 3:
-        raise ValueError(f"poses must be (arenas, robots, 3), got {poses.shape}")
+    poses = _checked_poses(poses)
     k = poses.shape[0]
-    size = np.broadcast_to(np.asarray(arena_size, dtype=np.float64), (k, 2))
-    ox, oy, dx, dy = sensor_rays(poses)
-    t = _wall_distances(ox, oy, dx, dy, size[:, 0, None, None], size[:, 1, None, None])
-    for shift in range(1, poses.shape[1]):       # every other robot, M-1 passes
-        other = np.roll(poses, -shift, axis=1)
-        t = np.minimum(t, _circle_distances(ox, oy, dx, dy, other[..., 0, None],
-                                            other[..., 1, None], robot_radius))
-    t[t > max_range] = np.inf
-    return t
+    sizes = np.ascontiguousarray(np.broadcast_to(np.asarray(arena_size, dtype=np.float64), (k, 2)))
+    out = np.empty((k, poses.shape[1], N_IR))
+    _cast(poses, sizes, float(robot_radius), float(max_range), SENSOR_POSITIONS, _UNIT_HEADINGS, out)
+    return out
 
 
 def read_raw(poses, arena_size, robot_radius, rng_state, max_range=MAX_RANGE_M):
@@ -168,6 +220,6 @@ def read_raw(poses, arena_size, robot_radius, rng_state, max_range=MAX_RANGE_M):
     if rng_state.shape != (t.shape[0], 2) or rng_state.dtype != np.uint64:
         raise ValueError(f"rng_state must be ({t.shape[0]}, 2) uint64, "
                          f"got {rng_state.shape} {rng_state.dtype}")
-    normals = np.empty((t.shape[0], t.shape[1] * N_IR))
-    fill_normals(rng_state, normals)
-    return raw_from_distance(t, normals.reshape(t.shape))
+    out = np.empty(t.shape, dtype=np.int32)
+    _raw_counts(t, rng_state, LOOKUP_DISTANCE_M, LOOKUP_VALUE, LOOKUP_NOISE_FRACTION, out)
+    return out
