@@ -21,6 +21,7 @@ import math
 import numpy as np
 import pymunk
 import pymunk.batch as pb
+from numba import njit
 
 from .epuck import EpuckGeometry
 
@@ -32,6 +33,28 @@ _WALL_RADIUS = 0.005
 # changes no rounding and an arena gives bit-identical physics whatever its index or batch (positions
 # are then resolved to 2^-32 m = 0.2 nm). Arena offsets are multiples of that resolution.
 _BASE = 2.0 ** 20
+
+
+@njit(cache=True)
+def _drive(rec, robot_rows, control_rows, commands, out):
+    """Velocities to write: every body's current one, except each control body's commanded one."""
+    for r in range(rec.shape[0]):
+        out[r, 0], out[r, 1], out[r, 2] = rec[r, 3], rec[r, 4], rec[r, 5]
+    for i in range(robot_rows.shape[0]):
+        heading = rec[robot_rows[i], 0]
+        c = control_rows[i]
+        out[c, 0] = commands[i, 0] * math.cos(heading)
+        out[c, 1] = commands[i, 0] * math.sin(heading)
+        out[c, 2] = commands[i, 1]
+
+
+@njit(cache=True)
+def _local_poses(rec, robot_rows, offsets, per_arena, out):
+    for i in range(robot_rows.shape[0]):
+        r, k = robot_rows[i], i // per_arena
+        out[i, 0] = rec[r, 1] - offsets[k, 0]
+        out[i, 1] = rec[r, 2] - offsets[k, 1]
+        out[i, 2] = math.atan2(math.sin(rec[r, 0]), math.cos(rec[r, 0]))
 
 
 class World:
@@ -65,6 +88,10 @@ class World:
                 self._add_robot(self.offsets[k] + (x, height / 2), 0.0)
         self.commands = np.zeros((self.n_robots, 2))   # (v m/s, omega rad/s) per robot
         self._index_bodies()
+        self._read_buf, self._write_buf = pb.Buffer(), pb.Buffer()
+        self._velocities = np.zeros((self._n_records, 3))
+        self._poses = np.zeros((self.n_robots, 3))
+        self._poses_valid = False
 
     # ---- construction -----------------------------------------------------------
     def _add_walls(self, origin) -> None:
@@ -109,16 +136,17 @@ class World:
         return len(self._bodies)
 
     def _records(self) -> np.ndarray:
-        buf = pb.Buffer()
+        buf = self._read_buf
+        buf.clear()
         pb.get_space_bodies(self.space, _READ, buf)
         return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self._n_records, 6)
 
     def poses(self) -> np.ndarray:
         """(n_arenas, robots_per_arena, 3) local (x, y, heading in (-pi, pi])."""
-        rec = self._records()[self._robot_rows]
-        xy = rec[:, 1:3].reshape(self.n_arenas, self.robots_per_arena, 2) - self.offsets[:, None, :]
-        heading = np.arctan2(np.sin(rec[:, 0]), np.cos(rec[:, 0])).reshape(self.n_arenas, self.robots_per_arena, 1)
-        return np.concatenate([xy, heading], axis=2)
+        if not self._poses_valid:
+            _local_poses(self._records(), self._robot_rows, self.offsets, self.robots_per_arena, self._poses)
+            self._poses_valid = True
+        return self._poses.reshape(self.n_arenas, self.robots_per_arena, 3).copy()
 
     def place(self, robot: int, pose) -> None:
         x, y, heading = (float(v) for v in pose)
@@ -132,6 +160,7 @@ class World:
             body.angle = heading
             body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
         self.space.reindex_shapes_for_body(self._bodies[robot])
+        self._poses_valid = False
 
     def set_commands(self, v, omega) -> None:
         self.commands[:, 0] = v
@@ -140,17 +169,11 @@ class World:
     # ---- time -------------------------------------------------------------------
     def step(self) -> None:
         """One physics step of physics_dt with the current commands."""
-        rec = self._records()
-        heading = rec[self._robot_rows, 0]
-        out = rec[:, 3:6].copy()                     # every body's velocity, unchanged...
-        v = self.commands[:, 0]
-        out[self._control_rows, 0] = v * np.cos(heading)   # ...except the control bodies'
-        out[self._control_rows, 1] = v * np.sin(heading)
-        out[self._control_rows, 2] = self.commands[:, 1]
-        buf = pb.Buffer()
-        buf.set_float_buf(out.ravel())
-        pb.set_space_bodies(self.space, _WRITE, buf)
+        _drive(self._records(), self._robot_rows, self._control_rows, self.commands, self._velocities)
+        self._write_buf.set_float_buf(self._velocities.ravel())
+        pb.set_space_bodies(self.space, _WRITE, self._write_buf)
         self.space.step(self.physics_dt)
+        self._poses_valid = False
         self._steps += 1
         self.time = self._steps * self.physics_dt
 
