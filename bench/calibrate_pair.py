@@ -160,8 +160,27 @@ def evaluate(label: str, overrides: dict, runs_n: int, minutes, with_vat: bool, 
     rew_in = [fw[k, 0, 1] if r.expert == "R" else fw[k, 0, 2] for k, r in enumerate(runs)]
     oth_in = [fw[k, 0, 2] if r.expert == "R" else fw[k, 0, 1] for k, r in enumerate(runs)]
     rew_out = [fw[k, 1, 3] if r.expert == "R" else fw[k, 2, 4] for k, r in enumerate(runs)]
+    oth_out = [fw[k, 2, 4] if r.expert == "R" else fw[k, 1, 3] for k, r in enumerate(runs)]
     inh = [max(abs(fw[k, 1, 2]), abs(fw[k, 2, 1])) for k in range(len(runs))]
-    out["weights"] = (np.mean(rew_in), np.mean(oth_in), np.mean(rew_out), np.mean(inh))
+    out["weights"] = (np.mean(rew_in), np.mean(oth_in), np.mean(rew_out), np.mean(oth_out), np.mean(inh))
+    # observer sanity: share of episodes with a dance reward in which the learner's first response was wrong
+    # (or null), and share of episodes with a correct first response that got no dance reward
+    bad = good_missed = n_wrong = n_right = 0
+    for r in runs:
+        first, danced = {}, set()
+        for _, ep, x in r.responses:
+            first.setdefault(ep, x)
+        for _, ep, kind, _ in r.outcomes:
+            if kind == "dance":
+                danced.add(ep)
+        for ep, x in first.items():
+            if x == r.expert:
+                n_right += 1
+                good_missed += ep not in danced
+            else:
+                n_wrong += 1
+                bad += ep in danced
+    out["observer"] = (bad / max(n_wrong, 1), good_missed / max(n_right, 1))
     out["vat"] = vat_check(brain) if with_vat else None
     out["wall"] = time.perf_counter() - t0
     return out
@@ -175,7 +194,8 @@ def fmt_row(r: dict, minutes) -> str:
     cells.append(f"{r['input_first']}/{r['n']}")
     oc, k = r["only_correct"]
     cells.append(f"{oc:.1f} ({k}/{r['n']})")
-    cells.append("{:.1f} / {:.1f} / {:.1f} / {:.1f}".format(*r["weights"]))
+    cells.append("{:.1f} / {:.1f} / {:.1f} / {:.1f} / {:.1f}".format(*r["weights"]))
+    cells.append("{:.2f} / {:.2f}".format(*r["observer"]))
     if r["vat"] is None:
         cells.append("-")
     else:
@@ -187,8 +207,8 @@ def fmt_row(r: dict, minutes) -> str:
 def header(minutes) -> str:
     cols = ["setting", "N"] + [f"{m} min" for m in minutes] + [
         "baseline", "first at w_max, median min (runs)", "rewarded input first",
-        "only-correct from, median min (runs)", f"w_in rewarded / other / w_out rewarded / max inh at {max(minutes)} min",
-        "vat: median t_wmax, 100% R"]
+        "only-correct from, median min (runs)", f"w_in rew. / other, w_out rew. / other, max inh at {max(minutes)} min",
+        "dance reward after wrong response / correct response unrewarded", "vat: median t_wmax, 100% R"]
     return "| " + " | ".join(cols) + " |\n|" + "---|" * len(cols)
 
 
@@ -225,7 +245,7 @@ def main() -> None:
     print(header(minutes))
     print("| thesis (Figs. 4.12, 4.13) | 50 | " + " | ".join(
         f"{THESIS[m][0]:.2f} ({THESIS[m][1]:.2f})" if m in THESIS else "~1" for m in minutes)
-          + " | <0.5 | w13 ~11 (Fig. 4.11) | w13 | ~6 | - | ~8 min, 100% R |", flush=True)
+          + " | <0.5 | w13 ~11 (Fig. 4.11) | w13 | ~6 | - | - | ~8 min, 100% R |", flush=True)
     for label, ov in chosen:
         r = evaluate(label, ov, args.runs, minutes, not args.no_vat, args.seed0)
         print(fmt_row(r, minutes), flush=True)

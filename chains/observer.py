@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 OUTCOME_NONE, OUTCOME_DANCE, OUTCOME_CRASH = 0, 1, 2
 LEFT, RIGHT = 1, -1        # counter-clockwise ("L") and clockwise ("R") dances
@@ -103,6 +104,29 @@ def partner_bearing(poses) -> np.ndarray:
     return wrap(np.stack([line - p[..., 0, 2], line + np.pi - p[..., 1, 2]], axis=-1))
 
 
+@njit(cache=True)
+def _fit_change(t, a):
+    """Least-squares net change of one angle series a (W,) at times t, after np.unwrap."""
+    n = a.shape[0]
+    u = np.empty(n)
+    u[0] = a[0]
+    correction = 0.0
+    for i in range(1, n):
+        dd = a[i] - a[i - 1]
+        mod = (dd + math.pi) % (2 * math.pi) - math.pi
+        if mod == -math.pi and dd > 0:
+            mod = math.pi
+        if abs(dd) >= math.pi:
+            correction += mod - dd
+        u[i] = a[i] + correction
+    tm = t.mean()
+    num = den = 0.0
+    for i in range(n):
+        num += u[i] * (t[i] - tm)
+        den += (t[i] - tm) ** 2
+    return num / den * (t[n - 1] - t[0])
+
+
 def fitted_change(t, angles) -> np.ndarray:
     """Net change of angle series over their time span, from a least-squares line.
 
@@ -110,25 +134,46 @@ def fitted_change(t, angles) -> np.ndarray:
     along the last axis). Returns (...): fitted rate * (t[-1] - t[0]). Unlike
     last-minus-first it averages the noise of every sample.
     """
-    t = np.asarray(t, dtype=float)
-    a = np.unwrap(np.asarray(angles, dtype=float), axis=-1)
-    tc = t - t.mean()
-    rate = (a * tc).sum(axis=-1) / (tc * tc).sum()
-    return rate * (t[-1] - t[0])
+    t = np.ascontiguousarray(t, dtype=float)
+    a = np.asarray(angles, dtype=float)
+    flat = np.ascontiguousarray(a.reshape(-1, a.shape[-1]))
+    return np.array([_fit_change(t, row) for row in flat]).reshape(a.shape[:-1])[()]
 
 
-def mean_speed(t, xy) -> np.ndarray:
-    """Mean speed of each robot (m/s): displacement over quarter-window strides.
+@njit(cache=True)
+def _mean_speed(t, window, r):
+    """Mean speed of robot r (m/s): displacement over quarter-window strides, so noise does not add up."""
+    n = t.shape[0]
+    s = max(1, (n - 1) // 4)
+    acc = 0.0
+    for i in range(n - s):
+        dx = window[i + s, r, 0] - window[i, r, 0]
+        dy = window[i + s, r, 1] - window[i, r, 1]
+        acc += math.hypot(dx, dy) / (t[i + s] - t[i])
+    return acc / (n - s)
 
-    xy: (..., W, 2, 2) positions at times t (W,). Strides of a quarter window
-    keep millimetre noise from adding up as it would along a tick-by-tick path.
-    Returns (..., 2).
-    """
-    t = np.asarray(t, dtype=float)
-    s = max(1, (len(t) - 1) // 4)
-    step = xy[..., s:, :, :] - xy[..., :-s, :, :]
-    dt = (t[s:] - t[:-s])[:, None]
-    return (np.hypot(step[..., 0], step[..., 1]) / dt).mean(axis=-2)
+
+@njit(cache=True)
+def _dance_directions(t, windows, bearing_min, heading_min, min_speed, out):
+    n = t.shape[0]
+    line = np.empty(n)
+    heading = np.empty(n)
+    for k in range(windows.shape[0]):
+        w = windows[k]
+        for i in range(n):
+            line[i] = math.atan2(w[i, 1, 1] - w[i, 0, 1], w[i, 1, 0] - w[i, 0, 0])
+        turned = _fit_change(t, line)
+        sense = 1.0 if turned > 0 else (-1.0 if turned < 0 else 0.0)
+        ok = sense * turned >= bearing_min
+        for r in range(2):
+            side = 0.0
+            for i in range(n):
+                heading[i] = w[i, r, 2]
+                rel = line[i] - w[i, r, 2] + (math.pi if r == 1 else 0.0)
+                side += math.sin(rel)              # sin(wrap(x)) = sin(x)
+            ok = (ok and sense * _fit_change(t, heading) >= heading_min and sense * side > 0
+                  and _mean_speed(t, w, r) >= min_speed)
+        out[k] = int(sense) if ok else 0
 
 
 def dance_direction(t, window, params: TaskParams) -> np.ndarray:
@@ -140,17 +185,11 @@ def dance_direction(t, window, params: TaskParams) -> np.ndarray:
     each robot kept the partner on that side on average; and each robot moved
     at min_speed or faster.
     """
-    bearing = fitted_change(t, relative_bearing(window))                      # (k,)
-    sense = np.sign(bearing)
-    turned = sense * bearing
-    heading = sense[:, None] * fitted_change(t, np.swapaxes(window[..., 2], -1, -2))  # (k, 2)
-    side = sense[:, None] * np.sin(partner_bearing(window)).mean(axis=-2)     # (k, 2)
-    speed = mean_speed(t, window[..., :2])                                    # (k, 2)
-    ok = ((turned >= math.radians(params.dance_bearing_deg))
-          & (heading >= math.radians(params.dance_heading_deg)).all(axis=-1)
-          & (side > 0).all(axis=-1)
-          & (speed >= params.min_speed).all(axis=-1))
-    return np.where(ok, sense, 0).astype(np.int8)
+    window = np.ascontiguousarray(window, dtype=float)
+    out = np.zeros(window.shape[0], dtype=np.int8)
+    _dance_directions(np.ascontiguousarray(t, dtype=float), window, math.radians(params.dance_bearing_deg),
+                      math.radians(params.dance_heading_deg), params.min_speed, out)
+    return out
 
 
 class RewardObserver:

@@ -1,6 +1,6 @@
 """The action module (thesis Fig. 3.7): behaviours as wheel-speed commands.
 
-Pure, batched functions from raw IR counts (and a behaviour code per robot)
+Pure, batched (compiled) functions from raw IR counts (and a behaviour code per robot)
 to wheel speeds, in motor steps/s:
 
 * random walk, the resting behaviour: forward at a slow speed with a turn
@@ -20,8 +20,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from . import rng as crng
+from .rng import fill_uniforms
 from .kernels import BEHAVIOUR_L, BEHAVIOUR_NONE, BEHAVIOUR_R
 
 # IR sensor headings, robot frame, CCW from forward (e-puck ps0..ps7; Webots proto).
@@ -48,47 +50,88 @@ class ActionParams:
     recovery_s: float = 0.8
     tick_s: float = 0.1
 
-    def wheel_speeds(self, v, omega) -> np.ndarray:
-        per_step = 2.0 * math.pi * self.wheel_radius / 1000.0
-        half = 0.5 * omega * self.axle
-        return np.clip(np.stack([(v - half) / per_step, (v + half) / per_step], axis=-1), -1000.0, 1000.0)
+
+
+_COS, _SIN = np.cos(SENSOR_HEADINGS), np.sin(SENSOR_HEADINGS)
+
+
+@njit(cache=True)
+def _bearing(raw, i, floor):
+    """Bearing (rad, CCW from forward) of the object robot i senses, and its strongest reading."""
+    x = y = 0.0
+    closest = raw[i, 0]
+    for s in range(raw.shape[1]):
+        excess = max(raw[i, s] - floor, 0.0)
+        x += excess * _COS[s]
+        y += excess * _SIN[s]
+        closest = max(closest, raw[i, s])
+    return math.atan2(y, x), closest
 
 
 def object_bearing(raw: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
-    """Bearing (rad, CCW from forward) of the detected object and the strongest reading."""
-    excess = np.maximum(raw - floor, 0.0)
-    x = excess @ np.cos(SENSOR_HEADINGS)
-    y = excess @ np.sin(SENSOR_HEADINGS)
-    return np.arctan2(y, x), raw.max(axis=1)
+    """Per robot: bearing of the detected object and the strongest reading."""
+    raw = np.ascontiguousarray(raw, dtype=np.float64)
+    out = np.array([_bearing(raw, i, floor) for i in range(raw.shape[0])])
+    return out[:, 0], out[:, 1]
 
 
-def dance(raw: np.ndarray, side: np.ndarray, p: ActionParams) -> tuple[np.ndarray, np.ndarray]:
+@njit(cache=True)
+def _dance(raw, i, side, p):
     """Circle the detected object, keeping it on ``side`` (+1 left = counter-clockwise, -1 right)."""
-    bearing, closest = object_bearing(raw, p.ir_floor)
+    floor, speed, target_raw, orbit, g_bearing, g_distance, search = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+    bearing, closest = _bearing(raw, i, floor)
+    if closest <= floor * 1.2:                       # lost it: turn back towards its side
+        return 0.6 * speed, side * search
     target = side * (math.pi / 2)
-    error = np.arctan2(np.sin(bearing - target), np.cos(bearing - target))
-    too_far = np.log(p.dance_target_raw) - np.log(np.maximum(closest, 1.0))
+    error = math.atan2(math.sin(bearing - target), math.cos(bearing - target))
+    too_far = math.log(target_raw) - math.log(max(closest, 1.0))
     # turning around the object: an intrinsic curvature towards its side, corrected by bearing and distance
-    omega = side * (p.dance_speed / p.dance_orbit_radius) + p.gain_bearing * error + side * p.gain_distance * too_far
-    v = np.full(raw.shape[0], p.dance_speed)
-    ahead = np.maximum(np.cos(bearing), 0.0) * np.clip((closest - p.ir_floor) / p.dance_target_raw, 0.0, 1.0)
-    v = v * (1.0 - 0.8 * ahead)                   # slow down while the object is in front
-    lost = closest <= p.ir_floor * 1.2
-    omega = np.where(lost, side * p.search_turn, omega)
-    v = np.where(lost, 0.6 * p.dance_speed, v)
-    return v, omega
+    omega = side * (speed / orbit) + g_bearing * error + side * g_distance * too_far
+    ahead = max(math.cos(bearing), 0.0) * min(max((closest - floor) / target_raw, 0.0), 1.0)
+    return speed * (1.0 - 0.8 * ahead), omega     # slow down while the object is in front
+
+
+@njit(cache=True)
+def _command(raw, behaviour, turn, walk_left, recovery_left, rng, u, dance_p, walk_p, rec_p, drive_p, out):
+    fill_uniforms(rng, u)           # every robot draws every tick: its stream ignores the batch
+    walk_speed, turn_max, change_lo, change_hi, tick_s = walk_p[0], walk_p[1], walk_p[2], walk_p[3], walk_p[4]
+    rec_raw, rec_speed, rec_ticks = rec_p[0], rec_p[1], int(rec_p[2])
+    per_step, axle = drive_p[0], drive_p[1]
+    for i in range(raw.shape[0]):
+        if walk_left[i] <= 0.0:
+            turn[i] = turn_max * (2.0 * u[i, 0] - 1.0)
+            walk_left[i] = change_lo + (change_hi - change_lo) * u[i, 1]
+        walk_left[i] -= tick_s
+        v, omega = walk_speed, turn[i]
+        if behaviour[i] != BEHAVIOUR_NONE:
+            v, omega = _dance(raw, i, 1.0 if behaviour[i] == BEHAVIOUR_L else -1.0, dance_p)
+        front = max(max(raw[i, 0], raw[i, 1]), max(raw[i, 6], raw[i, 7]))
+        if front > rec_raw and recovery_left[i] <= 0:
+            recovery_left[i] = rec_ticks
+        if recovery_left[i] > 0:                     # crash recovery overrides everything
+            v, omega = -rec_speed, 0.0
+        recovery_left[i] = max(recovery_left[i] - 1, 0)
+        half = 0.5 * omega * axle
+        out[i, 0] = min(max((v - half) / per_step, -1000.0), 1000.0)
+        out[i, 1] = min(max((v + half) / per_step, -1000.0), 1000.0)
 
 
 class ActionModule:
     """Per-robot behaviour state (random walk, crash recovery) and the command function."""
 
     def __init__(self, n_robots: int, seeds, params: ActionParams = ActionParams()):
-        self.p = params
+        p = self.p = params
         self.rng = crng.new_state(seeds)
         self.turn = np.zeros(n_robots)
         self.walk_left = np.zeros(n_robots)       # seconds until the next random turn change
         self.recovery_left = np.zeros(n_robots, dtype=np.int64)   # ticks of backing off still to do
         self._u = np.empty((n_robots, 2))
+        self._out = np.empty((n_robots, 2))
+        self._dance = np.array([p.ir_floor, p.dance_speed, p.dance_target_raw, p.dance_orbit_radius,
+                                p.gain_bearing, p.gain_distance, p.search_turn])
+        self._walk = np.array([p.walk_speed, p.walk_turn_max, *p.walk_change_s, p.tick_s])
+        self._recovery = np.array([p.recovery_raw, p.recovery_speed, max(1, round(p.recovery_s / p.tick_s))])
+        self._drive = np.array([2.0 * math.pi * p.wheel_radius / 1000.0, p.axle])
 
     def reset(self, robots=None) -> None:
         robots = slice(None) if robots is None else robots
@@ -96,35 +139,12 @@ class ActionModule:
         self.walk_left[robots] = 0.0
         self.recovery_left[robots] = 0
 
-    def _random_walk(self) -> tuple[np.ndarray, np.ndarray]:
-        p = self.p
-        due = self.walk_left <= 0.0
-        crng.fill_uniforms(self.rng, self._u)   # every robot draws every tick: its stream ignores the batch
-        u = self._u
-        self.turn = np.where(due, p.walk_turn_max * (2.0 * u[:, 0] - 1.0), self.turn)
-        lo, hi = p.walk_change_s
-        self.walk_left = np.where(due, lo + (hi - lo) * u[:, 1], self.walk_left)
-        self.walk_left -= p.tick_s
-        return np.full(self.turn.shape, p.walk_speed), self.turn.copy()
-
     def command(self, raw, behaviour) -> np.ndarray:
         """(n, 8) raw IR and (n,) behaviour codes -> (n, 2) wheel speeds (steps/s)."""
-        p = self.p
-        raw = np.asarray(raw, dtype=np.float64)
-        v, omega = self._random_walk()
-        dancing = behaviour != BEHAVIOUR_NONE
-        if np.any(dancing):
-            side = np.where(behaviour == BEHAVIOUR_L, 1.0, -1.0)
-            dv, domega = dance(raw, side, p)
-            v, omega = np.where(dancing, dv, v), np.where(dancing, domega, omega)
-        imminent = raw[:, FRONT].max(axis=1) > p.recovery_raw
-        ticks = max(1, round(p.recovery_s / p.tick_s))
-        self.recovery_left = np.where(imminent & (self.recovery_left <= 0), ticks, self.recovery_left)
-        backing = self.recovery_left > 0
-        v = np.where(backing, -p.recovery_speed, v)
-        omega = np.where(backing, 0.0, omega)
-        self.recovery_left = np.maximum(self.recovery_left - 1, 0)
-        return p.wheel_speeds(v, omega)
+        raw = np.ascontiguousarray(raw, dtype=np.float64)
+        _command(raw, np.asarray(behaviour, dtype=np.int8), self.turn, self.walk_left, self.recovery_left,
+                 self.rng, self._u, self._dance, self._walk, self._recovery, self._drive, self._out)
+        return self._out.copy()
 
 
-__all__ = ["ActionModule", "ActionParams", "BEHAVIOUR_L", "BEHAVIOUR_NONE", "BEHAVIOUR_R", "dance", "object_bearing"]
+__all__ = ["ActionModule", "ActionParams", "BEHAVIOUR_L", "BEHAVIOUR_NONE", "BEHAVIOUR_R", "object_bearing"]
