@@ -154,26 +154,75 @@ def _mean_speed(t, window, r):
 
 
 @njit(cache=True)
-def _dance_directions(t, windows, bearing_min, heading_min, min_speed, out):
+def _dance_sense(t, w, bearing_min, heading_min, min_speed):
+    """LEFT (+1) / RIGHT (-1) if the pair danced over the window w (W, 2, 3) at times t, else 0."""
     n = t.shape[0]
     line = np.empty(n)
     heading = np.empty(n)
-    for k in range(windows.shape[0]):
-        w = windows[k]
+    for i in range(n):
+        line[i] = math.atan2(w[i, 1, 1] - w[i, 0, 1], w[i, 1, 0] - w[i, 0, 0])
+    turned = _fit_change(t, line)
+    sense = 1.0 if turned > 0 else (-1.0 if turned < 0 else 0.0)
+    if not sense * turned >= bearing_min:
+        return 0
+    for r in range(2):
+        side = 0.0
         for i in range(n):
-            line[i] = math.atan2(w[i, 1, 1] - w[i, 0, 1], w[i, 1, 0] - w[i, 0, 0])
-        turned = _fit_change(t, line)
-        sense = 1.0 if turned > 0 else (-1.0 if turned < 0 else 0.0)
-        ok = sense * turned >= bearing_min
-        for r in range(2):
-            side = 0.0
-            for i in range(n):
-                heading[i] = w[i, r, 2]
-                rel = line[i] - w[i, r, 2] + (math.pi if r == 1 else 0.0)
-                side += math.sin(rel)              # sin(wrap(x)) = sin(x)
-            ok = (ok and sense * _fit_change(t, heading) >= heading_min and sense * side > 0
-                  and _mean_speed(t, w, r) >= min_speed)
-        out[k] = int(sense) if ok else 0
+            heading[i] = w[i, r, 2]
+            side += math.sin(line[i] - w[i, r, 2] + (math.pi if r == 1 else 0.0))   # partner's side, robot r
+        if not (sense * _fit_change(t, heading) >= heading_min and sense * side > 0
+                and _mean_speed(t, w, r) >= min_speed):
+            return 0
+    return int(sense)
+
+
+@njit(cache=True)
+def _dance_directions(t, windows, bearing_min, heading_min, min_speed, out):
+    for k in range(windows.shape[0]):
+        out[k] = _dance_sense(t, windows[k], bearing_min, heading_min, min_speed)
+
+
+@njit(cache=True)
+def _judge(t, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed, last_dance_t, last_reward_t,
+           p, window_n, hold_n, tick_s, outcome, direction, da, interacting):
+    """One observer update for every pair, after the newest sample was written at ring slot ``head``."""
+    meet, leave, crash_d, window_s, repeat, da_reward, da_punish, b_min, h_min, v_min = (
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9])
+    size = ring_t.shape[0]
+    order = np.empty(window_n, dtype=np.int64)
+    for j in range(window_n):
+        order[j] = (head - window_n + 1 + j) % size          # the dance window, oldest first
+    t_window = ring_t[order]
+    window = np.empty((window_n, 2, 3))
+    for k in range(n_in.shape[0]):
+        d = ring_dist[k, head]
+        was_in = n_in[k] > 0
+        if was_in and d > leave:                              # the interaction ends
+            danced[k] = crashed[k] = False
+            last_dance_t[k] = last_reward_t[k] = -math.inf
+        now_in = (was_in and d <= leave) or (not was_in and d < meet)
+        n_in[k] = min(n_in[k] + 1, size) if now_in else 0
+        interacting[k] = now_in
+        outcome[k], direction[k], da[k] = OUTCOME_NONE, 0, 0.0
+        if not now_in or crashed[k]:
+            continue
+        if n_in[k] >= window_n:
+            for j in range(window_n):
+                window[j] = ring_poses[k, order[j]]
+            sense = _dance_sense(t_window, window, b_min, h_min, v_min)
+            if sense != 0:
+                last_dance_t[k] = t
+                if not danced[k] or (repeat > 0 and t - last_reward_t[k] >= repeat - tick_s / 2):
+                    outcome[k], direction[k], da[k] = OUTCOME_DANCE, sense, da_reward
+                    danced[k] = True
+                    last_reward_t[k] = t
+        if n_in[k] >= hold_n and t - last_dance_t[k] > window_s:
+            touching = True
+            for j in range(hold_n):
+                touching = touching and ring_dist[k, (head - j) % size] < crash_d
+            if touching:                                        # contact held, not while dancing
+                outcome[k], da[k] = OUTCOME_CRASH, da_punish
+                crashed[k] = True
 
 
 def dance_direction(t, window, params: TaskParams) -> np.ndarray:
@@ -228,6 +277,10 @@ class RewardObserver:
         self._crashed = np.zeros(n, dtype=bool)            # a crash was punished in this interaction
         self._last_dance_t = np.full(n, -math.inf)         # last time the dance rules held
         self._last_reward_t = np.full(n, -math.inf)        # last time a dance was rewarded
+        self._consts = np.array([params.meet_distance, params.leave_distance, params.crash_distance,
+                                 params.dance_window_s, params.repeat_dance_s or -1.0, params.da_reward,
+                                 params.da_punish, math.radians(params.dance_bearing_deg),
+                                 math.radians(params.dance_heading_deg), params.min_speed])
 
     @property
     def interacting(self) -> np.ndarray:
@@ -262,36 +315,11 @@ class RewardObserver:
         self._dist[:, self._head] = d = centre_distance(poses)
         self._t[self._head] = t
 
-        # Interactions: start below meet_distance, end above leave_distance.
-        was_in = self._n_in > 0
-        self.reset(was_in & (d > p.leave_distance))
-        now_in = (was_in & (d <= p.leave_distance)) | (~was_in & (d < p.meet_distance))
-        self._n_in = np.where(now_in, np.minimum(self._n_in + 1, size), 0)
-
         outcome = np.zeros(self.n_pairs, dtype=np.int8)
         direction = np.zeros(self.n_pairs, dtype=np.int8)
         da = np.zeros(self.n_pairs)
-        ring = (self._head - np.arange(size)[::-1]) % size            # chronological ring order
-
-        # Dances: the rules over the last dance window, all of it inside the interaction.
-        judge = np.flatnonzero(now_in & ~self._crashed & (self._n_in >= self.window_n))
-        if judge.size:
-            order = ring[-self.window_n:]
-            sense = dance_direction(self._t[order], self._poses[judge[:, None], order], p)
-            dancing = judge[sense != 0]
-            self._last_dance_t[dancing] = t
-            due = ~self._danced[dancing]
-            if p.repeat_dance_s is not None:
-                due |= t - self._last_reward_t[dancing] >= p.repeat_dance_s - self.tick_s / 2
-            rewarded = dancing[due]
-            outcome[rewarded], direction[rewarded], da[rewarded] = OUTCOME_DANCE, sense[sense != 0][due], p.da_reward
-            self._danced[rewarded] = True
-            self._last_reward_t[rewarded] = t
-
-        # Crashes: contact held for crash_hold_s, not while (or just after) dancing.
-        touching = (self._dist[:, ring[-self.hold_n:]] < p.crash_distance).all(axis=1)
-        crashed = (now_in & ~self._crashed & (self._n_in >= self.hold_n) & touching
-                   & (t - self._last_dance_t > p.dance_window_s))
-        outcome[crashed], da[crashed] = OUTCOME_CRASH, p.da_punish
-        self._crashed |= crashed
+        now_in = np.zeros(self.n_pairs, dtype=bool)
+        _judge(t, self._head, self._t, self._poses, self._dist, self._n_in, self._danced, self._crashed,
+               self._last_dance_t, self._last_reward_t, self._consts, self.window_n, self.hold_n, self.tick_s,
+               outcome, direction, da, now_in)
         return Outcomes(outcome, direction, da, now_in)
