@@ -10,6 +10,7 @@ turn it into wheel speeds (crash recovery first).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from .behaviours import ActionModule, ActionParams
 from .brain import Brain
@@ -19,6 +20,21 @@ from .params import BrainParams
 from .proximity import DEFAULT_THRESHOLD, ProximityFilter
 
 KINDS = ("learner", "R", "L")
+
+
+@njit(cache=True)
+def _expert_tick(detected, engaged, expert_idx, expert_behaviour, behaviour, events):
+    """Experts dance their direction while something is detected; an onset is a response event."""
+    for m in range(expert_idx.shape[0]):
+        i = expert_idx[m]
+        if detected[i]:
+            behaviour[i] = expert_behaviour[m]
+            if not engaged[i]:
+                events[i] = EVENT_R if expert_behaviour[m] == BEHAVIOUR_R else EVENT_L
+        else:
+            behaviour[i] = BEHAVIOUR_NONE
+    for i in range(detected.shape[0]):
+        engaged[i] = detected[i]
 
 
 class Agents:
@@ -59,13 +75,7 @@ class Agents:
                 self._da[:] = 0.0
             self.events[li] = self.brain.tick(detected[li], self._da)
             self.behaviour[li] = self.brain.state.behaviour
-        if len(self.expert_idx):
-            ei = self.expert_idx
-            onset = detected[ei] & ~self._engaged[ei]
-            self.behaviour[ei] = np.where(detected[ei], self.expert_behaviour, BEHAVIOUR_NONE)
-            self.events[ei] = np.where(onset, np.where(self.expert_behaviour == BEHAVIOUR_R, EVENT_R, EVENT_L),
-                                       EVENT_NONE)
-        self._engaged[:] = detected
+        _expert_tick(detected, self._engaged, self.expert_idx, self.expert_behaviour, self.behaviour, self.events)
         return self.actions.command(raw_ir, self.behaviour)
 
     def reset_body(self, robots=None) -> None:

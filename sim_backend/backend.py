@@ -38,6 +38,7 @@ class SimBackend(Backend):
         self._ir_rng = rng.new_state(seeds)
         self._ids = tuple(f"a{k}/r{m}" for k in range(n_arenas) for m in range(robots_per_arena))
         self._speeds = np.zeros((self.n_robots, 2))
+        self._arena_sizes = np.tile(np.asarray(self.world.arena_size, dtype=np.float64), (n_arenas, 1))
 
     @property
     def robot_ids(self) -> tuple[str, ...]:
@@ -48,7 +49,7 @@ class SimBackend(Backend):
         return self.world.geometry
 
     def read_proximity(self) -> np.ndarray:
-        raw = ir.read_raw(self.world.poses(), self.world.arena_size, self.geometry.body_radius, self._ir_rng)
+        raw = ir.read_raw(self.world.poses(), self._arena_sizes, self.geometry.body_radius, self._ir_rng)
         return raw.reshape(self.n_robots, N_IR)
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:

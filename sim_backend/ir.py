@@ -204,7 +204,9 @@ def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M):
     """
     poses = _checked_poses(poses)
     k = poses.shape[0]
-    sizes = np.ascontiguousarray(np.broadcast_to(np.asarray(arena_size, dtype=np.float64), (k, 2)))
+    sizes = np.asarray(arena_size, dtype=np.float64)
+    if sizes.shape != (k, 2) or not sizes.flags.c_contiguous:
+        sizes = np.ascontiguousarray(np.broadcast_to(sizes, (k, 2)))
     out = np.empty((k, poses.shape[1], N_IR))
     _cast(poses, sizes, float(robot_radius), float(max_range), SENSOR_POSITIONS, _UNIT_HEADINGS, out)
     return out
