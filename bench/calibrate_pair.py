@@ -1,9 +1,10 @@
 """Calibration of the isolated-pair experiment (thesis §4.2, Figs. 4.11-4.13).
 
     python bench/calibrate_pair.py                       # every named candidate, 16 runs each
-    python bench/calibrate_pair.py --runs 50 --only recommended lead-repeat-0.1
+    python bench/calibrate_pair.py --runs 50 --only recommended "low-noise, 0.6" lead
     python bench/calibrate_pair.py --spec "task.repeat_dance_s=0.5,brain.inhibitory_plasticity=0"
     python bench/calibrate_pair.py --list
+    python bench/calibrate_pair.py --spec "task.repeat_dance_s=0.1,proto.reward_cap_s=2"   # bench-only prototype
 
 For each candidate setting it runs N isolated pairs (seeds 0..N-1, R-expert
 for even seeds and L-expert for odd ones, t_reset = 15 s) for the longest
@@ -41,7 +42,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from chains.observer import TaskParams  # noqa: E402
+import chains.pair  # noqa: E402
+from chains.observer import OUTCOME_DANCE, Outcomes, RewardObserver, TaskParams  # noqa: E402
 from chains.pair import PairConfig, run_pairs  # noqa: E402
 from chains.vat import VatConfig, response_rates, run_vat  # noqa: E402
 from controller.behaviours import ActionParams  # noqa: E402
@@ -50,19 +52,65 @@ from controller.params import BrainParams  # noqa: E402
 THESIS = {5: (0.65, 0.17), 7: (0.78, 0.18), 10: (0.95, 0.10), 12: (0.99, 0.05)}
 NAMES = {(0, 1): "w12", (0, 2): "w13", (1, 2): "w23", (2, 1): "w32", (1, 3): "w24", (2, 4): "w35"}
 
-# (label, overrides). The first block is the lead's starting point; the rest are the readings tried
-# (see docs/pair-calibration-notes.md for why each one is here).
+# (label, overrides): the readings tried, in the order of docs/pair-calibration-notes.md.
+WINDOW_1S = {"task.dance_window_s": 1.0, "task.dance_bearing_deg": 30.0, "task.dance_heading_deg": 15.0}
+WINDOW_06S = {"task.dance_window_s": 0.6, "task.dance_bearing_deg": 20.0, "task.dance_heading_deg": 10.0}
+RECOMMENDED = {"task.repeat_dance_s": 0.1, **WINDOW_1S, "brain.dy_time_unit_s": 0.05,
+               "brain.noise_reference": "fixed", "brain.noise_reference_power": 0.1}
+
 CANDIDATES = [
     ("thesis-literal: one reward per interaction", {}),
     ("lead: reward every tick (0.1 s)", {"task.repeat_dance_s": 0.1}),
-    ("every tick, no inhibitory plasticity", {"task.repeat_dance_s": 0.1, "brain.inhibitory_plasticity": False}),
     ("every 0.5 s", {"task.repeat_dance_s": 0.5}),
     ("every 1 s", {"task.repeat_dance_s": 1.0}),
+    ("every tick, no inhibitory plasticity", {"task.repeat_dance_s": 0.1, "brain.inhibitory_plasticity": False}),
     ("every tick, dy per 35 ms", {"task.repeat_dance_s": 0.1, "brain.dy_time_unit_s": 0.035}),
     ("every tick, dy per 35 ms, no inh. plast.",
      {"task.repeat_dance_s": 0.1, "brain.dy_time_unit_s": 0.035, "brain.inhibitory_plasticity": False}),
     ("every tick, fixed noise power 1", {"task.repeat_dance_s": 0.1, "brain.noise_reference": "fixed"}),
+    ("every tick, 1 s window, no inh. plast.",
+     {"task.repeat_dance_s": 0.1, "brain.inhibitory_plasticity": False, **WINDOW_1S}),
+    ("every tick, dy 45 ms, fixed noise 1, no inh. plast.",
+     {"task.repeat_dance_s": 0.1, "brain.inhibitory_plasticity": False, "brain.noise_reference": "fixed",
+      "brain.dy_time_unit_s": 0.045}),
+    # the low-noise family: fixed reference power 0.1 (sigma = 0.1), dy per 50 ms
+    ("recommended: every tick, 1 s window, dy 50 ms, fixed noise 0.1", {**RECOMMENDED}),
+    ("low-noise, 2 s window (observer defaults but repeat)",
+     {k: v for k, v in RECOMMENDED.items() if not k.startswith("task.dance")}),
+    ("low-noise, 0.6 s window", {**RECOMMENDED, **WINDOW_06S}),
+    ("low-noise, no inh. plast.", {**RECOMMENDED, "brain.inhibitory_plasticity": False}),
+    ("low-noise, dy 35 ms (vat t_wmax ~7.4 min)", {**RECOMMENDED, "brain.dy_time_unit_s": 0.035}),
 ]
+
+
+class CappedRewardObserver(RewardObserver):
+    """PROTOTYPE reward-server reading, for this bench only (not in chains/observer.py): a dance is
+    rewarded as the observer says (every repeat_dance_s), but only for the first `cap_s` seconds after its
+    first reward in the interaction; later dance ticks give no DA. Set with the pseudo-override
+    "proto.reward_cap_s=<s>"."""
+
+    cap_s = None
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._first_reward = np.full(self.n_pairs, -np.inf)
+
+    def reset(self, pairs=None) -> None:
+        super().reset(pairs)
+        if hasattr(self, "_first_reward"):
+            mask = np.ones(self.n_pairs, dtype=bool) if pairs is None else np.zeros(self.n_pairs, dtype=bool)
+            if pairs is not None:
+                mask[np.asarray(pairs)] = True
+            self._first_reward[mask] = -np.inf
+
+    def update(self, t, poses) -> Outcomes:
+        out = super().update(t, poses)
+        dance = out.outcome == OUTCOME_DANCE
+        new = dance & ~np.isfinite(self._first_reward)
+        self._first_reward[new] = t
+        da = out.da.copy()
+        da[dance & (t - self._first_reward > self.cap_s + 1e-9)] = 0.0
+        return Outcomes(out.outcome, out.direction, da, out.interacting)
 
 
 def parse_value(text: str):
@@ -90,7 +138,7 @@ def parse_spec(spec: str) -> dict:
 
 
 def build(overrides: dict) -> tuple[TaskParams, BrainParams, ActionParams]:
-    groups = {"task": {}, "brain": {}, "action": {}}
+    groups = {"task": {}, "brain": {}, "action": {}, "proto": {}}
     for key, value in overrides.items():
         group, name = key.split(".", 1)
         groups[group][name] = value
@@ -100,6 +148,12 @@ def build(overrides: dict) -> tuple[TaskParams, BrainParams, ActionParams]:
     for name in ("steps_per_tick", "rest_iterations"):
         if name in groups["brain"]:
             groups["brain"][name] = int(groups["brain"][name])
+    cap = groups["proto"].get("reward_cap_s")
+    if cap is not None:
+        CappedRewardObserver.cap_s = float(cap)
+        chains.pair.RewardObserver = CappedRewardObserver
+    else:
+        chains.pair.RewardObserver = RewardObserver
     return TaskParams(**groups["task"]), BrainParams(**groups["brain"]), ActionParams(**groups["action"])
 
 
@@ -129,7 +183,9 @@ def vat_check(brain: BrainParams, n: int = 20):
     runs, _ = run_vat(range(n), ["R"] * n, VatConfig(), brain)
     t = [r.t_wmax_s / 60 for r in runs if r.t_wmax_s is not None]
     full = sum(response_rates(r.responses, 540, 600)["R"] == 1.0 for r in runs)
-    return (statistics.median(t) if t else float("nan")), len(t), full
+    frozen, _ = run_vat(range(n), ["R"] * n, VatConfig(learning=False), brain)
+    null = statistics.fmean(response_rates(r.responses, 0, 600)["N"] for r in frozen)
+    return (statistics.median(t) if t else float("nan")), len(t), full, null
 
 
 def evaluate(label: str, overrides: dict, runs_n: int, minutes, with_vat: bool, seed0: int = 0) -> dict:
@@ -199,8 +255,8 @@ def fmt_row(r: dict, minutes) -> str:
     if r["vat"] is None:
         cells.append("-")
     else:
-        med, reached, full = r["vat"]
-        cells.append(f"{med:.1f} min, {full}/20 at 100% R")
+        med, reached, full, null = r["vat"]
+        cells.append(f"{med:.1f} min ({reached}/20), {full}/20 at 100% R, null {null:.2f}")
     return "| " + " | ".join(cells) + " |"
 
 
@@ -208,7 +264,7 @@ def header(minutes) -> str:
     cols = ["setting", "N"] + [f"{m} min" for m in minutes] + [
         "baseline", "first at w_max, median min (runs)", "rewarded input first",
         "only-correct from, median min (runs)", f"w_in rew. / other, w_out rew. / other, max inh at {max(minutes)} min",
-        "dance reward after wrong response / correct response unrewarded", "vat: median t_wmax, 100% R"]
+        "dance reward after wrong response / correct response unrewarded", "vat (20 runs): median t_wmax (reached), 100% R last min, null rate without learning"]
     return "| " + " | ".join(cols) + " |\n|" + "---|" * len(cols)
 
 
@@ -245,7 +301,7 @@ def main() -> None:
     print(header(minutes))
     print("| thesis (Figs. 4.12, 4.13) | 50 | " + " | ".join(
         f"{THESIS[m][0]:.2f} ({THESIS[m][1]:.2f})" if m in THESIS else "~1" for m in minutes)
-          + " | <0.5 | w13 ~11 (Fig. 4.11) | w13 | ~6 | - | - | ~8 min, 100% R |", flush=True)
+          + " | <0.5 | w13 ~11 (Fig. 4.11) | w13 | ~6 | - | - | ~8 min, 100% R, null 0.02 |", flush=True)
     for label, ov in chosen:
         r = evaluate(label, ov, args.runs, minutes, not args.no_vat, args.seed0)
         print(fmt_row(r, minutes), flush=True)
