@@ -45,7 +45,7 @@ def warm_up(b, run, first_da):
 def kernel_args(b, proximity, da):
     """Exactly the arguments Brain.tick passes to kernels.brain_tick."""
     s = b.state
-    return (s.y, s.w, s.w_init, s.c, s.d, s.rng, s.behaviour, s.engaged,
+    return (s.y, s.w, s.w_init, s.c, s.d, s.rng, s.noise, s.behaviour, s.engaged,
             proximity, da, b.learning, *b._consts, s.ticks, b._events)
 
 

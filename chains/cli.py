@@ -12,9 +12,9 @@ from .durations import seconds, seconds_list
 EXPERIMENTS = ("vat", "pair")
 
 
-def parse_assignments(pairs: list[str]) -> BrainParams:
-    """`--set tau_c=3 --set da_shape=tick` -> BrainParams, with clear errors."""
-    base = BrainParams()
+def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> BrainParams:
+    """`--set tau_c=3 --set da_shape=tick` -> BrainParams (changes to ``base``), with clear errors."""
+    base = base or BrainParams()
     fields = base.to_dict()
     changes = {}
     for pair in pairs:
@@ -79,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     pair.add_argument("--da-reward", type=float, default=1.0, help="DA on a dance (default 1)")
     pair.add_argument("--da-punish", type=float, default=-0.5, help="DA on a crash (default -0.5)")
     pair.add_argument("--repeat-dance", type=seconds, default=None, metavar="DURATION",
-                      help="reward a continuing dance again every DURATION (default: once per interaction)")
+                      help="reward a continuing dance again every DURATION (default 0.1s: every tick)")
     pair.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
     pair.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
@@ -102,7 +102,7 @@ def main(argv=None) -> int:
         if args.experiment == "vat" and args.minutes < 1:
             raise SystemExit("error: --minutes must be at least 1 (rates are measured over the last minute)")
         command = importlib.import_module(f".{args.experiment}_command", __package__)
-        params = parse_assignments(args.set)
+        params = parse_assignments(args.set, getattr(command, "BASE_BRAIN", None))
         Path(args.out).mkdir(parents=True, exist_ok=True)
         summary = command.run(args, params)
         print(command.report(summary))

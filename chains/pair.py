@@ -24,6 +24,13 @@ from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
 LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
 TICK_S = 0.1
 
+# Calibrated on the thesis's pair results (docs/model.md, "The isolated-pair calibration";
+# evidence in docs/pair-calibration-notes.md). The reward server rewards every tick while a dance
+# holds, judged over a 0.6 s window; the brain's dy unit and noise differ from the vat's, because no
+# single set of constants reproduces both the vat and the pair results in this model.
+PAIR_TASK = TaskParams(repeat_dance_s=TICK_S, dance_window_s=0.6, dance_bearing_deg=20.0, dance_heading_deg=10.0)
+PAIR_BRAIN = BrainParams(dy_time_unit_s=0.05, noise_reference="fixed", noise_reference_power=0.1)
+
 
 @dataclass(frozen=True)
 class PairConfig:
@@ -34,7 +41,7 @@ class PairConfig:
     start_separation: float = 0.25       # m between the robots' centres at each reset (gap 18 cm > IR range)
     success_window: int = 10             # success = rolling mean of the last 10 responses
     final_window_s: float = 120.0        # final success = mean success over the last 2 minutes
-    task: TaskParams = field(default_factory=TaskParams)
+    task: TaskParams = PAIR_TASK
     action: ActionParams = field(default_factory=ActionParams)
 
 
@@ -95,6 +102,7 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     if n_ticks < 1 or reset_every < 1 or abs(n_ticks * TICK_S - config.t_learn_s) > 1e-6:
         raise ValueError("t_learn and t_reset must be positive multiples of 0.1 s")
 
+    brain_params = PAIR_BRAIN if brain_params is None else brain_params
     world = SimBackend(n_arenas=n, robots_per_arena=2, arena_size=config.arena_size, arena_seeds=seeds)
     partners = ["learner"] * n if partners is None else list(partners)
     kinds = [k for e, p in zip(experts, partners) for k in (e, p)]

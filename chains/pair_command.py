@@ -13,8 +13,9 @@ from controller.params import BrainParams
 
 from . import pair_figures, results
 from .durations import label
-from .observer import TaskParams
-from .pair import PairConfig, episode_responses, run_pairs
+from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig, episode_responses, run_pairs
+
+BASE_BRAIN = PAIR_BRAIN      # --set changes these
 from .progress import progress_bar
 
 
@@ -107,7 +108,8 @@ def write_condition(out: Path, runs, state, recordings, config, params, brain_ne
 
 def run(args, params: BrainParams) -> dict:
     out = Path(args.out)
-    task = TaskParams(da_reward=args.da_reward, da_punish=args.da_punish, repeat_dance_s=args.repeat_dance)
+    task = dataclasses.replace(PAIR_TASK, da_reward=args.da_reward, da_punish=args.da_punish,
+                               repeat_dance_s=args.repeat_dance if args.repeat_dance is not None else PAIR_TASK.repeat_dance_s)
     seeds = [args.seed + i for i in range(args.runs)]
     experts = experts_for(args.expert, args.runs)
     conditions = []

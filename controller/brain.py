@@ -1,6 +1,8 @@
 """Brain: a thin stateful shell around the batched kernel in kernels.py."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import state_io
@@ -42,6 +44,7 @@ class Brain:
         self._consts = (
             self._edges[0], self._edges[1], self._noisy, net.input_node, net.right_node, net.left_node,
             p.h, p.tau, p.theta, p.input_current, p.steps_per_tick, p.noise_std, p.noise_measured,
+            math.exp(-p.tick_s / p.noise_correlation_s) if p.noise_correlation_s > 0 else 0.0,
             p.dy_time_unit_s / p.h, p.tau_c, p.tau_d, p.w_max, p.da_shape == "impulse", p.inhibitory_plasticity,
             p.theta_out, p.theta_diff, p.rest_iterations,
         )
@@ -56,7 +59,7 @@ class Brain:
         da = self._zero_da if da is None else np.asarray(da, dtype=np.float64)
         if proximity.shape != self._events.shape or da.shape != self._events.shape:
             raise ValueError(f"proximity and da must have shape ({s.n_agents},)")
-        brain_tick(s.y, s.w, s.w_init, s.c, s.d, s.rng, s.behaviour, s.engaged,
+        brain_tick(s.y, s.w, s.w_init, s.c, s.d, s.rng, s.noise, s.behaviour, s.engaged,
                    proximity, da, self.learning, *self._consts, s.ticks, self._events)
         return self._events
 

@@ -74,10 +74,10 @@ def select_behaviour(yr, yl, rest_r, rest_l, theta_out, theta_diff):
 
 @njit(cache=True)
 def brain_tick(
-    y, w, w_init, c, d, rng, behaviour, engaged,
+    y, w, w_init, c, d, rng, noise, behaviour, engaged,
     proximity, da, learning,
     pre, post, noisy_nodes, input_node, right_node, left_node,
-    h, tau, theta, input_current, n_steps, noise_std, noise_measured,
+    h, tau, theta, input_current, n_steps, noise_std, noise_measured, noise_keep,
     dy_scale, tau_c, tau_d, w_max, da_impulse, inhibitory_plasticity,
     theta_out, theta_diff, rest_iterations,
     ticks, events,
@@ -102,13 +102,16 @@ def brain_tick(
                 s[j] = sigmoid(y[a, j] + theta)
         for m in range(noisy_nodes.shape[0]):
             i = noisy_nodes[m]
+            # a fresh standard normal each tick, or an Ornstein-Uhlenbeck step (noise_keep = exp(-tick/corr))
+            z = gaussian(rng, a)
+            noise[a, i] = noise_keep * noise[a, i] + math.sqrt(1.0 - noise_keep * noise_keep) * z
             scale = noise_std
             if noise_measured:
                 acc = inp[i]
                 for j in range(n):
                     acc += w[a, j, i] * s[j]
                 scale = noise_std * abs(acc)
-            inp[i] += scale * gaussian(rng, a)
+            inp[i] += scale * noise[a, i]
         da_held = da[a]
         if da_impulse:
             d[a] += da[a]

@@ -23,6 +23,7 @@ class BrainParams:
     snr_db: float = 10.0            # float("inf") switches the noise off
     noise_reference: str = "signal"   # "signal": each node's own input power; "fixed": noise_reference_power
     noise_reference_power: float = 1.0
+    noise_correlation_s: float = 0.0  # 0: a fresh draw every tick; > 0: Ornstein-Uhlenbeck with this correlation time
     # Tag & reward (Eqs. 4.3-4.6)
     dy_time_unit_s: float = 0.025    # dy in CA is the rate of change per this many seconds (h = per-step change)
     tau_c: float = 2.0              # eligibility-tag time constant, s
@@ -41,6 +42,8 @@ class BrainParams:
             value = getattr(self, name)
             if not value > 0:
                 raise ValueError(f"BrainParams.{name} must be > 0, got {value!r}")
+        if not self.noise_correlation_s >= 0:
+            raise ValueError("BrainParams.noise_correlation_s must be >= 0")
         if self.steps_per_tick < 1 or self.rest_iterations < 1:
             raise ValueError("BrainParams.steps_per_tick and rest_iterations must be >= 1")
         if self.noise_reference not in ("signal", "fixed"):

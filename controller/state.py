@@ -26,6 +26,7 @@ ARRAY_SPECS = {
     "c": (np.float64, ("N", "N")),      # eligibility tags
     "d": (np.float64, ()),              # dopamine level
     "rng": (np.uint64, (2,)),           # noise generator (key, counter)
+    "noise": (np.float64, ("N",)),      # current standard-normal noise value per node (OU state)
     "behaviour": (np.int8, ()),         # locked behaviour: 0 none, 1 R, 2 L
     "engaged": (np.bool_, ()),          # stimulus present at the last tick
     "ticks": (np.int64, ()),            # age in control ticks
@@ -40,6 +41,7 @@ class NeuralState:
     c: np.ndarray
     d: np.ndarray
     rng: np.ndarray
+    noise: np.ndarray
     behaviour: np.ndarray
     engaged: np.ndarray
     ticks: np.ndarray
@@ -58,6 +60,7 @@ class NeuralState:
             c=np.zeros((a, n, n)),
             d=np.zeros(a),
             rng=rng,
+            noise=np.zeros((a, n)),
             behaviour=np.zeros(a, dtype=np.int8),
             engaged=np.zeros(a, dtype=bool),
             ticks=np.zeros(a, dtype=np.int64),
