@@ -183,9 +183,9 @@ def _dance_directions(t, windows, bearing_min, heading_min, min_speed, out):
 
 
 @njit(cache=True)
-def _judge(t, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed, last_dance_t, last_reward_t,
+def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed, last_dance_t, last_reward_t,
            p, window_n, hold_n, tick_s, outcome, direction, da, interacting):
-    """One observer update for every pair, after the newest sample was written at ring slot ``head``."""
+    """One observer update for every pair: store the newest poses at ring slot ``head``, then judge."""
     meet, leave, crash_d, window_s, repeat, da_reward, da_punish, b_min, h_min, v_min = (
         p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9])
     size = ring_t.shape[0]
@@ -195,7 +195,8 @@ def _judge(t, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed, last_d
     t_window = ring_t[order]
     window = np.empty((window_n, 2, 3))
     for k in range(n_in.shape[0]):
-        d = ring_dist[k, head]
+        ring_poses[k, head] = poses[k]
+        d = ring_dist[k, head] = math.hypot(poses[k, 1, 0] - poses[k, 0, 0], poses[k, 1, 1] - poses[k, 0, 1])
         was_in = n_in[k] > 0
         if was_in and d > leave:                              # the interaction ends
             danced[k] = crashed[k] = False
@@ -297,7 +298,7 @@ class RewardObserver:
 
     def update(self, t: float, poses) -> Outcomes:
         """Judge every pair at time t (s) from poses (n_pairs, 2, 3): x, y (m), heading (rad, any wrapping)."""
-        poses = np.asarray(poses, dtype=float)
+        poses = np.ascontiguousarray(poses, dtype=float)
         if poses.shape != (self.n_pairs, 2, 3):
             raise ValueError(f"RewardObserver.update: poses must have shape (n_pairs, 2, 3) = "
                              f"({self.n_pairs}, 2, 3) for (pair, robot, x/y/heading), got {poses.shape}")
@@ -307,19 +308,15 @@ class RewardObserver:
         if not (math.isfinite(t) and t > self._last_t):
             raise ValueError(f"RewardObserver.update: t must increase from call to call, got {t!r} "
                              f"after {self._last_t!r}")
-        p = self.params
         self._last_t = t
-        size = len(self._t)
-        self._head = (self._head + 1) % size
-        self._poses[:, self._head] = poses
-        self._dist[:, self._head] = d = centre_distance(poses)
+        self._head = (self._head + 1) % len(self._t)
         self._t[self._head] = t
 
         outcome = np.zeros(self.n_pairs, dtype=np.int8)
         direction = np.zeros(self.n_pairs, dtype=np.int8)
         da = np.zeros(self.n_pairs)
         now_in = np.zeros(self.n_pairs, dtype=bool)
-        _judge(t, self._head, self._t, self._poses, self._dist, self._n_in, self._danced, self._crashed,
+        _judge(t, poses, self._head, self._t, self._poses, self._dist, self._n_in, self._danced, self._crashed,
                self._last_dance_t, self._last_reward_t, self._consts, self.window_n, self.hold_n, self.tick_s,
                outcome, direction, da, now_in)
         return Outcomes(outcome, direction, da, now_in)

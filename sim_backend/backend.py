@@ -30,7 +30,7 @@ class SimBackend(Backend):
     })
 
     def __init__(self, n_arenas: int = 1, robots_per_arena: int = 2, arena_size=(1.0, 1.0), seed: int = 0,
-                 arena_seeds=None, geometry: EpuckGeometry = EpuckGeometry(), physics_dt: float = 0.02):
+                 arena_seeds=None, geometry: EpuckGeometry = EpuckGeometry(), physics_dt: float = 0.05):
         self.world = World(n_arenas, robots_per_arena, arena_size, geometry, physics_dt)
         seeds = arena_seeds if arena_seeds is not None else [seed * 1_000_003 + k for k in range(n_arenas)]
         if len(seeds) != n_arenas:
@@ -54,8 +54,11 @@ class SimBackend(Backend):
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
         self._speeds[...] = speeds
-        v, omega = self.geometry.body_velocity(speeds[:, 0], speeds[:, 1])
-        self.world.set_commands(v, omega)
+        g = self.geometry
+        per_step = g.metres_per_step
+        commands = self.world.commands
+        commands[:, 0] = (speeds[:, 0] + speeds[:, 1]) * (0.5 * per_step)     # forward speed, m/s
+        commands[:, 1] = (speeds[:, 1] - speeds[:, 0]) * (per_step / g.axle)  # turn rate, rad/s
 
     def wheel_speeds(self) -> np.ndarray:
         return self._speeds.copy()

@@ -59,7 +59,7 @@ def _local_poses(rec, robot_rows, offsets, per_arena, out):
 
 class World:
     def __init__(self, n_arenas: int = 1, robots_per_arena: int = 2, arena_size=(1.0, 1.0),
-                 geometry: EpuckGeometry = EpuckGeometry(), physics_dt: float = 0.02, gap: float = 1.0):
+                 geometry: EpuckGeometry = EpuckGeometry(), physics_dt: float = 0.05, gap: float = 1.0):
         if n_arenas < 1 or robots_per_arena < 1:
             raise ValueError("a world needs at least one arena and one robot per arena")
         width, height = (float(v) for v in arena_size)
