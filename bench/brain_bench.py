@@ -108,8 +108,9 @@ def main(argv=None):
     b = Brain(seeds=[0], learning=True)
     pattern, first_da = inputs(1, reward)
     arg_sets = [kernel_args(b, prox, da) for prox, da in pattern]
-    per_agent = set(range(11)) | {32}       # state, inputs and events; a zero-agent call costs only dispatch
-    empty = [tuple(a[:0] if i in per_agent else a for i, a in enumerate(args_)) for args_ in arg_sets]
+    # a zero-agent call (every per-agent array sliced to length 0) costs only the dispatch
+    empty = [tuple(a[:0] if isinstance(a, np.ndarray) and a.shape[:1] == (1,) else a for a in args_)
+             for args_ in arg_sets]
     loops = {"tick": brain_loop(b, pattern), "kernel": kernel_loop(arg_sets), "dispatch": kernel_loop(empty)}
     warm_up(b, loops["tick"], first_da)
     calls = calibrate(loops["tick"], args.seconds / 3)

@@ -94,6 +94,12 @@ def write_condition(out: Path, runs, state, recordings, config, params, brain_ne
                          ";".join(k for k, _ in v) or "-", round(sum(da for _, da in v), 6), success])
     results.write_csv(out / "episodes.csv", ["seed", "expert", "episode", "t_start_s", "learner_responses",
                                              "observer", "da_total", "success_after"], rows)
+    da_by_episode = {(r.seed, ep): sum(da for _, e, _, da in r.outcomes if e == ep) for r in runs
+                     for ep in range(len(r.episode_success))}
+    results.write_csv(out / "responses.csv", ["seed", "expert", "t_s", "episode", "response", "matches_expert",
+                                              "episode_da_total"],
+                      ([r.seed, r.expert, t, ep, x, x == r.expert, round(da_by_episode.get((r.seed, ep), 0.0), 6)]
+                       for r in runs for t, ep, x in r.responses))
     state_io.save(out / "final_states.npz", state, brain_network, params,
                   meta={"experiment": "pair", "seeds": [r.seed for r in runs]})
     pair_figures.run_figure(runs[0], brain_network, config, out / "run0.png")

@@ -18,7 +18,7 @@ def test_pair_cli_writes_summary_episodes_figures_and_renderings(tmp_path):
         assert len(r["responses"]) == 4 and set(r["responses"]) <= {"R", "L", "N", None}
         assert len(r["final_weights"]) == 25
         assert r["final_success"] is None or 0 <= r["final_success"] <= 1
-    for name in ("episodes.csv", "run0.png", "run0_episode0.gif", "run0_episode0.png", "run0_episode3.gif",
+    for name in ("episodes.csv", "responses.csv", "run0.png", "run0_episode0.gif", "run0_episode0.png", "run0_episode3.gif",
                  "final_states.npz"):
         assert (out / name).stat().st_size > 200, name
         assert name in s["files"]
