@@ -28,7 +28,7 @@ from .kernels import BEHAVIOUR_L, BEHAVIOUR_NONE, BEHAVIOUR_R
 
 # IR sensor headings, robot frame, CCW from forward (e-puck ps0..ps7; Webots proto).
 SENSOR_HEADINGS = np.radians([-17.2, -45.9, -90.0, -151.5, 151.2, 90.0, 45.8, 17.1])
-FRONT = np.array([0, 1, 6, 7])
+FRONT = (0, 1, 6, 7)        # the sensors whose readings trigger crash recovery (ps0, ps1, ps6, ps7)
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ def _command(raw, behaviour, turn, walk_left, recovery_left, rng, u, dance_p, wa
         v, omega = walk_speed, turn[i]
         if behaviour[i] != BEHAVIOUR_NONE:
             v, omega = _dance(raw, i, 1.0 if behaviour[i] == BEHAVIOUR_L else -1.0, dance_p)
-        front = max(max(raw[i, 0], raw[i, 1]), max(raw[i, 6], raw[i, 7]))
+        front = max(max(raw[i, 0], raw[i, 1]), max(raw[i, 6], raw[i, 7]))     # FRONT
         if front > rec_raw and recovery_left[i] <= 0:
             recovery_left[i] = rec_ticks
         if recovery_left[i] > 0:                     # crash recovery overrides everything

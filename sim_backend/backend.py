@@ -37,7 +37,6 @@ class SimBackend(Backend):
             raise ValueError(f"arena_seeds must give {n_arenas} seeds")
         self._ir_rng = rng.new_state(seeds)
         self._ids = tuple(f"a{k}/r{m}" for k in range(n_arenas) for m in range(robots_per_arena))
-        self._speeds = np.zeros((self.n_robots, 2))
         self._arena_sizes = np.tile(np.asarray(self.world.arena_size, dtype=np.float64), (n_arenas, 1))
 
     @property
@@ -53,15 +52,7 @@ class SimBackend(Backend):
         return raw.reshape(self.n_robots, N_IR)
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
-        self._speeds[...] = speeds
-        g = self.geometry
-        per_step = g.metres_per_step
-        commands = self.world.commands
-        commands[:, 0] = (speeds[:, 0] + speeds[:, 1]) * (0.5 * per_step)     # forward speed, m/s
-        commands[:, 1] = (speeds[:, 1] - speeds[:, 0]) * (per_step / g.axle)  # turn rate, rad/s
-
-    def wheel_speeds(self) -> np.ndarray:
-        return self._speeds.copy()
+        self.world.commands[:, 0], self.world.commands[:, 1] = self.geometry.body_velocity(speeds[:, 0], speeds[:, 1])
 
     def time(self) -> float:
         return self.world.time

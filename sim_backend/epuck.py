@@ -33,10 +33,4 @@ class EpuckGeometry:
 
     def body_velocity(self, left, right):
         """Wheel speeds (steps/s) -> forward speed (m/s) and turn rate (rad/s, CCW +)."""
-        vl, vr = left * self.metres_per_step, right * self.metres_per_step
-        return 0.5 * (vl + vr), (vr - vl) / self.axle
-
-    def wheel_speeds(self, v, omega):
-        """Forward speed (m/s) and turn rate (rad/s) -> (left, right) steps/s, unclipped."""
-        half = 0.5 * omega * self.axle
-        return (v - half) / self.metres_per_step, (v + half) / self.metres_per_step
+        return (left + right) * (0.5 * self.metres_per_step), (right - left) * (self.metres_per_step / self.axle)

@@ -162,10 +162,6 @@ class World:
         self.space.reindex_shapes_for_body(self._bodies[robot])
         self._poses_valid = False
 
-    def set_commands(self, v, omega) -> None:
-        self.commands[:, 0] = v
-        self.commands[:, 1] = omega
-
     # ---- time -------------------------------------------------------------------
     def step(self) -> None:
         """One physics step of physics_dt with the current commands."""
