@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One entry point for a fresh machine: creates .venv (if needed), installs the
 # toolkit into it, then runs the demo or the test suite.
-#   bash run.sh demo   -> brain-in-a-vat learning demo into results/demo/
+#   bash run.sh demo   -> vat learning test and a learner-expert pair experiment into results/demo/
 #   bash run.sh test   -> the whole test suite
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -19,7 +19,8 @@ fi
 case "${1:-}" in
   demo)
     shift
-    exec "$VENV/bin/python" -m chains run vat --runs 10 --seed 0 --out results/demo "$@"
+    "$VENV/bin/python" -m chains run vat --runs 10 --seed 0 --out results/demo/vat "$@"
+    exec "$VENV/bin/python" -m chains run pair --runs 10 --t-learn 12m --seed 0 --out results/demo/pair "$@"
     ;;
   test)
     shift
