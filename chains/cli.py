@@ -9,7 +9,7 @@ from controller.params import BrainParams
 
 from .durations import seconds, seconds_list
 
-EXPERIMENTS = ("vat", "pair")
+EXPERIMENTS = ("vat", "pair", "chain")
 
 
 def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> BrainParams:
@@ -84,6 +84,22 @@ def build_parser() -> argparse.ArgumentParser:
     pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
     pair.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
     pair.add_argument("--no-progress", action="store_true", help="no progress bar")
+    chain = exp.add_parser("chain", help="transmission chains (thesis Chapter 5)")
+    chain.add_argument("--runs", type=positive_int, default=10, help="independent chains (default 10)")
+    chain.add_argument("--generations", type=positive_int, default=10, help="generations per chain (default 10)")
+    chain.add_argument("--t-learn", type=seconds, default=12 * 60.0, help="learning time per generation (default 12m)")
+    chain.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first chain; chain i uses seed+i")
+    chain.add_argument("--out", required=True, help="output directory")
+    chain.add_argument("--no-expert", action="store_true", help="agent 0 is a naive learner, not an expert")
+    chain.add_argument("--initial", choices=("R", "L", "both"), default="both",
+                       help="the expert's direction (default both: half R, half L)")
+    chain.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
+    chain.add_argument("--da-reward", type=float, default=1.0)
+    chain.add_argument("--da-punish", type=float, default=-0.5)
+    chain.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
+    chain.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
+    chain.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     bench = sub.add_parser("bench", help="speed of the pair simulation (see docs/performance.md)")
     bench.add_argument("--json", action="store_true", help="one JSON line")
     bench.add_argument("--repeats", type=positive_int, default=3)

@@ -63,8 +63,19 @@ def start_poses(config: PairConfig) -> tuple[tuple, tuple]:
     return (w / 2 - half, h / 2, 0.0), (w / 2 + half, h / 2, math.pi)
 
 
-def success_series(responses, expert: str, episode_ends, window: int):
-    """Rolling success after each episode: share of the last `window` responses equal to the expert's."""
+def agent1_brain_row(agents: Agents, run: int):
+    """Row in the brain batch of run ``run``'s agent1 (robot 2 * run + 1), or None if it has no brain."""
+    rows = np.flatnonzero(agents.learner_idx == 2 * run + 1)
+    return int(rows[0]) if rows.size else None
+
+
+def success_series(responses, expert, episode_ends, window: int):
+    """Rolling success after each episode: share of the last `window` responses equal to the expert's.
+
+    ``expert`` None (no expert in the pair): success is undefined (None).
+    """
+    if expert is None:
+        return [(t_end, None) for t_end in episode_ends]
     out = []
     letters = [(t, x) for t, _, x in responses]
     for t_end in episode_ends:
@@ -86,16 +97,19 @@ class EpisodeRecording:
 
 
 def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: BrainParams | None = None,
-              progress=None, record=(), partners=None) -> tuple[list[PairRun], Agents]:
+              progress=None, record=(), partners=None, initial_state=None) -> tuple[list[PairRun], Agents]:
     """Run every (seed, expert) pair for config.t_learn_s; ``record`` lists (run, episode) to record.
 
-    ``partners`` gives agent1's kind per run ("learner" by default, or "R"/"L" for expert-expert checks);
-    responses are logged for agent1 either way.
+    ``experts`` gives agent0's kind per run: "R"/"L" (a rule-based expert) or "learner" (a teacher
+    with a brain, as in transmission chains). ``partners`` gives agent1's kind ("learner" by
+    default, or "R"/"L" for expert-expert checks); responses are logged for agent1. Success is
+    counted against agent0's direction when it is an expert (None otherwise). ``initial_state``
+    (a NeuralState with one row per brain, in robot order) replaces the brains' fresh state.
     """
     seeds = [int(s) for s in seeds]
     experts = list(experts)
-    if len(experts) != len(seeds) or not set(experts) <= {"R", "L"}:
-        raise ValueError("experts must give 'R' or 'L' for every seed")
+    if len(experts) != len(seeds) or not set(experts) <= {"R", "L", "learner"}:
+        raise ValueError("experts must give 'R', 'L' or 'learner' for every seed")
     n = len(seeds)
     n_ticks = round(config.t_learn_s / TICK_S)
     reset_every = round(config.t_reset_s / TICK_S)
@@ -109,6 +123,8 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     agent_seeds = [s for seed in seeds for s in (2 * seed + 1, seed)]   # the learner's brain is keyed by the run seed
     agents = Agents(kinds, agent_seeds, learning=config.learning, brain_params=brain_params,
                     action_params=config.action)
+    if initial_state is not None:
+        agents.brain.restore(initial_state)
     observer = RewardObserver(n, config.task, TICK_S)
     expert_pose, learner_pose = start_poses(config)
     runs = [PairRun(seed=s, expert=e) for s, e in zip(seeds, experts)]
@@ -155,20 +171,23 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
             runs[k].outcomes.append((t, episode, kind, float(judged.da[k])))
         if (tick + 1) % reset_every == 0 or tick + 1 == n_ticks:
             episode_ends.append(t)
-            if agents.brain is not None and len(agents.learner_idx) == n:
+            if agents.brain is not None:
                 w = agents.brain.state.w
                 for k, run in enumerate(runs):
-                    run.episode_weights.append(w[k].copy())
+                    row = agent1_brain_row(agents, k)
+                    if row is not None:
+                        run.episode_weights.append(w[row].copy())
         if progress is not None:
             progress(1)
 
     t_end = n_ticks * TICK_S
     for k, run in enumerate(runs):
-        run.episode_success = success_series(run.responses, run.expert, episode_ends, config.success_window)
+        target = run.expert if run.expert in ("R", "L") else None
+        run.episode_success = success_series(run.responses, target, episode_ends, config.success_window)
         tail = [s for t, s in run.episode_success if t > t_end - config.final_window_s and s is not None]
         run.final_success = float(np.mean(tail)) if tail else None
         if run.episode_weights:
-            run.final_weights = agents.brain.state.w[k].copy()
+            run.final_weights = agents.brain.state.w[agent1_brain_row(agents, k)].copy()
     agents.recordings = [recordings[key] for key in record]
     return runs, agents
 

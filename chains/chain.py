@@ -1,0 +1,113 @@
+"""Transmission chains (thesis Chapter 5, Figs. 5.1-5.2).
+
+Generation g pairs a teacher with a new, naive learner for t_learn; then the
+teacher leaves and the learner becomes the next generation's teacher.
+Learning never stops: teachers keep learning while they teach. Agent 0 is a
+rule-based expert (R or L) or, without an expert, a naive learner; every
+agent lives 2 * t_learn except the first and the last. C chains run side by
+side as C arenas of one simulated world, one generation at a time.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.brain import keys_from_seeds
+from controller.network import dancer_network
+from controller.params import BrainParams
+from controller.state import NeuralState
+
+from .pair import PAIR_BRAIN, PairConfig, run_pairs
+
+DANCING = 0.9      # a generation "dances" when its learner gives one direction >= 90% of the time
+BROKEN = 0.6       # a dancing chain breaks down when a learner's rate of that direction falls below 60%
+
+
+@dataclass
+class ChainAgent:
+    generation: int
+    rates: dict                 # R/L/N over the last final_window_s of its learning role
+    success: float | None       # rate of the chain's initial direction (None without an expert)
+    weight_ratio: float         # w_L / w_R, pathway weights (docs/metrics.md)
+    state: NeuralState | None = None
+
+
+@dataclass
+class Chain:
+    seed: int
+    initial: str | None
+    agents: list = field(default_factory=list)
+
+    @property
+    def emerged_generation(self):
+        """First generation whose learner gives one direction >= 90% of the time (None if never)."""
+        for a in self.agents:
+            if max(a.rates["R"] or 0.0, a.rates["L"] or 0.0) >= DANCING:
+                return a.generation
+        return None
+
+    @property
+    def breakdowns(self) -> int:
+        """Times a chain that had been dancing (>= 90% of a direction) fell below 60% of that direction."""
+        count, dancing = 0, None
+        for a in self.agents:
+            if dancing is not None and (a.rates[dancing] or 0.0) < BROKEN:
+                count, dancing = count + 1, None
+            if dancing is None:
+                for d in ("R", "L"):
+                    if (a.rates[d] or 0.0) >= DANCING:
+                        dancing = d
+        return count
+
+
+def pathway_weights(w: np.ndarray, network=None) -> tuple[float, float]:
+    """(w_R, w_L): product of the weights along input -> hidden -> output for each behaviour."""
+    net = network or dancer_network()
+    i = net.input_node
+    return float(w[i, 1] * w[1, net.right_node]), float(w[i, 2] * w[2, net.left_node])
+
+
+def tail_rates(responses, t_end: float, window: float) -> dict:
+    letters = [x for t, _, x in responses if t > t_end - window]
+    n = len(letters)
+    return {x: (letters.count(x) / n if n else None) for x in ("R", "L", "N")}
+
+
+def generation_seed(chain_seed: int, generation: int) -> int:
+    return chain_seed * 1009 + generation
+
+
+def run_chains(seeds, initials, generations: int, config: PairConfig = PairConfig(),
+               brain_params: BrainParams | None = None, progress=None) -> list[Chain]:
+    """``initials[i]`` is "R"/"L" (agent 0 an expert) or None (agent 0 a naive learner)."""
+    seeds = [int(s) for s in seeds]
+    initials = list(initials)
+    if len(initials) != len(seeds) or not set(initials) <= {"R", "L", None}:
+        raise ValueError("initials must give 'R', 'L' or None for every chain")
+    if generations < 1:
+        raise ValueError("a chain needs at least one generation")
+    params = PAIR_BRAIN if brain_params is None else brain_params
+    network = dancer_network()
+    chains = [Chain(seed=s, initial=i) for s, i in zip(seeds, initials)]
+    teachers = [None if i else NeuralState.fresh(network, keys_from_seeds([generation_seed(s, 0)]))
+                for s, i in zip(seeds, initials)]
+    for g in range(1, generations + 1):
+        run_seeds = [generation_seed(s, g) for s in seeds]
+        kinds = [c.initial if g == 1 and c.initial else "learner" for c in chains]
+        newcomers = [NeuralState.fresh(network, keys_from_seeds([rs])) for rs in run_seeds]
+        rows = [st for teacher, new in zip(teachers, newcomers) for st in (teacher, new) if st is not None]
+        runs, agents = run_pairs(run_seeds, kinds, config, params, initial_state=NeuralState.stack(rows),
+                                 progress=progress)
+        state = agents.brain.snapshot()
+        for k, (chain, run) in enumerate(zip(chains, runs)):
+            row = int(np.flatnonzero(agents.learner_idx == 2 * k + 1)[0])
+            learner = state.select(row)
+            rates = tail_rates(run.responses, config.t_learn_s, config.final_window_s)
+            w_r, w_l = pathway_weights(learner.w[0], network)
+            chain.agents.append(ChainAgent(
+                generation=g, rates=rates,
+                success=rates[chain.initial] if chain.initial else None,
+                weight_ratio=w_l / w_r, state=learner))
+            teachers[k] = learner
+    return chains

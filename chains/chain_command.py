@@ -1,0 +1,134 @@
+"""`python -m chains run chain`: transmission chains, summary, agents.csv, neural states, figures."""
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from controller import state_io  # noqa: E402
+from controller.network import dancer_network  # noqa: E402
+from controller.state import NeuralState  # noqa: E402
+
+from . import results  # noqa: E402
+from .chain import run_chains  # noqa: E402
+from .durations import label  # noqa: E402
+from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig  # noqa: E402
+from .progress import progress_bar  # noqa: E402
+
+BASE_BRAIN = PAIR_BRAIN
+FAILED_BELOW = 0.6     # a chain has failed by generation g when a learner of 1..g had success < 0.6 (Fig. 5.4)
+
+
+def initials_for(args, n: int) -> list:
+    if args.no_expert:
+        return [None] * n
+    if args.initial == "both":
+        return ["R" if i % 2 == 0 else "L" for i in range(n)]
+    return [args.initial] * n
+
+
+def fail_rate_by_generation(chains) -> list:
+    """Cumulative share of expert-started chains that failed by each generation (None without experts)."""
+    started = [c for c in chains if c.initial]
+    if not started:
+        return []
+    n_gen = len(started[0].agents)
+    failed_at = [next((a.generation for a in c.agents if a.success is not None and a.success < FAILED_BELOW), None)
+                 for c in started]
+    return [sum(f is not None and f <= g for f in failed_at) / len(started) for g in range(1, n_gen + 1)]
+
+
+def _job(seeds, initials, generations, config, params):
+    return run_chains(seeds, initials, generations, config, params)
+
+
+def run(args, params) -> dict:
+    out = Path(args.out)
+    seeds = [args.seed + i for i in range(args.runs)]
+    initials = initials_for(args, args.runs)
+    config = PairConfig(t_learn_s=args.t_learn, t_reset_s=args.t_reset,
+                        task=dataclasses.replace(PAIR_TASK, da_reward=args.da_reward, da_punish=args.da_punish))
+    total = round(args.t_learn / 0.1) * args.generations
+    with progress_bar(total, f"chain x{args.runs}", enabled=not args.no_progress) as update:
+        if args.workers <= 1 or args.runs < 2:
+            chains = run_chains(seeds, initials, args.generations, config, params,
+                                progress=lambda k: update(k / args.runs))
+        else:
+            parts = np.array_split(np.arange(args.runs), min(args.workers, args.runs))
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=len(parts), mp_context=ctx) as pool:
+                futures = [pool.submit(_job, [seeds[i] for i in p], [initials[i] for i in p], args.generations,
+                                       config, params) for p in parts]
+                chains = []
+                for p, fut in zip(parts, futures):
+                    chains += fut.result()
+                    update(total * len(p) / args.runs)
+    summary = {
+        "experiment": "chain", "command": results.command_line(), "seed": args.seed, "versions": results.versions(),
+        "config": {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
+                   "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
+                   "brain": params.to_dict(), "runs": args.runs, "generations": args.generations,
+                   "no_expert": args.no_expert, "initial": args.initial, "workers": args.workers},
+        "fail_rate_by_generation": fail_rate_by_generation(chains),
+        "chains": [{
+            "seed": c.seed, "initial": c.initial, "emerged_generation": c.emerged_generation,
+            "breakdowns": c.breakdowns,
+            "agents": [{"generation": a.generation, "rates": a.rates, "success": a.success,
+                        "weight_ratio": a.weight_ratio} for a in c.agents],
+        } for c in chains],
+    }
+    results.write_csv(out / "agents.csv", ["chain_seed", "initial", "generation", "R", "L", "N", "success",
+                                           "weight_ratio"],
+                      ([c.seed, c.initial or "", a.generation, a.rates["R"], a.rates["L"], a.rates["N"],
+                        a.success, a.weight_ratio] for c in chains for a in c.agents))
+    network = dancer_network()
+    for c in chains:
+        state_io.save(out / "states" / f"chain{c.seed}.npz", NeuralState.stack([a.state for a in c.agents]),
+                      network, params, meta={"chain_seed": c.seed, "initial": c.initial,
+                                             "generations": [a.generation for a in c.agents]})
+    chain_figure(chains, out / "chains.png", args.t_learn)
+    summary["files"] = ["agents.csv", "chains.png", "states/chain<seed>.npz (one row per generation)"]
+    results.write_json(out / "summary.json", summary)
+    return summary
+
+
+def chain_figure(chains, path: Path, t_learn: float) -> None:
+    """Per generation: each chain's rate of its initial direction (or of R without an expert), and w_L/w_R."""
+    fig, (ax_s, ax_w) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for c in chains:
+        g = [a.generation for a in c.agents]
+        direction = c.initial or "R"
+        ax_s.plot(g, [a.rates[direction] for a in c.agents], marker=".", alpha=0.7,
+                  color={"R": "tab:red", "L": "tab:green"}.get(c.initial, "0.4"))
+        ax_w.semilogy(g, [a.weight_ratio for a in c.agents], marker=".", alpha=0.7,
+                      color={"R": "tab:red", "L": "tab:green"}.get(c.initial, "0.4"))
+    ax_s.axhline(FAILED_BELOW, color="k", ls=":", lw=0.8)
+    ax_s.set_ylabel("rate of the initial direction")
+    ax_s.set_ylim(-0.02, 1.02)
+    ax_s.set_title(f"{len(chains)} chain(s), t_learn {label(t_learn)} (red: R expert, green: L, grey: none; "
+                   "grey lines show the rate of R)")
+    ax_w.set_ylabel("w_L / w_R")
+    ax_w.set_xlabel("generation")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def report(summary: dict) -> str:
+    lines = []
+    fr = summary["fail_rate_by_generation"]
+    if fr:
+        lines.append("chain fail rate by generation: " + " ".join(f"{x:.2f}" for x in fr))
+    for c in summary["chains"]:
+        lines.append(f"  chain {c['seed']} (initial {c['initial'] or 'none'}): emerged at generation "
+                     f"{c['emerged_generation']}, {c['breakdowns']} breakdown(s); rates of R by generation "
+                     + " ".join(f"{a['rates']['R']:.2f}" if a['rates']['R'] is not None else "-" for a in c["agents"]))
+    return "\n".join(lines)
