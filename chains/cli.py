@@ -9,7 +9,7 @@ from controller.params import BrainParams
 
 from .durations import seconds, seconds_list
 
-EXPERIMENTS = ("vat", "pair", "chain")
+EXPERIMENTS = ("vat", "pair", "chain", "emergence")
 
 
 def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> BrainParams:
@@ -99,6 +99,19 @@ def build_parser() -> argparse.ArgumentParser:
     chain.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     chain.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
     chain.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    emergence = exp.add_parser("emergence", help="two naive learners discover dancing (thesis §6.1)")
+    emergence.add_argument("--runs", type=positive_int, default=20, help="pairs (default 20)")
+    emergence.add_argument("--t-learn", type=seconds, default=3600.0, help="interaction time (default 60m)")
+    emergence.add_argument("--seed", type=non_negative_int, default=0)
+    emergence.add_argument("--out", required=True, help="output directory")
+    emergence.add_argument("--threshold", type=float, default=0.9,
+                           help="discovered when an agent's R or L rate over 2 min exceeds this (Fig. 6.3: 0.8)")
+    emergence.add_argument("--t-reset", type=seconds, default=15.0)
+    emergence.add_argument("--da-reward", type=float, default=1.0)
+    emergence.add_argument("--da-punish", type=float, default=-0.5)
+    emergence.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    emergence.add_argument("--no-progress", action="store_true")
 
     bench = sub.add_parser("bench", help="speed of the pair simulation (see docs/performance.md)")
     bench.add_argument("--json", action="store_true", help="one JSON line")

@@ -50,6 +50,7 @@ class PairRun:
     seed: int
     expert: str
     responses: list = field(default_factory=list)   # (t_s, episode, letter) of every learner response
+    agent0_responses: list = field(default_factory=list)   # the same for agent0 (expert or teacher)
     outcomes: list = field(default_factory=list)    # (t_s, episode, "dance" | "crash", da)
     episode_success: list = field(default_factory=list)   # (t_end_s, success or None) after each episode
     episode_weights: list = field(default_factory=list)   # weights at each episode end
@@ -128,7 +129,6 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     observer = RewardObserver(n, config.task, TICK_S)
     expert_pose, learner_pose = start_poses(config)
     runs = [PairRun(seed=s, expert=e) for s, e in zip(seeds, experts)]
-    learner_rows = np.arange(n) * 2 + 1               # agent1 of each run (the learner)
     da_robots = np.zeros(2 * n)
     episode_ends = []
     recordings = {(r, e): EpisodeRecording(r, e) for r, e in record}
@@ -151,9 +151,10 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
         world.set_wheel_speeds(wheels)
         world.advance(TICK_S)
         t = round((tick + 1) * TICK_S, 6)
-        events = agents.events[learner_rows]
-        for k in np.flatnonzero(events):
-            runs[k].responses.append((t, episode, LETTER[int(events[k])]))
+        events = agents.events
+        for i in np.flatnonzero(events):
+            log = runs[i // 2].responses if i % 2 else runs[i // 2].agent0_responses
+            log.append((t, episode, LETTER[int(events[i])]))
         judged = observer.update(t, world.poses().reshape(n, 2, 3))
         da_robots = np.repeat(judged.da, 2)
         if runs_recorded:

@@ -82,3 +82,25 @@ def test_chain_cli_outputs_and_workers_agree(tmp_path):
     from controller import state_io
     state, *_ = state_io.load(tmp_path / "a" / "states" / "chain0.npz")
     assert state.n_agents == 2
+
+
+def test_discovery_rule_by_hand():
+    from chains.emergence import discovery
+    from chains.pair import PairRun
+    run = PairRun(seed=0, expert="learner")
+    run.agent0_responses = [(t, 0, "R" if t < 100 else "L") for t in range(10, 400, 10)]
+    run.responses = [(t, 0, "R" if t % 20 else "L") for t in range(10, 400, 10)]   # 50/50: never
+    ends = list(range(15, 400, 15))
+    t, d = discovery(run, ends, 0.9)
+    # window (t - 120, t]: at t = 195 it holds R at 80, 90 and L at 100..190 (10/12 = 0.83);
+    # at t = 210 it holds only L (100..210): discovered, L
+    assert d == "L" and t == 210
+
+
+def test_emergence_cli(tmp_path):
+    out = tmp_path / "em"
+    assert main(["run", "emergence", "--runs", "2", "--t-learn", "3m", "--out", str(out), "--no-progress"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert [p["seed"] for p in s["pairs"]] == [0, 1]
+    assert all(set(p) == {"seed", "discovered_s", "direction"} for p in s["pairs"])
+    assert (out / "emergence.png").stat().st_size > 3000
