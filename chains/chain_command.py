@@ -71,7 +71,7 @@ def run(args, params) -> dict:
                     chains += fut.result()
                     update(total * len(p) / args.runs)
     summary = {
-        "experiment": "chain", "command": results.command_line(), "seed": args.seed, "versions": results.versions(),
+        "experiment": getattr(args, "experiment", "chain"), "command": results.command_line(), "seed": args.seed, "versions": results.versions(),
         "config": {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
                    "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
                    "brain": params.to_dict(), "runs": args.runs, "generations": args.generations,

@@ -9,7 +9,7 @@ from controller.params import BrainParams
 
 from .durations import seconds, seconds_list
 
-EXPERIMENTS = ("vat", "pair", "chain", "emergence")
+EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence")
 
 
 def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> BrainParams:
@@ -84,21 +84,28 @@ def build_parser() -> argparse.ArgumentParser:
     pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
     pair.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
     pair.add_argument("--no-progress", action="store_true", help="no progress bar")
-    chain = exp.add_parser("chain", help="transmission chains (thesis Chapter 5)")
-    chain.add_argument("--runs", type=positive_int, default=10, help="independent chains (default 10)")
-    chain.add_argument("--generations", type=positive_int, default=10, help="generations per chain (default 10)")
-    chain.add_argument("--t-learn", type=seconds, default=12 * 60.0, help="learning time per generation (default 12m)")
-    chain.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first chain; chain i uses seed+i")
-    chain.add_argument("--out", required=True, help="output directory")
-    chain.add_argument("--no-expert", action="store_true", help="agent 0 is a naive learner, not an expert")
-    chain.add_argument("--initial", choices=("R", "L", "both"), default="both",
-                       help="the expert's direction (default both: half R, half L)")
-    chain.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
-    chain.add_argument("--da-reward", type=float, default=1.0)
-    chain.add_argument("--da-punish", type=float, default=-0.5)
-    chain.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
-    chain.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
-    chain.add_argument("--no-progress", action="store_true", help="no progress bar")
+    for name, help_text, generations, t_learn in (
+            ("chain", "transmission chains (thesis Chapter 5)", 10, 12 * 60.0),
+            ("long-chain", "long chains without an expert (thesis §6.2)", 50, 15 * 60.0)):
+        chain = exp.add_parser(name, help=help_text)
+        chain.add_argument("--runs", type=positive_int, default=10 if name == "chain" else 4,
+                           help="independent chains")
+        chain.add_argument("--generations", type=positive_int, default=generations, help="generations per chain")
+        chain.add_argument("--t-learn", type=seconds, default=t_learn, help="learning time per generation")
+        chain.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first chain; chain i uses seed+i")
+        chain.add_argument("--out", required=True, help="output directory")
+        if name == "chain":
+            chain.add_argument("--no-expert", action="store_true", help="agent 0 is a naive learner, not an expert")
+            chain.add_argument("--initial", choices=("R", "L", "both"), default="both",
+                               help="the expert's direction (default both: half R, half L)")
+        else:
+            chain.set_defaults(no_expert=True, initial=None)
+        chain.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
+        chain.add_argument("--da-reward", type=float, default=1.0)
+        chain.add_argument("--da-punish", type=float, default=-0.5)
+        chain.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
+        chain.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
+        chain.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     emergence = exp.add_parser("emergence", help="two naive learners discover dancing (thesis §6.1)")
     emergence.add_argument("--runs", type=positive_int, default=20, help="pairs (default 20)")
@@ -130,7 +137,8 @@ def main(argv=None) -> int:
 
         if args.experiment == "vat" and args.minutes < 1:
             raise SystemExit("error: --minutes must be at least 1 (rates are measured over the last minute)")
-        command = importlib.import_module(f".{args.experiment}_command", __package__)
+        module = {"long-chain": "chain"}.get(args.experiment, args.experiment)
+        command = importlib.import_module(f".{module}_command", __package__)
         params = parse_assignments(args.set, getattr(command, "BASE_BRAIN", None))
         Path(args.out).mkdir(parents=True, exist_ok=True)
         summary = command.run(args, params)
