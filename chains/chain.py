@@ -78,36 +78,63 @@ def generation_seed(chain_seed: int, generation: int) -> int:
     return chain_seed * 1009 + generation
 
 
-def run_chains(seeds, initials, generations: int, config: PairConfig = PairConfig(),
-               brain_params: BrainParams | None = None, progress=None) -> list[Chain]:
-    """``initials[i]`` is "R"/"L" (agent 0 an expert) or None (agent 0 a naive learner)."""
+def _generation(run_seeds, kinds, config, params, initial_state):
+    """One generation for a batch of chains: the runs, and each run's new learner's final state."""
+    runs, agents = run_pairs(run_seeds, kinds, config, params, initial_state=initial_state)
+    state = agents.brain.snapshot()
+    rows = [int(np.flatnonzero(agents.learner_idx == 2 * k + 1)[0]) for k in range(len(run_seeds))]
+    return [r.responses for r in runs], state.select(rows)
+
+
+def new_chains(seeds, initials) -> tuple[list, list]:
+    """Chains before generation 1, and their agent-0 brains (None for an expert)."""
     seeds = [int(s) for s in seeds]
     initials = list(initials)
     if len(initials) != len(seeds) or not set(initials) <= {"R", "L", None}:
         raise ValueError("initials must give 'R', 'L' or None for every chain")
+    network = dancer_network()
+    teachers = [None if i else NeuralState.fresh(network, keys_from_seeds([generation_seed(s, 0)]))
+                for s, i in zip(seeds, initials)]
+    return [Chain(seed=s, initial=i) for s, i in zip(seeds, initials)], teachers
+
+
+def advance_chains(chains, teachers, generation: int, config: PairConfig, params: BrainParams,
+                   executor=None, chunks: int = 1) -> None:
+    """Run one generation of every chain in place (over ``executor`` in ``chunks`` if given)."""
+    network = dancer_network()
+    run_seeds = [generation_seed(c.seed, generation) for c in chains]
+    kinds = [c.initial if generation == 1 and c.initial else "learner" for c in chains]
+    newcomers = [NeuralState.fresh(network, keys_from_seeds([rs])) for rs in run_seeds]
+
+    def job(idx):
+        rows = [st for i in idx for st in (teachers[i], newcomers[i]) if st is not None]
+        return ([run_seeds[i] for i in idx], [kinds[i] for i in idx], config, params, NeuralState.stack(rows))
+
+    parts = np.array_split(np.arange(len(chains)), max(1, min(chunks, len(chains))))
+    if executor is None:
+        outputs = [_generation(*job(idx)) for idx in parts]
+    else:
+        outputs = [f.result() for f in [executor.submit(_generation, *job(idx)) for idx in parts]]
+    for idx, (responses, learners) in zip(parts, outputs):
+        for j, i in enumerate(idx):
+            chain, learner = chains[i], learners.select(j)
+            rates = tail_rates(responses[j], config.t_learn_s, config.final_window_s)
+            w_r, w_l = pathway_weights(learner.w[0], network)
+            chain.agents.append(ChainAgent(generation=generation, rates=rates,
+                                           success=rates[chain.initial] if chain.initial else None,
+                                           weight_ratio=w_l / w_r, state=learner))
+            teachers[i] = learner
+
+
+def run_chains(seeds, initials, generations: int, config: PairConfig = PairConfig(),
+               brain_params: BrainParams | None = None, progress=None) -> list[Chain]:
+    """``initials[i]`` is "R"/"L" (agent 0 an expert) or None (agent 0 a naive learner)."""
     if generations < 1:
         raise ValueError("a chain needs at least one generation")
     params = PAIR_BRAIN if brain_params is None else brain_params
-    network = dancer_network()
-    chains = [Chain(seed=s, initial=i) for s, i in zip(seeds, initials)]
-    teachers = [None if i else NeuralState.fresh(network, keys_from_seeds([generation_seed(s, 0)]))
-                for s, i in zip(seeds, initials)]
+    chains, teachers = new_chains(seeds, initials)
     for g in range(1, generations + 1):
-        run_seeds = [generation_seed(s, g) for s in seeds]
-        kinds = [c.initial if g == 1 and c.initial else "learner" for c in chains]
-        newcomers = [NeuralState.fresh(network, keys_from_seeds([rs])) for rs in run_seeds]
-        rows = [st for teacher, new in zip(teachers, newcomers) for st in (teacher, new) if st is not None]
-        runs, agents = run_pairs(run_seeds, kinds, config, params, initial_state=NeuralState.stack(rows),
-                                 progress=progress)
-        state = agents.brain.snapshot()
-        for k, (chain, run) in enumerate(zip(chains, runs)):
-            row = int(np.flatnonzero(agents.learner_idx == 2 * k + 1)[0])
-            learner = state.select(row)
-            rates = tail_rates(run.responses, config.t_learn_s, config.final_window_s)
-            w_r, w_l = pathway_weights(learner.w[0], network)
-            chain.agents.append(ChainAgent(
-                generation=g, rates=rates,
-                success=rates[chain.initial] if chain.initial else None,
-                weight_ratio=w_l / w_r, state=learner))
-            teachers[k] = learner
+        advance_chains(chains, teachers, g, config, params)
+        if progress is not None:
+            progress(round(config.t_learn_s / 0.1) * len(chains))
     return chains

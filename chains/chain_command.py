@@ -10,19 +10,19 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 from controller import state_io  # noqa: E402
 from controller.network import dancer_network  # noqa: E402
 from controller.state import NeuralState  # noqa: E402
 
 from . import results  # noqa: E402
-from .chain import run_chains  # noqa: E402
+from .chain import Chain, ChainAgent, advance_chains, new_chains  # noqa: E402
 from .durations import label  # noqa: E402
 from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig  # noqa: E402
 from .progress import progress_bar  # noqa: E402
 
 BASE_BRAIN = PAIR_BRAIN
+RESUMABLE = True      # checkpoints after every generation; `python -m chains resume DIR` continues
 FAILED_BELOW = 0.6     # a chain has failed by generation g when a learner of 1..g had success < 0.6 (Fig. 5.4)
 
 
@@ -45,8 +45,38 @@ def fail_rate_by_generation(chains) -> list:
     return [sum(f is not None and f <= g for f in failed_at) / len(started) for g in range(1, n_gen + 1)]
 
 
-def _job(seeds, initials, generations, config, params):
-    return run_chains(seeds, initials, generations, config, params)
+CHECKPOINT = "checkpoint.json"
+CHECKPOINT_STATES = "checkpoint_states.npz"
+
+
+def save_checkpoint(out: Path, generation: int, chains, params) -> None:
+    """After a generation: the chain records and every agent's state, written atomically (states first)."""
+    states = NeuralState.stack([a.state for c in chains for a in c.agents])
+    state_io.save(out / CHECKPOINT_STATES, states, dancer_network(), params, meta={"generation": generation})
+    results.write_json(out / CHECKPOINT, {"generation": generation, "chains": [
+        {"seed": c.seed, "initial": c.initial,
+         "agents": [{"generation": a.generation, "rates": a.rates, "success": a.success,
+                     "weight_ratio": a.weight_ratio} for a in c.agents]} for c in chains]})
+
+
+def load_checkpoint(out: Path):
+    """(generation done, chains with their agents' states) or None if there is no checkpoint."""
+    if not (out / CHECKPOINT).exists():
+        return None
+    import json
+    record = json.loads((out / CHECKPOINT).read_text())
+    states, *_ = state_io.load(out / CHECKPOINT_STATES)
+    chains, row = [], 0
+    for c in record["chains"]:
+        chain = Chain(seed=c["seed"], initial=c["initial"])
+        for a in c["agents"]:
+            chain.agents.append(ChainAgent(a["generation"], a["rates"], a["success"], a["weight_ratio"],
+                                           states.select(row)))
+            row += 1
+        chains.append(chain)
+    if row != states.n_agents:
+        raise SystemExit(f"error: {out / CHECKPOINT} and {out / CHECKPOINT_STATES} disagree; delete both to restart")
+    return record["generation"], chains
 
 
 def run(args, params) -> dict:
@@ -55,27 +85,32 @@ def run(args, params) -> dict:
     initials = initials_for(args, args.runs)
     config = PairConfig(t_learn_s=args.t_learn, t_reset_s=args.t_reset,
                         task=dataclasses.replace(PAIR_TASK, da_reward=args.da_reward, da_punish=args.da_punish))
-    total = round(args.t_learn / 0.1) * args.generations
-    with progress_bar(total, f"chain x{args.runs}", enabled=not args.no_progress) as update:
-        if args.workers <= 1 or args.runs < 2:
-            chains = run_chains(seeds, initials, args.generations, config, params,
-                                progress=lambda k: update(k / args.runs))
-        else:
-            parts = np.array_split(np.arange(args.runs), min(args.workers, args.runs))
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=len(parts), mp_context=ctx) as pool:
-                futures = [pool.submit(_job, [seeds[i] for i in p], [initials[i] for i in p], args.generations,
-                                       config, params) for p in parts]
-                chains = []
-                for p, fut in zip(parts, futures):
-                    chains += fut.result()
-                    update(total * len(p) / args.runs)
+    chains, teachers = new_chains(seeds, initials)
+    done = 0
+    resumed = load_checkpoint(out)
+    if resumed is not None:
+        done, chains = resumed
+        teachers = [c.agents[-1].state for c in chains]
+    per_generation = round(args.t_learn / 0.1)
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=args.workers, mp_context=ctx) if args.workers > 1 else None
+    try:
+        with progress_bar(per_generation * args.generations, f"{args.experiment} x{args.runs}",
+                          enabled=not args.no_progress) as update:
+            update(per_generation * done)
+            for g in range(done + 1, args.generations + 1):
+                advance_chains(chains, teachers, g, config, params, pool, args.workers)
+                save_checkpoint(out, g, chains, params)
+                update(per_generation)
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     summary = {
-        "experiment": getattr(args, "experiment", "chain"), "command": results.command_line(), "seed": args.seed, "versions": results.versions(),
+        "experiment": getattr(args, "experiment", "chain"), "command": getattr(args, "command_line", None) or results.command_line(), "seed": args.seed, "versions": results.versions(),
         "config": {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
                    "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
                    "brain": params.to_dict(), "runs": args.runs, "generations": args.generations,
-                   "no_expert": args.no_expert, "initial": args.initial, "workers": args.workers},
+                   "no_expert": args.no_expert, "initial": args.initial},
         "fail_rate_by_generation": fail_rate_by_generation(chains),
         "chains": [{
             "seed": c.seed, "initial": c.initial, "emerged_generation": c.emerged_generation,

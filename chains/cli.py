@@ -34,6 +34,47 @@ def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> Brai
         raise SystemExit(f"error: {exc}") from None
 
 
+RUN_RECORD = "run.json"
+
+
+def save_run_record(args) -> None:
+    """What `resume` needs to continue the run: its arguments and command line (written once, atomically)."""
+    from .results import command_line, write_json
+
+    path = Path(args.out) / RUN_RECORD
+    record = {"argv": sys.argv[1:] if getattr(args, "argv", None) is None else args.argv,
+              "command_line": command_line(), "args": {k: v for k, v in vars(args).items() if k != "argv"}}
+    if path.exists():
+        old = __import__("json").loads(path.read_text())
+        if old["args"] != record["args"]:
+            raise SystemExit(f"error: {args.out} holds a different run ({path}); use another --out, or "
+                             f"`python -m chains resume {args.out}` to continue it")
+        return
+    write_json(path, record)
+
+
+def resume(args) -> int:
+    import importlib
+    import json
+    from argparse import Namespace
+
+    path = Path(args.dir) / RUN_RECORD
+    if not path.exists():
+        raise SystemExit(f"error: {path} not found: nothing to resume (only chain and long-chain runs resume)")
+    record = json.loads(path.read_text())
+    run_args = Namespace(**record["args"])
+    run_args.out = args.dir
+    run_args.no_progress = args.no_progress or run_args.no_progress
+    run_args.command_line = record["command_line"]
+    module = {"long-chain": "chain"}.get(run_args.experiment, run_args.experiment)
+    command = importlib.import_module(f".{module}_command", __package__)
+    params = parse_assignments(run_args.set, getattr(command, "BASE_BRAIN", None))
+    summary = command.run(run_args, params)
+    print(command.report(summary))
+    print(f"wrote {Path(args.dir) / 'summary.json'} and the files it lists")
+    return 0
+
+
 def positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -120,6 +161,10 @@ def build_parser() -> argparse.ArgumentParser:
     emergence.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     emergence.add_argument("--no-progress", action="store_true")
 
+    resume = sub.add_parser("resume", help="continue an interrupted chain or long-chain run")
+    resume.add_argument("dir", help="the --out directory of the interrupted run")
+    resume.add_argument("--no-progress", action="store_true")
+
     bench = sub.add_parser("bench", help="speed of the pair simulation (see docs/performance.md)")
     bench.add_argument("--json", action="store_true", help="one JSON line")
     bench.add_argument("--repeats", type=positive_int, default=3)
@@ -132,6 +177,8 @@ def main(argv=None) -> int:
         from . import bench
 
         return bench.main(args)
+    if args.command == "resume":
+        return resume(args)
     if args.command == "run":
         import importlib
 
@@ -141,6 +188,8 @@ def main(argv=None) -> int:
         command = importlib.import_module(f".{module}_command", __package__)
         params = parse_assignments(args.set, getattr(command, "BASE_BRAIN", None))
         Path(args.out).mkdir(parents=True, exist_ok=True)
+        if getattr(command, "RESUMABLE", False):
+            save_run_record(args)
         summary = command.run(args, params)
         print(command.report(summary))
         print(f"wrote {Path(args.out) / 'summary.json'} and the files it lists")
