@@ -2,8 +2,6 @@
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +16,7 @@ from controller.state import NeuralState  # noqa: E402
 from . import results  # noqa: E402
 from .chain import Chain, ChainAgent, advance_chains, new_chains  # noqa: E402
 from .durations import label  # noqa: E402
+from .executors import executor  # noqa: E402
 from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig  # noqa: E402
 from .progress import progress_bar  # noqa: E402
 
@@ -92,19 +91,14 @@ def run(args, params) -> dict:
         done, chains = resumed
         teachers = [c.agents[-1].state for c in chains]
     per_generation = round(args.t_learn / 0.1)
-    ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=args.workers, mp_context=ctx) if args.workers > 1 else None
-    try:
-        with progress_bar(per_generation * args.generations, f"{args.experiment} x{args.runs}",
-                          enabled=not args.no_progress) as update:
-            update(per_generation * done)
-            for g in range(done + 1, args.generations + 1):
-                advance_chains(chains, teachers, g, config, params, pool, args.workers)
-                save_checkpoint(out, g, chains, params)
-                update(per_generation)
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
+    with executor(args.workers, getattr(args, "dask", None)) as (pool, chunks), \
+            progress_bar(per_generation * args.generations, f"{args.experiment} x{args.runs}",
+                         enabled=not args.no_progress) as update:
+        update(per_generation * done)
+        for g in range(done + 1, args.generations + 1):
+            advance_chains(chains, teachers, g, config, params, pool, chunks)
+            save_checkpoint(out, g, chains, params)
+            update(per_generation)
     summary = {
         "experiment": getattr(args, "experiment", "chain"), "command": getattr(args, "command_line", None) or results.command_line(), "seed": args.seed, "versions": results.versions(),
         "config": {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},

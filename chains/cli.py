@@ -122,6 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
     pair.add_argument("--repeat-dance", type=seconds, default=None, metavar="DURATION",
                       help="reward a continuing dance again every DURATION (default 0.1s: every tick)")
     pair.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
+    pair.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
     pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
     pair.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
     pair.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -145,6 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
         chain.add_argument("--da-reward", type=float, default=1.0)
         chain.add_argument("--da-punish", type=float, default=-0.5)
         chain.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
+        chain.add_argument("--dask", metavar="ADDRESS",
+                           help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
         chain.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
         chain.add_argument("--no-progress", action="store_true", help="no progress bar")
 

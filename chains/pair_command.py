@@ -2,9 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
 import statistics
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +11,7 @@ from controller.params import BrainParams
 
 from . import pair_figures, results
 from .durations import label
+from .executors import executor
 from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig, episode_responses, run_pairs
 
 BASE_BRAIN = PAIR_BRAIN      # --set changes these
@@ -31,25 +30,23 @@ def _chunk_job(seeds, experts, config, params, record):
     return runs, state, agents.recordings
 
 
-def run_condition(seeds, experts, config, params, workers: int, progress, record) -> tuple[list, object, list]:
-    """All runs of one t_learn, in one batch or split over worker processes (same numbers either way)."""
-    if workers <= 1 or len(seeds) < 2:
+def run_condition(seeds, experts, config, params, pool, chunks: int, progress, record) -> tuple[list, object, list]:
+    """All runs of one t_learn, in this process or split over an executor (same numbers either way)."""
+    if pool is None or len(seeds) < 2:
         runs, agents = run_pairs(seeds, experts, config, params, progress=progress, record=record)
         return runs, agents.brain.snapshot(), agents.recordings
-    chunks = np.array_split(np.arange(len(seeds)), min(workers, len(seeds)))
-    ctx = multiprocessing.get_context("spawn")
+    parts = np.array_split(np.arange(len(seeds)), min(chunks, len(seeds)))
+    futures = [pool.submit(_chunk_job, [seeds[i] for i in c], [experts[i] for i in c], config, params,
+                           [(r - c[0], e) for r, e in record if c[0] <= r <= c[-1]]) for c in parts]
     out_runs, states, recordings = [], [], []
-    with ProcessPoolExecutor(max_workers=len(chunks), mp_context=ctx) as pool:
-        futures = [pool.submit(_chunk_job, [seeds[i] for i in c], [experts[i] for i in c], config, params,
-                               [(r - c[0], e) for r, e in record if c[0] <= r <= c[-1]]) for c in chunks]
-        for c, fut in zip(chunks, futures):
-            runs, state, recs = fut.result()
-            out_runs += runs
-            states.append(state)
-            for rec in recs:
-                rec.run += int(c[0])
-            recordings += recs
-            progress(round(config.t_learn_s / 0.1) * len(c) / len(seeds))
+    for c, fut in zip(parts, futures):
+        runs, state, recs = fut.result()
+        out_runs += runs
+        states.append(state)
+        for rec in recs:
+            rec.run += int(c[0])
+        recordings += recs
+        progress(round(config.t_learn_s / 0.1) * len(c) / len(seeds))
     from controller.state import NeuralState
     return out_runs, NeuralState.stack(states), recordings
 
@@ -122,12 +119,13 @@ def run(args, params: BrainParams) -> dict:
     total_ticks = sum(round(t / 0.1) for t in args.t_learn)
     header_base = {"experiment": "pair", "command": results.command_line(), "seed": args.seed,
                    "versions": results.versions()}
-    with progress_bar(total_ticks, f"pair x{args.runs}", enabled=not args.no_progress) as update:
+    with executor(args.workers, getattr(args, "dask", None)) as (pool, chunks), \
+            progress_bar(total_ticks, f"pair x{args.runs}", enabled=not args.no_progress) as update:
         for t_learn in args.t_learn:
             config = PairConfig(t_learn_s=t_learn, t_reset_s=args.t_reset, learning=not args.no_learning, task=task)
             n_episodes = round(t_learn / args.t_reset + 0.4999)
             record = [(0, 0), (0, n_episodes - 1)] if args.render else []
-            runs, state, recordings = run_condition(seeds, experts, config, params, args.workers, update, record)
+            runs, state, recordings = run_condition(seeds, experts, config, params, pool, chunks, update, record)
             sub = out if len(args.t_learn) == 1 else out / f"t_learn_{label(t_learn)}"
             header = {**header_base, "config": {
                 "pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},

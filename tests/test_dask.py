@@ -1,0 +1,40 @@
+"""The Dask path: experiments on a real dask.distributed LocalCluster (loopback) give the local numbers."""
+import json
+
+import pytest
+
+from chains.cli import main
+
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None, silence_logs=40) as c:
+        yield c
+
+
+def test_chain_on_dask_equals_local(tmp_path, cluster):
+    args = ["run", "chain", "--runs", "3", "--generations", "2", "--t-learn", "1m", "--no-progress"]
+    assert main(args + ["--out", str(tmp_path / "local")]) == 0
+    assert main(args + ["--dask", cluster.scheduler_address, "--out", str(tmp_path / "dask")]) == 0
+    local = json.loads((tmp_path / "local" / "summary.json").read_text())
+    remote = json.loads((tmp_path / "dask" / "summary.json").read_text())
+    assert local["chains"] == remote["chains"]
+
+
+def test_pair_on_dask_equals_local(tmp_path, cluster):
+    args = ["run", "pair", "--runs", "3", "--t-learn", "1m", "--no-render", "--no-progress"]
+    assert main(args + ["--out", str(tmp_path / "local")]) == 0
+    assert main(args + ["--dask", cluster.scheduler_address, "--out", str(tmp_path / "dask")]) == 0
+    local = json.loads((tmp_path / "local" / "summary.json").read_text())
+    remote = json.loads((tmp_path / "dask" / "summary.json").read_text())
+    assert local["runs"] == remote["runs"]
+
+
+def test_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("EPUCK_DASK_CONNECT_TIMEOUT", "2s")
+    with pytest.raises(SystemExit, match="cannot reach the Dask scheduler"):
+        main(["run", "chain", "--runs", "2", "--generations", "1", "--t-learn", "30s", "--no-progress",
+              "--dask", "tcp://127.0.0.1:9", "--out", str(tmp_path)])
