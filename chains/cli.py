@@ -9,7 +9,7 @@ from controller.params import BrainParams
 
 from .durations import seconds, seconds_list
 
-EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence")
+EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence", "thesis")
 
 
 def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> BrainParams:
@@ -161,8 +161,19 @@ def build_parser() -> argparse.ArgumentParser:
     emergence.add_argument("--t-reset", type=seconds, default=15.0)
     emergence.add_argument("--da-reward", type=float, default=1.0)
     emergence.add_argument("--da-punish", type=float, default=-0.5)
+    emergence.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
+    emergence.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster (docs/scaling.md)")
     emergence.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     emergence.add_argument("--no-progress", action="store_true")
+
+    thesis = exp.add_parser("thesis", help="every experiment of Chapters 4-6 and report.md")
+    thesis.add_argument("--out", required=True, help="output directory")
+    thesis.add_argument("--seed", type=non_negative_int, default=0)
+    thesis.add_argument("--scale", type=float, default=1.0, help="fraction of the thesis's run counts (default 1)")
+    thesis.add_argument("--workers", type=positive_int, default=1)
+    thesis.add_argument("--dask", metavar="ADDRESS")
+    thesis.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    thesis.add_argument("--no-progress", action="store_true")
 
     resume = sub.add_parser("resume", help="continue an interrupted chain or long-chain run")
     resume.add_argument("dir", help="the --out directory of the interrupted run")

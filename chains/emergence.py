@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .chain import tail_rates
-from .pair import PairConfig, run_pairs
+from .pair import PairConfig
 
 
 @dataclass
@@ -32,8 +32,11 @@ def discovery(run, episode_ends, threshold: float, window_s: float = 120.0) -> t
 
 
 def run_emergence(seeds, config: PairConfig = PairConfig(t_learn_s=3600.0), brain_params=None,
-                  threshold: float = 0.9, progress=None) -> list[Discovery]:
+                  threshold: float = 0.9, progress=None, pool=None, chunks: int = 1) -> list[Discovery]:
+    from .pair_command import run_condition
+
     seeds = list(seeds)
-    runs, _ = run_pairs(seeds, ["learner"] * len(seeds), config, brain_params, progress=progress)
+    runs, _, _ = run_condition(seeds, ["learner"] * len(seeds), config, brain_params, pool, chunks,
+                               progress or (lambda k: None), record=[])
     ends = [t for t, _ in runs[0].episode_success]
     return [Discovery(r.seed, *discovery(r, ends, threshold)) for r in runs]

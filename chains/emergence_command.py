@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 
 from . import results  # noqa: E402
 from .emergence import run_emergence  # noqa: E402
+from .executors import executor  # noqa: E402
 from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig  # noqa: E402
 from .progress import progress_bar  # noqa: E402
 
@@ -24,8 +25,9 @@ def run(args, params) -> dict:
     config = PairConfig(t_learn_s=args.t_learn, t_reset_s=args.t_reset,
                         task=dataclasses.replace(PAIR_TASK, da_reward=args.da_reward, da_punish=args.da_punish))
     seeds = [args.seed + i for i in range(args.runs)]
-    with progress_bar(round(args.t_learn / 0.1), f"emergence x{args.runs}", enabled=not args.no_progress) as update:
-        found = run_emergence(seeds, config, params, args.threshold, progress=update)
+    with executor(args.workers, args.dask) as (pool, chunks), \
+            progress_bar(round(args.t_learn / 0.1), f"emergence x{args.runs}", enabled=not args.no_progress) as update:
+        found = run_emergence(seeds, config, params, args.threshold, progress=update, pool=pool, chunks=chunks)
     times = sorted(d.discovered_s for d in found if d.discovered_s is not None)
     summary = {
         "experiment": "emergence", "command": results.command_line(), "seed": args.seed,

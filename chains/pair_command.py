@@ -26,13 +26,13 @@ def experts_for(choice: str, n: int) -> list[str]:
 
 def _chunk_job(seeds, experts, config, params, record):
     runs, agents = run_pairs(seeds, experts, config, params, record=record)
-    state = agents.brain.snapshot() if agents.brain is not None else None
-    return runs, state, agents.recordings
+    return runs, agents.brain.snapshot(), agents.recordings
 
 
 def run_condition(seeds, experts, config, params, pool, chunks: int, progress, record) -> tuple[list, object, list]:
     """All runs of one t_learn, in this process or split over an executor (same numbers either way)."""
     if pool is None or len(seeds) < 2:
+        params = PAIR_BRAIN if params is None else params
         runs, agents = run_pairs(seeds, experts, config, params, progress=progress, record=record)
         return runs, agents.brain.snapshot(), agents.recordings
     parts = np.array_split(np.arange(len(seeds)), min(chunks, len(seeds)))

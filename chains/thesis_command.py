@@ -1,0 +1,120 @@
+"""`python -m chains run thesis`: every experiment of thesis Chapters 4-6 at the thesis's sizes, and a report.
+
+One sub-folder per experiment, each with its own summary.json, and DIR/report.md putting each of our
+statistics beside the thesis's value. ``--scale 0.1`` runs a tenth of the runs, for a quick look.
+"""
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from pathlib import Path
+
+from . import results
+from .durations import label
+
+PAIR_TIMES = ["1m", "3m", "5m", "7m", "10m", "12m", "15m", "20m"]
+CHAIN_TIMES = ["1m", "3m", "5m", "7m", "10m", "12m", "15m", "20m"]
+REWARD_CONDITIONS = [(1.0, -0.5), (1.0, -1.0), (0.5, -0.5), (0.5, -1.0)]
+THESIS_PAIRS = {"5m": "0.65 (0.17)", "7m": "0.78 (0.18)", "10m": "0.95 (0.10)", "12m": "0.99 (0.05)",
+                "15m": "≈ 1", "20m": "≈ 1"}
+THESIS_CHAINS = {"1m": "nearly all fail from generation 1", "3m": "most fail by generation 3",
+                 "5m": "most fail by generation 3", "12m": "4 of 10 failed by generation 9",
+                 "15m": "none fail in 10 generations", "20m": "none fail in 10 generations"}
+
+
+def plan(scale: float) -> list[tuple[str, list[str]]]:
+    n = lambda k: max(2, round(k * scale))  # noqa: E731
+    steps = [("pairs", ["pair", "--runs", str(n(50)), "--t-learn", ",".join(PAIR_TIMES), "--no-render"]),
+             ("pairs_no_learning", ["pair", "--runs", str(n(50)), "--t-learn", "12m", "--no-learning", "--no-render"])]
+    steps += [(f"chain_{t}", ["chain", "--runs", str(n(10)), "--generations", "10", "--t-learn", t])
+              for t in CHAIN_TIMES]
+    steps.append(("emergence", ["emergence", "--runs", str(n(60)), "--t-learn", "60m"]))
+    steps += [(f"emergence_da{r:g}_{p:g}", ["emergence", "--runs", str(n(20)), "--t-learn", "60m", "--threshold", "0.8",
+                                            "--da-reward", str(r), "--da-punish", str(p)])
+              for r, p in REWARD_CONDITIONS]
+    steps += [(f"long_chain_{t}", ["long-chain", "--runs", str(n(4)), "--generations", "50", "--t-learn", t])
+              for t in ("12m", "15m")]
+    return steps
+
+
+def run(args, params) -> dict:
+    from .cli import main as cli_main
+
+    out = Path(args.out)
+    extra = ["--seed", str(args.seed), "--no-progress"] + (["--workers", str(args.workers)] if args.workers > 1 else []) \
+        + (["--dask", args.dask] if args.dask else []) + [x for s in args.set for x in ("--set", s)]
+    timings = {}
+    for name, argv in plan(args.scale):
+        sub = out / name
+        if (sub / "summary.json").exists():          # done in an earlier, interrupted run of this command
+            timings[name] = None
+            continue
+        start = time.perf_counter()
+        print(f"[thesis] {name}: python -m chains run {' '.join(argv)}", flush=True)
+        cli_main(["run", *argv, "--out", str(sub), *extra])
+        timings[name] = time.perf_counter() - start
+    summary = {"experiment": "thesis", "command": results.command_line(), "scale": args.scale,
+               "versions": results.versions(), "wall_s": timings,
+               "total_wall_s": sum(t for t in timings.values() if t is not None)}
+    results.write_json(out / "summary.json", summary)
+    (out / "report.md").write_text(report_markdown(out, summary))
+    return summary
+
+
+def _load(path: Path):
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _minutes(s):
+    return "–" if s is None else f"{s / 60:.0f} min"
+
+
+def report_markdown(out: Path, summary: dict) -> str:
+    lines = ["# Thesis programme: our figures beside the thesis's", "",
+             f"Scale {summary['scale']:g} of the thesis's sizes; wall time {summary['total_wall_s']:.0f} s.", ""]
+    pairs = _load(out / "pairs" / "summary.json")
+    base = _load(out / "pairs_no_learning" / "summary.json")
+    lines += ["## Isolated pairs (Figs. 4.12, 4.13)", "", "| t_learn | ours: mean (sd) | thesis |", "|---|---|---|"]
+    for c in (pairs or {}).get("conditions", []):
+        t = label(c["t_learn_s"])
+        lines.append(f"| {t} | {c['mean_final_success']:.2f} ({c['std_final_success']:.2f}) | {THESIS_PAIRS.get(t, '–')} |")
+    if base:
+        lines.append(f"| no learning (12m) | {base['mean_final_success']:.2f} ({base['std_final_success']:.2f}) "
+                     "| slightly under 0.5 |")
+    lines += ["", "![](pairs/success_vs_t_learn.png)", "", "## Transmission chains (Fig. 5.4)", "",
+              "| t_learn | ours: cumulative fail rate, generations 1..10 | thesis |", "|---|---|---|"]
+    for t in CHAIN_TIMES:
+        s = _load(out / f"chain_{t}" / "summary.json")
+        if s:
+            rates = " ".join(f"{x:.1f}" for x in s["fail_rate_by_generation"])
+            lines.append(f"| {t} | {rates} | {THESIS_CHAINS.get(t, '–')} |")
+    lines += ["", "## Emergence (Figs. 6.2, 6.3)", "", "| experiment | discovered | first | median | last | R / L | thesis |",
+              "|---|---|---|---|---|---|---|"]
+    em = _load(out / "emergence" / "summary.json")
+    if em:
+        lines.append(f"| 60 naive pairs, 1 h | {em['discovered']}/{len(em['pairs'])} | {_minutes(em['first_s'])} | "
+                     f"{_minutes(em['median_s'])} | {_minutes(em['last_s'])} | {em['directions']['R']} / "
+                     f"{em['directions']['L']} | 60/60; 8, 22, 47 min; 27 / 33 |")
+    for r, p in REWARD_CONDITIONS:
+        s = _load(out / f"emergence_da{r:g}_{p:g}" / "summary.json")
+        if s:
+            times = [x["discovered_s"] for x in s["pairs"] if x["discovered_s"] is not None]
+            med = statistics.median(times) if times else None
+            lines.append(f"| DA_r {r:g}, DA_p {p:g} (80%) | {s['discovered']}/{len(s['pairs'])} | {_minutes(s['first_s'])} | "
+                         f"{_minutes(med)} (of those found) | {_minutes(s['last_s'])} | {s['directions']['R']} / "
+                         f"{s['directions']['L']} | slower with lower reward, stronger punishment |")
+    lines += ["", "## Long chains without experts (§6.2)", "",
+              "| t_learn | chain | dancing first emerged (generation) | breakdowns | thesis |", "|---|---|---|---|---|"]
+    for t in ("12m", "15m"):
+        s = _load(out / f"long_chain_{t}" / "summary.json")
+        for c in (s or {}).get("chains", []):
+            lines.append(f"| {t} | {c['seed']} | {c['emerged_generation']} | {c['breakdowns']} | "
+                         "emerges at generations 2–5; 15m more stable than 12m |")
+    lines += ["", "Figures: `pairs/success_vs_t_learn.png`, `chain_*/chains.png`, `emergence*/emergence.png`, "
+              "`long_chain_*/chains.png`.", ""]
+    return "\n".join(lines)
+
+
+def report(summary: dict) -> str:
+    return f"thesis programme (scale {summary['scale']:g}) done in {summary['total_wall_s']:.0f} s; see report.md"
