@@ -13,6 +13,7 @@ from pathlib import Path
 from . import results
 from .durations import label
 
+RESUMABLE = True      # `python -m chains resume DIR` re-enters it: finished sub-experiments are kept, an interrupted chain resumes
 PAIR_TIMES = ["1m", "3m", "5m", "7m", "10m", "12m", "15m", "20m"]
 CHAIN_TIMES = ["1m", "3m", "5m", "7m", "10m", "12m", "15m", "20m"]
 REWARD_CONDITIONS = [(1.0, -0.5), (1.0, -1.0), (0.5, -0.5), (0.5, -1.0)]
