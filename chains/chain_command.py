@@ -13,7 +13,7 @@ from controller import state_io  # noqa: E402
 from controller.network import dancer_network  # noqa: E402
 from controller.state import NeuralState  # noqa: E402
 
-from . import results  # noqa: E402
+from . import metrics, results  # noqa: E402
 from .chain import Chain, ChainAgent, advance_chains, new_chains  # noqa: E402
 from .durations import label  # noqa: E402
 from .executors import executor  # noqa: E402
@@ -106,6 +106,14 @@ def run(args, params) -> dict:
                    "brain": params.to_dict(), "runs": args.runs, "generations": args.generations,
                    "no_expert": args.no_expert, "initial": args.initial},
         "fail_rate_by_generation": fail_rate_by_generation(chains),
+        "half_life": metrics.half_life(fail_rate_by_generation(chains)),
+        "inheritance": {
+            "success_r2": metrics.r2_identity(metrics.inheritance_points(chains, lambda a: a.success)),
+            "weight_ratio_r2_log10": metrics.r2_identity(
+                metrics.inheritance_points(chains, lambda a: a.weight_ratio), log=True),
+            "l_rate_categories": metrics.categories(metrics.inheritance_points(chains, lambda a: a.rates["L"])),
+        },
+        "society_type": metrics.society_type(chains),
         "chains": [{
             "seed": c.seed, "initial": c.initial, "emerged_generation": c.emerged_generation,
             "breakdowns": c.breakdowns,
@@ -123,7 +131,8 @@ def run(args, params) -> dict:
                       network, params, meta={"chain_seed": c.seed, "initial": c.initial,
                                              "generations": [a.generation for a in c.agents]})
     chain_figure(chains, out / "chains.png", args.t_learn)
-    summary["files"] = ["agents.csv", "chains.png", "states/chain<seed>.npz (one row per generation)"]
+    inheritance_figure(chains, out / "inheritance.png", args.t_learn)
+    summary["files"] = ["agents.csv", "chains.png", "inheritance.png", "states/chain<seed>.npz (one row per generation)"]
     results.write_json(out / "summary.json", summary)
     return summary
 
@@ -148,6 +157,35 @@ def chain_figure(chains, path: Path, t_learn: float) -> None:
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def inheritance_figure(chains, path: Path, t_learn: float) -> None:
+    """Figs. 5.8/5.9 (and 6.5): teacher's value against its learner's, with the identity line."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.3))
+    panels = [("success rate", lambda a: a.success, False), ("rate of L", lambda a: a.rates["L"], False),
+              ("w_L / w_R", lambda a: a.weight_ratio, True)]
+    for ax, (name, measure, log) in zip(axes, panels):
+        pts = metrics.inheritance_points(chains, measure)
+        if pts:
+            x, y = zip(*pts)
+            ax.scatter(x, y, s=14, alpha=0.6)
+        r2 = metrics.r2_identity(pts, log=log)
+        if log:
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            lo, hi = (min(min(p) for p in pts), max(max(p) for p in pts)) if pts else (0.5, 2)
+            ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
+        else:
+            ax.plot([0, 1], [0, 1], "k--", lw=0.8)
+            ax.set_xlim(-0.03, 1.03)
+            ax.set_ylim(-0.03, 1.03)
+        ax.set_xlabel(f"teacher (generation N): {name}")
+        ax.set_ylabel("learner (generation N+1)")
+        ax.set_title(f"{name}, R2 of y = x: " + ("n/a" if r2 is None else f"{r2:.2f}"), fontsize=9)
+    fig.suptitle(f"Inheritance dynamics, t_learn {label(t_learn)}, {len(chains)} chain(s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 

@@ -90,6 +90,20 @@ def report_markdown(out: Path, summary: dict) -> str:
         if s:
             rates = " ".join(f"{x:.1f}" for x in s["fail_rate_by_generation"])
             lines.append(f"| {t} | {rates} | {THESIS_CHAINS.get(t, '–')} |")
+    table51 = {"SR": [-1.2269, -0.9449, -0.8894, -0.3604, 0.1025, -0.2467, -0.7068, 1.0000],
+               "WR": [-1.2068, -1.6615, -0.5618, 0.2502, 0.2221, 0.6204, 0.6995, 0.9459]}
+    lines += ["", "## Half-life, inheritance R² (Fig. 5.5, Table 5.1) and society type (Table 7.1)", "",
+              "| t_learn | half-life ours | R² SR ours / thesis | R² WR (log10) ours / thesis | society ours / thesis |",
+              "|---|---|---|---|---|"]
+    thesis_society = {"1m": "E", "3m": "E", "5m": "E", "10m": "A", "12m": "A", "15m": "B", "20m": "B"}
+    fmt = lambda v: "–" if v is None else f"{v:.2f}"  # noqa: E731
+    for i, t in enumerate(CHAIN_TIMES):
+        s = _load(out / f"chain_{t}" / "summary.json")
+        if s:
+            inh = s["inheritance"]
+            lines.append(f"| {t} | {s['half_life'] or '–'} | {fmt(inh['success_r2'])} / {table51['SR'][i]:.2f} | "
+                         f"{fmt(inh['weight_ratio_r2_log10'])} / {table51['WR'][i]:.2f} | {s['society_type']} / "
+                         f"{thesis_society.get(t, '–')} |")
     lines += ["", "## Emergence (Figs. 6.2, 6.3)", "", "| experiment | discovered | first | median | last | R / L | thesis |",
               "|---|---|---|---|---|---|---|"]
     em = _load(out / "emergence" / "summary.json")
@@ -112,6 +126,10 @@ def report_markdown(out: Path, summary: dict) -> str:
         for c in (s or {}).get("chains", []):
             lines.append(f"| {t} | {c['seed']} | {c['emerged_generation']} | {c['breakdowns']} | "
                          "emerges at generations 2–5; 15m more stable than 12m |")
+        if s:
+            cats = s["inheritance"]["l_rate_categories"]
+            lines.append(f"| {t} | inheritance (Fig. 6.6) | " + ", ".join(f"{k} {v}" for k, v in cats.items())
+                         + f" | society {s['society_type']} | stable > matching; recoveries ≥ drops |")
     lines += ["", "Figures: `pairs/success_vs_t_learn.png`, `chain_*/chains.png`, `emergence*/emergence.png`, "
               "`long_chain_*/chains.png`.", ""]
     return "\n".join(lines)
