@@ -75,6 +75,41 @@ def resume(args) -> int:
     return 0
 
 
+def brain_command(args) -> int:
+    import zenoh
+
+    from controller import state_io
+    from controller.bus import BrainServiceError, get_brain, session_config, set_brain
+    from controller.state import StateError
+
+    if not args.connect:
+        raise SystemExit("error: give the Zenoh endpoint of the robot's controller or router with --connect")
+    try:
+        session = zenoh.open(session_config(mode="client", connect=args.connect))
+    except zenoh.ZError as exc:
+        raise SystemExit(f"error: cannot connect to {', '.join(args.connect)}: {exc}") from None
+    with session:
+        try:
+            if args.action == "get":
+                data = get_brain(session, args.key, args.timeout)
+                state_io.from_bytes(data, source=args.key)          # validate before writing
+                state_io.atomic_write_bytes(args.file, data)
+                print(f"wrote {args.file} ({len(data)} bytes) from {args.key}")
+            else:
+                try:
+                    data = Path(args.file).read_bytes()
+                    state_io.from_bytes(data, source=args.file)     # refuse a bad file before sending it
+                except OSError as exc:
+                    raise SystemExit(f"error: cannot read {args.file}: {exc.strerror}") from None
+                except StateError as exc:
+                    raise SystemExit(f"error: {exc}") from None
+                answer = set_brain(session, args.key, data, args.timeout)
+                print(f"{args.key}: new state applied (agent at tick {answer['ticks']})")
+        except BrainServiceError as exc:
+            raise SystemExit(f"error: {exc}") from None
+    return 0
+
+
 def positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -175,6 +210,14 @@ def build_parser() -> argparse.ArgumentParser:
     thesis.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     thesis.add_argument("--no-progress", action="store_true")
 
+    brain = sub.add_parser("brain", help="get or set a robot controller's neural state over Zenoh")
+    brain.add_argument("action", choices=("get", "set"))
+    brain.add_argument("key", help="the brain key, e.g. epuck/a0/r1/brain")
+    brain.add_argument("file", help="state file to write (get) or send (set)")
+    brain.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                       help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    brain.add_argument("--timeout", type=float, default=5.0)
+
     resume = sub.add_parser("resume", help="continue an interrupted chain or long-chain run")
     resume.add_argument("dir", help="the --out directory of the interrupted run")
     resume.add_argument("--no-progress", action="store_true")
@@ -193,6 +236,8 @@ def main(argv=None) -> int:
         return bench.main(args)
     if args.command == "resume":
         return resume(args)
+    if args.command == "brain":
+        return brain_command(args)
     if args.command == "run":
         import importlib
 

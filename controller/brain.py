@@ -95,11 +95,18 @@ class Brain:
         state, network, params, _ = state_io.load(path)
         return cls(network=network, params=params, learning=learning, state=state)
 
-    def load_state(self, data: bytes, source: str = "<bytes>") -> None:
-        """Restore from a payload made by another brain with this network and parameters."""
+    def _compatible_state(self, data: bytes, source: str) -> NeuralState:
         state, network, params, _ = state_io.from_bytes(data, source)
         if network.to_dict() != self.network.to_dict():
             raise StateError(f"{source}: network {network.name!r} differs from this brain's {self.network.name!r}")
         if params != self.params:
             raise StateError(f"{source}: brain parameters differ from this brain's")
-        self.restore(state)
+        return state
+
+    def load_state(self, data: bytes, source: str = "<bytes>") -> None:
+        """Restore from a payload made by another brain with this network and parameters."""
+        self.restore(self._compatible_state(data, source))
+
+    def replace_agent_from_bytes(self, index: int, data: bytes, source: str = "<bytes>") -> None:
+        """Virtual agent replacement from a one-agent payload; a rejected payload changes nothing."""
+        self.replace_agent(index, self._compatible_state(data, source))

@@ -1,0 +1,92 @@
+"""Zenoh sessions and the brain get/set service (virtual agent replacement).
+
+Keys follow ``epuck/<arena>/<robot>/<topic>`` (docs/bus.md). The brain service
+answers queries on ``epuck/<arena>/<robot>/brain``: a query without payload
+gets the agent's neural state (a neural-state archive, docs/state-format.md);
+a query whose payload is such an archive sets it. Queries are read from a
+channel by the controller's own loop between ticks (never inside a Zenoh
+callback), so a new state is applied only between Euler steps; it is fully
+validated first, and a rejected state leaves the running brain untouched.
+"""
+from __future__ import annotations
+
+import json
+
+import zenoh
+
+from .state import StateError
+
+
+def session_config(mode: str = "peer", listen=(), connect=(), multicast: bool = False) -> zenoh.Config:
+    """A Zenoh config with explicit endpoints; multicast scouting off unless asked for."""
+    c = zenoh.Config()
+    c.insert_json5("mode", json.dumps(mode))
+    c.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast)))
+    c.insert_json5("scouting/delay", "0")
+    c.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    c.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return c
+
+
+def brain_key(arena: str, robot: str) -> str:
+    return f"epuck/{arena}/{robot}/brain"
+
+
+class BrainServiceError(RuntimeError):
+    """A brain get/set that was refused, or got no answer."""
+
+
+class BrainService:
+    """Serves one agent of a Brain on ``key``; call ``serve_pending()`` between ticks."""
+
+    def __init__(self, session: zenoh.Session, key: str, brain, agent: int = 0):
+        self.key, self.brain, self.agent = key, brain, agent
+        self._queries = session.declare_queryable(key)
+        self.replaced = 0
+
+    def serve_pending(self) -> int:
+        served = 0
+        while (query := self._queries.try_recv()) is not None:
+            with query:
+                self._answer(query)
+            served += 1
+        return served
+
+    def _answer(self, query) -> None:
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        if not payload:
+            query.reply(self.key, self.brain.to_bytes(agents=[self.agent]),
+                        encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM)
+            return
+        try:
+            self.brain.replace_agent_from_bytes(self.agent, payload, source=f"brain set on {self.key}")
+        except StateError as exc:
+            query.reply_err(json.dumps({"ok": False, "error": str(exc)}))
+            return
+        self.replaced += 1
+        query.reply(self.key, json.dumps({"ok": True, "ticks": int(self.brain.state.ticks[self.agent])}))
+
+    def close(self) -> None:
+        self._queries.undeclare()
+
+
+def _one_reply(session, key, payload, timeout):
+    replies = list(session.get(key, payload=payload, timeout=timeout))
+    if not replies:
+        raise BrainServiceError(f"no brain service answered on {key} within {timeout} s")
+    reply = replies[0]
+    if reply.ok is None:
+        try:
+            error = json.loads(reply.err.payload.to_string())["error"]
+        except (ValueError, KeyError):
+            error = reply.err.payload.to_string()
+        raise BrainServiceError(f"{key}: {error}")
+    return reply.ok.payload.to_bytes()
+
+
+def get_brain(session, key: str, timeout: float = 5.0) -> bytes:
+    return _one_reply(session, key, None, timeout)
+
+
+def set_brain(session, key: str, data: bytes, timeout: float = 5.0) -> dict:
+    return json.loads(_one_reply(session, key, data, timeout))

@@ -1,0 +1,79 @@
+"""Bus messages, version 1: compact little-endian binary records (documented byte for byte in docs/bus.md).
+
+Every message starts with the same 16-byte header:
+
+    offset 0  2 bytes  magic b"EP"
+    offset 2  u8       version (1)
+    offset 3  u8       message type (IR=1, WHEELS=2, POSE=3, DA=4, EVENT=5)
+    offset 4  u32      sequence number (per publisher, wraps)
+    offset 8  f64      time in seconds (simulation clock in lockstep, wall clock with real robots)
+
+followed by the body of its type. Decoding checks magic, version, type and length and raises
+MessageError with the reason; nothing is decoded from a malformed message. The neural state
+(brain get/set) travels as a neural-state archive (docs/state-format.md), not as one of these.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+MAGIC = b"EP"
+VERSION = 1
+HEADER = struct.Struct("<2sBBId")
+IR, WHEELS, POSE, DA, EVENT = 1, 2, 3, 4, 5
+BODIES = {
+    IR: struct.Struct("<8H"),        # raw proximity counts ps0..ps7
+    WHEELS: struct.Struct("<2h"),    # left, right steps/s (clipped to +-1000 by the robot)
+    POSE: struct.Struct("<3d"),      # x, y (m), heading (rad)
+    DA: struct.Struct("<d"),         # dopamine delivered
+    EVENT: struct.Struct("<B"),      # response: 1 R, 2 L, 3 N (null)
+}
+NAMES = {IR: "ir", WHEELS: "wheels", POSE: "pose", DA: "da", EVENT: "event"}
+
+
+class MessageError(ValueError):
+    """A bus message that is malformed, of another version or of an unexpected type."""
+
+
+@dataclass(frozen=True)
+class Message:
+    kind: int
+    seq: int
+    t: float
+    values: tuple
+
+    @property
+    def array(self) -> np.ndarray:
+        return np.asarray(self.values)
+
+
+def encode(kind: int, seq: int, t: float, values) -> bytes:
+    if kind not in BODIES:
+        raise MessageError(f"unknown message type {kind}")
+    values = tuple(np.asarray(values).ravel().tolist())
+    try:
+        body = BODIES[kind].pack(*values)
+    except struct.error as exc:
+        raise MessageError(f"{NAMES[kind]} message: {exc}") from None
+    return HEADER.pack(MAGIC, VERSION, kind, seq & 0xFFFFFFFF, float(t)) + body
+
+
+def decode(data: bytes, expect: int | None = None) -> Message:
+    data = bytes(data)
+    if len(data) < HEADER.size:
+        raise MessageError(f"message of {len(data)} bytes is shorter than the {HEADER.size}-byte header")
+    magic, version, kind, seq, t = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise MessageError(f"bad magic {magic!r} (expected {MAGIC!r})")
+    if version != VERSION:
+        raise MessageError(f"message version {version} is not supported (this toolkit speaks {VERSION})")
+    if kind not in BODIES:
+        raise MessageError(f"unknown message type {kind}")
+    if expect is not None and kind != expect:
+        raise MessageError(f"expected a {NAMES[expect]} message, got {NAMES[kind]}")
+    body = BODIES[kind]
+    if len(data) != HEADER.size + body.size:
+        raise MessageError(f"{NAMES[kind]} message has {len(data)} bytes, expected {HEADER.size + body.size}")
+    return Message(kind, seq, t, body.unpack_from(data, HEADER.size))
