@@ -15,22 +15,16 @@ def cluster():
         yield c
 
 
-def test_chain_on_dask_equals_local(tmp_path, cluster):
-    args = ["run", "chain", "--runs", "3", "--generations", "2", "--t-learn", "1m", "--no-progress"]
+@pytest.mark.parametrize("args, field", [
+    (["run", "chain", "--runs", "3", "--generations", "2", "--t-learn", "1m", "--no-progress"], "chains"),
+    (["run", "pair", "--runs", "3", "--t-learn", "1m", "--no-render", "--no-progress"], "runs"),
+], ids=["chain", "pair"])
+def test_experiment_on_dask_equals_local(tmp_path, cluster, args, field):
     assert main(args + ["--out", str(tmp_path / "local")]) == 0
     assert main(args + ["--dask", cluster.scheduler_address, "--out", str(tmp_path / "dask")]) == 0
     local = json.loads((tmp_path / "local" / "summary.json").read_text())
     remote = json.loads((tmp_path / "dask" / "summary.json").read_text())
-    assert local["chains"] == remote["chains"]
-
-
-def test_pair_on_dask_equals_local(tmp_path, cluster):
-    args = ["run", "pair", "--runs", "3", "--t-learn", "1m", "--no-render", "--no-progress"]
-    assert main(args + ["--out", str(tmp_path / "local")]) == 0
-    assert main(args + ["--dask", cluster.scheduler_address, "--out", str(tmp_path / "dask")]) == 0
-    local = json.loads((tmp_path / "local" / "summary.json").read_text())
-    remote = json.loads((tmp_path / "dask" / "summary.json").read_text())
-    assert local["runs"] == remote["runs"]
+    assert local[field] == remote[field]
 
 
 def test_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
