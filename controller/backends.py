@@ -11,6 +11,7 @@ ENTRY_POINT_GROUP = "epuck_transmission.backends"
 #: name -> "module:Class"
 BACKENDS: dict[str, str] = {
     "sim": "sim_backend.backend:SimBackend",
+    "epuck1": "firmware_bridge.backend:HardwareBackend",
 }
 
 

@@ -1,0 +1,131 @@
+"""HardwareBackend: real e-puck1s over Bluetooth serial (or any pyserial URL) behind the backend contract."""
+from __future__ import annotations
+
+import time
+from types import MappingProxyType
+
+import numpy as np
+import serial
+
+from controller.backend import ADD_REMOVE, DETERMINISTIC, PLACE, TRUE_POSES, Backend
+
+from . import protocol as p
+
+
+class LinkError(RuntimeError):
+    """The serial link to a robot failed; the robot cannot be driven."""
+
+
+class Epuck1Link:
+    """One robot's serial link: handshake (banner, lost first command), binary exchanges."""
+
+    def __init__(self, port: str, timeout: float = 1.0):
+        try:
+            self.serial = serial.serial_for_url(port, baudrate=115200, timeout=timeout, write_timeout=timeout)
+        except (serial.SerialException, OSError) as exc:
+            raise LinkError(f"cannot open {port}: {exc}") from None
+        self.port = port
+        self.firmware = self._handshake()
+
+    def _drain(self, quiet: float = 0.1) -> None:
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            time.sleep(quiet)
+            if not self.serial.in_waiting:
+                return
+            self.serial.reset_input_buffer()
+
+    def _handshake(self) -> str:
+        self._drain()                           # the banner
+        self.serial.write(b"\r")                # the Bluetooth module often loses the first command
+        self._drain()
+        for _ in range(3):
+            self.serial.write(b"V\r")
+            lines = [self.serial.read_until(b"\r\n") for _ in range(2)]
+            try:
+                return p.parse_version(lines)
+            except p.ProtocolError:
+                self._drain()
+        raise LinkError(f"{self.port}: no version reply from the robot (is selector 3 set?)")
+
+    def exchange(self, request: bytes, reply_size: int) -> bytes:
+        try:
+            self.serial.write(request)
+            reply = self.serial.read(reply_size) if reply_size else b""
+        except (serial.SerialException, OSError) as exc:
+            raise LinkError(f"{self.port}: {exc}") from None
+        if len(reply) != reply_size:
+            raise LinkError(f"{self.port}: {len(reply)} of {reply_size} reply bytes before the timeout")
+        return reply
+
+    def close(self) -> None:
+        try:
+            self.serial.close()
+        except (serial.SerialException, OSError):
+            pass
+
+
+class HardwareBackend(Backend):
+    name = "epuck1"
+    capabilities = frozenset()
+    unsupported = MappingProxyType({
+        PLACE: "a physical robot cannot be teleported; experimenters or the homing reset move it",
+        TRUE_POSES: "there is no ground truth; poses come from the overhead tracker",
+        ADD_REMOVE: "the robots are the ones listed in the lab configuration (hw_configs/)",
+        DETERMINISTIC: "real sensors are noisy and the clock is the wall clock",
+    })
+
+    def __init__(self, ports, ids=None, timeout: float = 1.0, on_close=None):
+        ports = list(ports)
+        if not ports:
+            raise ValueError("HardwareBackend needs at least one port")
+        self._ids = tuple(ids or [f"epuck{i}" for i in range(len(ports))])
+        self._links = []
+        try:
+            for port in ports:
+                self._links.append(Epuck1Link(port, timeout))
+        except LinkError:
+            self._close_links()
+            raise
+        self._t0 = time.monotonic()
+        self._on_close = on_close
+        self._closed = False
+
+    @property
+    def robot_ids(self) -> tuple[str, ...]:
+        return self._ids
+
+    @property
+    def firmware(self) -> list[str]:
+        return [link.firmware for link in self._links]
+
+    def read_proximity(self) -> np.ndarray:
+        return np.stack([p.parse_proximity(link.exchange(p.proximity_request(), 16)) for link in self._links])
+
+    def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
+        for link, (left, right) in zip(self._links, np.rint(speeds).astype(int)):
+            link.exchange(p.speed_request(left, right), 0)
+
+    def time(self) -> float:
+        return time.monotonic() - self._t0
+
+    def advance(self, dt: float) -> None:
+        if dt > 0:
+            time.sleep(dt)
+
+    def _close_links(self) -> None:
+        for link in self._links:
+            link.close()
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.stop()                         # wheels to zero before letting go
+        except LinkError:
+            pass
+        finally:
+            self._close_links()
+            if self._on_close is not None:
+                self._on_close()
