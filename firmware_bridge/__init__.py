@@ -1,5 +1,9 @@
-"""Real e-pucks over Bluetooth serial and CAN (issue 6: not built yet).
+"""Real e-pucks behind the backend contract (issue 6, begun).
 
-This package will implement the backend contract for physical e-puck1 and
-e-puck2 robots, with firmware emulators for CI. Nothing here is usable yet.
+Built: the e-puck1 advanced-sercom protocol subset (`protocol.py`), the
+serial link with the Bluetooth handshake quirks and HardwareBackend
+(`backend.py`, passes the conformance suite), a pty firmware emulator with a
+simulated body (`emulator.py`) and `python -m firmware_bridge probe`.
+Not yet: e-puck2 sercom v2 and CAN, the watchdog, reconnect with backoff,
+hw_configs, tracking and homing (see docs/firmware-bridge.md).
 """

@@ -1,0 +1,71 @@
+"""The e-puck1 bridge against its emulator: protocol bytes, probe, faults."""
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from firmware_bridge import protocol as p
+from firmware_bridge.backend import HardwareBackend, LinkError
+from firmware_bridge.cli import main
+from firmware_bridge.emulator import Epuck1Emulator
+
+
+def test_protocol_bytes():
+    assert p.speed_request(100, -100) == bytes([0xBC]) + struct.pack("<hh", 100, -100) + b"\x00"
+    assert p.proximity_request() == b"\xb2\x00"
+    assert p.parse_proximity(struct.pack("<8h", 1, 2, 3, -4, 5000, 6, 7, 8)).tolist() == [1, 2, 3, 0, 4095, 6, 7, 8]
+    with pytest.raises(p.ProtocolError, match="15 bytes"):
+        p.parse_proximity(b"\x00" * 15)
+
+
+@pytest.fixture
+def emulator():
+    emu = Epuck1Emulator(seed=3)
+    yield emu
+    emu.stop()
+
+
+def test_probe_prints_one_json_line_and_leaves_the_wheels_stopped(emulator, capsys):
+    assert main(["probe", "--port", emulator.port, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip())
+    assert "Version" in out["firmware"] and len(out["proximity"]) == 8 and out["motor_test"]["ok"]
+    assert emulator.speeds.tolist() == [0.0, 0.0]
+
+
+def test_probe_failure_is_one_line_and_non_zero(tmp_path, capsys):
+    assert main(["probe", "--port", str(tmp_path / "no-such-port"), "--timeout", "0.2"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("probe failed: cannot open") and "\n" not in err and "Traceback" not in err
+
+
+def test_a_lost_first_command_is_survived():
+    emu = Epuck1Emulator(seed=4, lose_first=True)
+    try:
+        b = HardwareBackend([emu.port], on_close=emu.stop)
+        assert "Version" in b.firmware[0]
+        assert b.read_proximity().shape == (1, 8)
+        b.close()
+    finally:
+        emu.stop()
+
+
+def test_readings_are_the_simulated_body_s(emulator):
+    b = HardwareBackend([emulator.port])
+    try:
+        raw = b.read_proximity()[0]
+        assert np.all(raw >= 50) and np.all(raw < 200)     # nothing near the robot: the IR floor with noise
+    finally:
+        b.close()
+
+
+def test_a_silent_robot_is_a_link_error(tmp_path):
+    import os
+    import pty
+    master, slave = pty.openpty()                         # a port where nobody answers
+    try:
+        with pytest.raises(LinkError, match="no version reply"):
+            HardwareBackend([os.ttyname(slave)], timeout=0.1)
+    finally:
+        os.close(master)
+        os.close(slave)
