@@ -1,6 +1,7 @@
 """HardwareBackend: real e-puck1s over Bluetooth serial (or any pyserial URL) behind the backend contract."""
 from __future__ import annotations
 
+import threading
 import time
 from types import MappingProxyType
 
@@ -75,7 +76,7 @@ class HardwareBackend(Backend):
         DETERMINISTIC: "real sensors are noisy and the clock is the wall clock",
     })
 
-    def __init__(self, ports, ids=None, timeout: float = 1.0, on_close=None):
+    def __init__(self, ports, ids=None, timeout: float = 1.0, on_close=None, watchdog_s: float | None = 1.0):
         ports = list(ports)
         if not ports:
             raise ValueError("HardwareBackend needs at least one port")
@@ -90,6 +91,27 @@ class HardwareBackend(Backend):
         self._t0 = time.monotonic()
         self._on_close = on_close
         self._closed = False
+        self._lock = threading.Lock()            # one exchange at a time per backend (watchdog vs caller)
+        self._last_command = time.monotonic()
+        self._moving = False
+        self._watchdog = None
+        if watchdog_s is not None:
+            if not watchdog_s > 0:
+                raise ValueError("watchdog_s must be > 0 or None")
+            self._watchdog_s = watchdog_s
+            self._watchdog = threading.Thread(target=self._watch, name="epuck-watchdog", daemon=True)
+            self._watchdog.start()
+
+    def _watch(self) -> None:
+        """Stop the robots when no wheel command has come for watchdog_s (the firmware would keep going)."""
+        while not self._closed:
+            time.sleep(min(0.05, self._watchdog_s / 4))
+            if self._moving and time.monotonic() - self._last_command > self._watchdog_s:
+                try:
+                    self._send_speeds(np.zeros((self.n_robots, 2)))
+                except LinkError:
+                    pass
+                self._moving = False
 
     @property
     def robot_ids(self) -> tuple[str, ...]:
@@ -100,11 +122,18 @@ class HardwareBackend(Backend):
         return [link.firmware for link in self._links]
 
     def read_proximity(self) -> np.ndarray:
-        return np.stack([p.parse_proximity(link.exchange(p.proximity_request(), 16)) for link in self._links])
+        with self._lock:
+            return np.stack([p.parse_proximity(link.exchange(p.proximity_request(), 16)) for link in self._links])
+
+    def _send_speeds(self, speeds: np.ndarray) -> None:
+        with self._lock:
+            for link, (left, right) in zip(self._links, np.rint(speeds).astype(int)):
+                link.exchange(p.speed_request(left, right), 0)
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
-        for link, (left, right) in zip(self._links, np.rint(speeds).astype(int)):
-            link.exchange(p.speed_request(left, right), 0)
+        self._last_command = time.monotonic()
+        self._moving = bool(np.any(speeds != 0))
+        self._send_speeds(speeds)
 
     def time(self) -> float:
         return time.monotonic() - self._t0
@@ -120,12 +149,14 @@ class HardwareBackend(Backend):
     def close(self) -> None:
         if self._closed:
             return
-        self._closed = True
         try:
             self.stop()                         # wheels to zero before letting go
         except LinkError:
             pass
         finally:
+            self._closed = True
+            if self._watchdog is not None:
+                self._watchdog.join(timeout=1)
             self._close_links()
             if self._on_close is not None:
                 self._on_close()

@@ -69,3 +69,21 @@ def test_a_silent_robot_is_a_link_error(tmp_path):
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_the_watchdog_stops_a_robot_that_hears_nothing(emulator):
+    b = HardwareBackend([emulator.port], watchdog_s=0.3)
+    try:
+        b.set_wheel_speeds([[300, 300]])
+        b.read_proximity()
+        assert emulator.speeds.tolist() == [300.0, 300.0]
+        import time
+        time.sleep(0.6)                                   # no wheel command for twice the watchdog time
+        b.read_proximity()
+        assert emulator.speeds.tolist() == [0.0, 0.0]
+        b.set_wheel_speeds([[200, 200]])                   # a new command drives again
+        b.read_proximity()
+        assert emulator.speeds.tolist() == [200.0, 200.0]
+    finally:
+        b.close()
+    assert emulator.speeds.tolist() == [0.0, 0.0]          # close() stops the wheels
