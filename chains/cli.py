@@ -218,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
     brain.add_argument("--timeout", type=float, default=5.0)
 
-    resume = sub.add_parser("resume", help="continue an interrupted chain or long-chain run")
+    resume = sub.add_parser("resume", help="continue an interrupted chain, long-chain or thesis run")
     resume.add_argument("dir", help="the --out directory of the interrupted run")
     resume.add_argument("--no-progress", action="store_true")
 
