@@ -12,6 +12,7 @@ ENTRY_POINT_GROUP = "epuck_transmission.backends"
 BACKENDS: dict[str, str] = {
     "sim": "sim_backend.backend:SimBackend",
     "epuck1": "firmware_bridge.backend:HardwareBackend",
+    "epuck2": "firmware_bridge.backend:Epuck2Backend",
 }
 
 

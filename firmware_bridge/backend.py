@@ -67,6 +67,8 @@ class Epuck1Link:
 
 
 class HardwareBackend(Backend):
+    """e-puck1s (advanced sercom) or e-puck2s (sercom v2) on serial links; ``model`` applies to all."""
+
     name = "epuck1"
     capabilities = frozenset()
     unsupported = MappingProxyType({
@@ -76,7 +78,12 @@ class HardwareBackend(Backend):
         DETERMINISTIC: "real sensors are noisy and the clock is the wall clock",
     })
 
-    def __init__(self, ports, ids=None, timeout: float = 1.0, on_close=None, watchdog_s: float | None = 1.0):
+    def __init__(self, ports, ids=None, timeout: float = 1.0, on_close=None, watchdog_s: float | None = 1.0,
+                 model: str = "e-puck1"):
+        if model not in ("e-puck1", "e-puck2"):
+            raise ValueError(f"model must be e-puck1 or e-puck2, got {model!r}")
+        self.model = model
+        self.name = model.replace("-", "")
         ports = list(ports)
         if not ports:
             raise ValueError("HardwareBackend needs at least one port")
@@ -123,12 +130,16 @@ class HardwareBackend(Backend):
 
     def read_proximity(self) -> np.ndarray:
         with self._lock:
+            if self.model == "e-puck2":
+                return np.stack([p.parse_sensors_proximity(link.exchange(p.sensors_request(), p.SENSORS_SIZE))
+                                 for link in self._links])
             return np.stack([p.parse_proximity(link.exchange(p.proximity_request(), 16)) for link in self._links])
 
     def _send_speeds(self, speeds: np.ndarray) -> None:
         with self._lock:
+            request = p.actuators_request if self.model == "e-puck2" else p.speed_request
             for link, (left, right) in zip(self._links, np.rint(speeds).astype(int)):
-                link.exchange(p.speed_request(left, right), 0)
+                link.exchange(request(left, right), 0)
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
         self._last_command = time.monotonic()
@@ -160,3 +171,10 @@ class HardwareBackend(Backend):
             self._close_links()
             if self._on_close is not None:
                 self._on_close()
+
+
+class Epuck2Backend(HardwareBackend):
+    """Registered as ``epuck2``: HardwareBackend speaking sercom v2."""
+
+    def __init__(self, ports, **kwargs):
+        super().__init__(ports, model="e-puck2", **kwargs)

@@ -20,11 +20,14 @@ from sim_backend.backend import SimBackend
 
 from . import protocol as p
 
-VERSION_TEXT = b"v,Version 1.2.2 August 2008 GCtronic (emulated)\r\nHW version: 1\r\n"
+VERSION_TEXT = {"e-puck1": b"v,Version 1.2.2 August 2008 GCtronic (emulated)\r\nHW version: 1\r\n",
+                "e-puck2": b"v,Version 2.0 e-puck2 (emulated)\r\nHW version: 2\r\n"}
 
 
 class Epuck1Emulator:
-    def __init__(self, seed: int = 0, lose_first: bool = False):
+    """``model`` "e-puck2" also answers the sercom v2 packets (0xF7 actuators, 0xF8 all sensors)."""
+
+    def __init__(self, seed: int = 0, lose_first: bool = False, model: str = "e-puck1"):
         self.master, slave = os.openpty()
         tty.setraw(slave)
         self.port = os.ttyname(slave)
@@ -33,6 +36,7 @@ class Epuck1Emulator:
         self.body.place(0, (0.5, 0.5, 0.0))
         self.speeds = np.zeros(2)
         self.lose_first = lose_first
+        self.model = model
         self._stop = threading.Event()
         self._t0 = time.monotonic()
         os.write(self.master, p.BANNER)
@@ -97,6 +101,12 @@ class Epuck1Emulator:
                 replies += struct.pack("<8h", *self._proximity())
             elif cmd == p.GET_STEPS:
                 replies += struct.pack("<2h", 0, 0)
+            elif cmd == p.SET_ACTUATORS and self.model == "e-puck2":
+                self._set_speed(*struct.unpack_from("<hh", args, 1))
+            elif cmd == p.GET_SENSORS and self.model == "e-puck2":
+                sensors = bytearray(p.SENSORS_SIZE)
+                struct.pack_into("<8h", sensors, p.SENSORS_PROX_OFFSET, *self._proximity())
+                replies += sensors
             i += 1 + need
         if i >= len(buf):
             return 0
@@ -111,7 +121,7 @@ class Epuck1Emulator:
             self.lose_first = False
             return b""
         if letter == "V":
-            return VERSION_TEXT
+            return VERSION_TEXT[self.model]
         if letter == "D":
             try:
                 _, left, right = line.split(",")

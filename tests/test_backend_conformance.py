@@ -4,19 +4,20 @@ import pytest
 from controller import backends
 from controller.conformance import CHECKS
 
-def emulated_epuck1(n=2):
+def emulated(model="e-puck1", n=2):
     from firmware_bridge.emulator import Epuck1Emulator
 
-    emulators = [Epuck1Emulator(seed=i) for i in range(n)]
+    emulators = [Epuck1Emulator(seed=i, model=model) for i in range(n)]
 
     def stop_all():
         for e in emulators:
             e.stop()
-    return backends.create("epuck1", ports=[e.port for e in emulators], on_close=stop_all)
+    return backends.create(model.replace("-", ""), ports=[e.port for e in emulators], on_close=stop_all)
 
 
 FACTORIES = {
-    "epuck1-emulated": emulated_epuck1,
+    "epuck1-emulated": lambda: emulated("e-puck1"),
+    "epuck2-emulated": lambda: emulated("e-puck2"),
     "sim": lambda: backends.create("sim", n_arenas=2, robots_per_arena=2, seed=3),
     "sim-single": lambda: backends.create("sim", n_arenas=1, robots_per_arena=1, seed=4),
 }
@@ -50,5 +51,5 @@ def test_the_emulated_robot_moves_and_stops():
 
 
 def test_unknown_backend_is_a_clear_error():
-    with pytest.raises(ValueError, match="unknown backend .nope.; available: epuck1, sim"):
+    with pytest.raises(ValueError, match="unknown backend .nope.; available: epuck1, epuck2, sim"):
         backends.create("nope")

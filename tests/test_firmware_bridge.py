@@ -87,3 +87,22 @@ def test_the_watchdog_stops_a_robot_that_hears_nothing(emulator):
     finally:
         b.close()
     assert emulator.speeds.tolist() == [0.0, 0.0]          # close() stops the wheels
+
+
+def test_epuck2_sercom_v2_bytes_and_emulated_robot():
+    req = p.actuators_request(300, -300)
+    assert len(req) == 21 and req[0] == 0xF7 and req[-1] == 0x00
+    assert struct.unpack_from("<hh", req, 2) == (300, -300)
+    reply = bytearray(103)
+    struct.pack_into("<8h", reply, 37, *range(100, 108))
+    assert p.parse_sensors_proximity(bytes(reply)).tolist() == list(range(100, 108))
+    emu = Epuck1Emulator(seed=5, model="e-puck2")
+    b = HardwareBackend([emu.port], model="e-puck2", on_close=emu.stop)
+    try:
+        assert "e-puck2" in b.firmware[0]
+        b.set_wheel_speeds([[250, 250]])
+        assert b.read_proximity().shape == (1, 8)
+        assert emu.speeds.tolist() == [250.0, 250.0]
+    finally:
+        b.close()
+    assert emu.speeds.tolist() == [0.0, 0.0]
