@@ -20,12 +20,13 @@ class LinkError(RuntimeError):
 class Epuck1Link:
     """One robot's serial link: handshake (banner, lost first command), binary exchanges."""
 
-    def __init__(self, port: str, timeout: float = 1.0):
+    def __init__(self, port: str, timeout: float = 1.0, retries: int = 3):
         try:
             self.serial = serial.serial_for_url(port, baudrate=115200, timeout=timeout, write_timeout=timeout)
         except (serial.SerialException, OSError) as exc:
             raise LinkError(f"cannot open {port}: {exc}") from None
         self.port = port
+        self.retries = retries
         self.firmware = self._handshake()
 
     def _drain(self, quiet: float = 0.1) -> None:
@@ -50,14 +51,26 @@ class Epuck1Link:
         raise LinkError(f"{self.port}: no version reply from the robot (is selector 3 set?)")
 
     def exchange(self, request: bytes, reply_size: int) -> bytes:
+        """Send a binary request and read its reply; a lost or short reply is retried after a resync."""
+        for attempt in range(self.retries + 1):
+            try:
+                self.serial.write(request)
+                reply = self.serial.read(reply_size) if reply_size else b""
+            except (serial.SerialException, OSError) as exc:
+                raise LinkError(f"{self.port}: link lost: {exc}") from None
+            if len(reply) == reply_size:
+                return reply
+            self._resync()
+        raise LinkError(f"{self.port}: no complete reply after {self.retries + 1} attempts "
+                        f"({len(reply)} of {reply_size} bytes)")
+
+    def _resync(self) -> None:
+        """After a lost reply: let late bytes arrive, then throw them away so replies line up again."""
         try:
-            self.serial.write(request)
-            reply = self.serial.read(reply_size) if reply_size else b""
+            time.sleep(0.02)
+            self.serial.reset_input_buffer()
         except (serial.SerialException, OSError) as exc:
-            raise LinkError(f"{self.port}: {exc}") from None
-        if len(reply) != reply_size:
-            raise LinkError(f"{self.port}: {len(reply)} of {reply_size} reply bytes before the timeout")
-        return reply
+            raise LinkError(f"{self.port}: link lost: {exc}") from None
 
     def close(self) -> None:
         try:

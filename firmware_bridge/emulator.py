@@ -1,9 +1,12 @@
 """An e-puck1 firmware emulator on a pseudo-terminal: the real bytes, a simulated body.
 
 It speaks the advanced-sercom subset the bridge uses (ASCII V, D, N, S; binary
-D, N, Q, L chained to 0x00), prints the firmware banner at start, and moves a
-simulated e-puck (sim_backend) in wall-clock time. Fault switches: ``lose_first``
-(the first command after start is dropped, as the Bluetooth module often does).
+D, N, Q, L chained to 0x00; for e-puck2 also 0xF7/0xF8), prints the firmware
+banner at start, and moves a simulated e-puck (sim_backend) in wall-clock time.
+Fault switches: ``lose_first`` (the first command after start is dropped, as the
+Bluetooth module often does), ``lose_replies`` and ``garble`` (probabilities
+per reply), ``delay_s`` (a slow link), ``pause(seconds)`` (the link goes silent
+and everything sent meanwhile is lost) and ``drop()`` (the link is gone).
 """
 from __future__ import annotations
 
@@ -27,7 +30,8 @@ VERSION_TEXT = {"e-puck1": b"v,Version 1.2.2 August 2008 GCtronic (emulated)\r\n
 class Epuck1Emulator:
     """``model`` "e-puck2" also answers the sercom v2 packets (0xF7 actuators, 0xF8 all sensors)."""
 
-    def __init__(self, seed: int = 0, lose_first: bool = False, model: str = "e-puck1"):
+    def __init__(self, seed: int = 0, lose_first: bool = False, model: str = "e-puck1",
+                 lose_replies: float = 0.0, garble: float = 0.0, delay_s: float = 0.0):
         self.master, slave = os.openpty()
         tty.setraw(slave)
         self.port = os.ttyname(slave)
@@ -37,6 +41,9 @@ class Epuck1Emulator:
         self.speeds = np.zeros(2)
         self.lose_first = lose_first
         self.model = model
+        self.lose_replies, self.garble, self.delay_s = lose_replies, garble, delay_s
+        self._faults = np.random.default_rng(seed + 7919)      # the emulator's own faults, not the robot's noise
+        self._silent_until = 0.0
         self._stop = threading.Event()
         self._t0 = time.monotonic()
         os.write(self.master, p.BANNER)
@@ -68,6 +75,8 @@ class Epuck1Emulator:
                 chunk = os.read(self.master, 4096)
             except OSError:
                 return
+            if time.monotonic() < self._silent_until:
+                continue                                    # paused: what arrives now is lost
             buf += chunk
             while buf:
                 used = self._handle(buf)
@@ -137,8 +146,25 @@ class Epuck1Emulator:
         return b"z,Command not found\r\n"
 
     def _reply(self, data: bytes) -> None:
-        if data:
-            os.write(self.master, data)
+        if not data:
+            return
+        if self._faults.random() < self.lose_replies:
+            return
+        if self._faults.random() < self.garble:
+            data = bytearray(data)
+            data[int(self._faults.integers(len(data)))] ^= 0xFF
+            data = bytes(data)
+        if self.delay_s:
+            time.sleep(self.delay_s)
+        os.write(self.master, data)
+
+    def pause(self, seconds: float) -> None:
+        """The link goes silent for ``seconds``: nothing is answered, what is sent meanwhile is lost."""
+        self._silent_until = time.monotonic() + seconds
+
+    def drop(self) -> None:
+        """The link is gone for good (like a robot switched off): the emulator stops and its pty closes."""
+        self.stop()
 
     def stop(self) -> None:
         self._stop.set()
