@@ -1,6 +1,7 @@
 """HardwareBackend: real e-puck1s over Bluetooth serial (or any pyserial URL) behind the backend contract."""
 from __future__ import annotations
 
+import atexit
 import threading
 import time
 from types import MappingProxyType
@@ -115,6 +116,7 @@ class HardwareBackend(Backend):
         self._last_command = time.monotonic()
         self._moving = False
         self._watchdog = None
+        atexit.register(self.close)              # a normal interpreter exit stops the wheels too
         if watchdog_s is not None:
             if not watchdog_s > 0:
                 raise ValueError("watchdog_s must be > 0 or None")
@@ -179,6 +181,7 @@ class HardwareBackend(Backend):
             pass
         finally:
             self._closed = True
+            atexit.unregister(self.close)
             if self._watchdog is not None:
                 self._watchdog.join(timeout=1)
             self._close_links()
