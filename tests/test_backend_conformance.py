@@ -1,4 +1,5 @@
 """Every backend runs the same conformance suite (controller/conformance.py)."""
+import numpy as np
 import pytest
 
 from controller import backends
@@ -15,7 +16,37 @@ def emulated(model="e-puck1", n=2):
     return backends.create(model.replace("-", ""), ports=[e.port for e in emulators], on_close=stop_all)
 
 
+def bus_remote():
+    """A simulator served by a robot node; the backend under test reaches it over loopback Zenoh."""
+    import socket
+
+    import zenoh
+
+    from controller.bus import session_config
+    from controller.remote import BusBackend, RobotNode
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    node_session = zenoh.open(session_config(listen=[endpoint]))
+    node = RobotNode(node_session, backends.create("sim", n_arenas=2, robots_per_arena=2, seed=3), "lab0")
+    client = zenoh.open(session_config(connect=[endpoint]))
+    backend = BusBackend(client, "lab0")              # waits for the node to answer
+
+    def close_all(original=backend.close, done=[]):
+        if done:
+            return
+        done.append(True)
+        original()
+        node.close()
+        client.close()
+        node_session.close()
+    backend.close = close_all
+    return backend
+
+
 FACTORIES = {
+    "bus-remote": bus_remote,
     "epuck1-emulated": lambda: emulated("e-puck1"),
     "epuck2-emulated": lambda: emulated("e-puck2"),
     "sim": lambda: backends.create("sim", n_arenas=2, robots_per_arena=2, seed=3),
@@ -31,6 +62,22 @@ def test_conformance(backend, check):
 
 def test_every_registered_backend_has_a_factory_here():
     assert set(backends.available()) <= {name.split("-")[0] for name in FACTORIES}
+
+
+def test_the_bus_carries_exactly_what_the_in_process_path_passes():
+    """Same calls on the simulator directly and through a robot node: the same readings and poses."""
+    direct, remote = FACTORIES["sim"](), bus_remote()
+    try:
+        for k in range(15):
+            speeds = np.tile([[300 + 10 * k, 500 - 10 * k]], (4, 1))
+            for b in (direct, remote):
+                b.set_wheel_speeds(speeds)
+                b.advance(0.1)
+            assert np.array_equal(direct.read_proximity(), remote.read_proximity())
+        assert np.array_equal(direct.poses(), remote.poses()) and direct.time() == remote.time()
+    finally:
+        direct.close()
+        remote.close()
 
 
 def test_the_emulated_robot_moves_and_stops():
