@@ -158,6 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="reward a continuing dance again every DURATION (default 0.1s: every tick)")
     pair.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     pair.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
+    pair.add_argument("--bus", action="store_true",
+                      help="run the simulated world as a separate process over Zenoh on loopback (docs/bus.md)")
     pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
     pair.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
     pair.add_argument("--no-progress", action="store_true", help="no progress bar")

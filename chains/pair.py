@@ -58,6 +58,11 @@ class PairRun:
     final_weights: np.ndarray | None = None
 
 
+def make_world(seeds, config: PairConfig) -> SimBackend:
+    """The simulated world of a batch of runs: one arena per run, seeded by the run's seed."""
+    return SimBackend(n_arenas=len(seeds), robots_per_arena=2, arena_size=config.arena_size, arena_seeds=list(seeds))
+
+
 def start_poses(config: PairConfig) -> tuple[tuple, tuple]:
     w, h = config.arena_size
     half = config.start_separation / 2
@@ -98,7 +103,7 @@ class EpisodeRecording:
 
 
 def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: BrainParams | None = None,
-              progress=None, record=(), partners=None, initial_state=None) -> tuple[list[PairRun], Agents]:
+              progress=None, record=(), partners=None, initial_state=None, world=None) -> tuple[list[PairRun], Agents]:
     """Run every (seed, expert) pair for config.t_learn_s; ``record`` lists (run, episode) to record.
 
     ``experts`` gives agent0's kind per run: "R"/"L" (a rule-based expert) or "learner" (a teacher
@@ -106,6 +111,8 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     default, or "R"/"L" for expert-expert checks); responses are logged for agent1. Success is
     counted against agent0's direction when it is an expert (None otherwise). ``initial_state``
     (a NeuralState with one row per brain, in robot order) replaces the brains' fresh state.
+    ``world``: any backend with two robots per run, ``place`` and true poses (default: a simulator
+    made here; e.g. a ``controller.remote.BusBackend`` to a world served over the bus).
     """
     seeds = [int(s) for s in seeds]
     experts = list(experts)
@@ -118,7 +125,7 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
         raise ValueError("t_learn and t_reset must be positive multiples of 0.1 s")
 
     brain_params = PAIR_BRAIN if brain_params is None else brain_params
-    world = SimBackend(n_arenas=n, robots_per_arena=2, arena_size=config.arena_size, arena_seeds=seeds)
+    world = world if world is not None else make_world(seeds, config)
     partners = ["learner"] * n if partners is None else list(partners)
     kinds = [k for e, p in zip(experts, partners) for k in (e, p)]
     agent_seeds = [s for seed in seeds for s in (2 * seed + 1, seed)]   # the learner's brain is keyed by the run seed

@@ -29,8 +29,18 @@ def _chunk_job(seeds, experts, config, params, record):
     return runs, agents.brain.snapshot(), agents.recordings
 
 
-def run_condition(seeds, experts, config, params, pool, chunks: int, progress, record) -> tuple[list, object, list]:
-    """All runs of one t_learn, in this process or split over an executor (same numbers either way)."""
+def run_condition(seeds, experts, config, params, pool, chunks: int, progress, record,
+                  bus: bool = False) -> tuple[list, object, list]:
+    """All runs of one t_learn, in this process or split over an executor (same numbers either way).
+
+    ``bus``: the simulated world runs as a separate process served over Zenoh (chains.bus_world).
+    """
+    if bus:
+        from .bus_world import bus_world
+        with bus_world(seeds, config) as world:
+            params = PAIR_BRAIN if params is None else params
+            runs, agents = run_pairs(seeds, experts, config, params, progress=progress, record=record, world=world)
+        return runs, agents.brain.snapshot(), agents.recordings
     if pool is None or len(seeds) < 2:
         params = PAIR_BRAIN if params is None else params
         runs, agents = run_pairs(seeds, experts, config, params, progress=progress, record=record)
@@ -125,7 +135,8 @@ def run(args, params: BrainParams) -> dict:
             config = PairConfig(t_learn_s=t_learn, t_reset_s=args.t_reset, learning=not args.no_learning, task=task)
             n_episodes = round(t_learn / args.t_reset + 0.4999)
             record = [(0, 0), (0, n_episodes - 1)] if args.render else []
-            runs, state, recordings = run_condition(seeds, experts, config, params, pool, chunks, update, record)
+            runs, state, recordings = run_condition(seeds, experts, config, params, pool, chunks, update, record,
+                                                    bus=args.bus)
             sub = out if len(args.t_learn) == 1 else out / f"t_learn_{label(t_learn)}"
             header = {**header_base, "config": {
                 "pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},

@@ -7,8 +7,9 @@ once (arrays are shaped ``(robots, ...)``, robot order = ``robot_ids``):
   counts, exactly as the e-puck firmware reports them (ps0 front-right,
   clockwise to ps7 front-left; larger = closer; 0..4095).
 * ``set_wheel_speeds(speeds)``: ``(n, 2)`` (left, right) in motor steps/s,
-  clipped to +-1000 (1000 steps = one wheel turn). Non-finite values or a
-  wrong shape raise ValueError and change nothing.
+  rounded to whole steps/s (the firmware takes integers) and clipped to +-1000
+  (1000 steps = one wheel turn). Non-finite values or a wrong shape raise
+  ValueError and change nothing.
 * ``time()`` and ``advance(dt)``: the backend's clock in seconds, and letting
   ``dt`` seconds pass with the current wheel speeds (a simulator steps its
   physics; real robots wait on the wall clock).
@@ -111,7 +112,7 @@ class Backend(abc.ABC):
             raise ValueError(f"wheel speeds must have shape ({self.n_robots}, 2), got {speeds.shape}")
         if not np.all(np.isfinite(speeds)):
             raise ValueError("wheel speeds must be finite")
-        return np.clip(speeds, -MAX_WHEEL_SPEED, MAX_WHEEL_SPEED)
+        return np.clip(np.rint(speeds), -MAX_WHEEL_SPEED, MAX_WHEEL_SPEED)
 
     def __enter__(self):
         return self
