@@ -18,6 +18,7 @@ from controller.network import dancer_network
 from controller.params import BrainParams
 from controller.state import NeuralState
 
+from .metrics import response_rates
 from .pair import PAIR_BRAIN, PairConfig, run_pairs
 
 DANCING = 0.9      # a generation "dances" when its learner gives one direction >= 90% of the time
@@ -69,9 +70,8 @@ def pathway_weights(w: np.ndarray, network=None) -> tuple[float, float]:
 
 
 def tail_rates(responses, t_end: float, window: float) -> dict:
-    letters = [x for t, _, x in responses if t > t_end - window]
-    n = len(letters)
-    return {x: (letters.count(x) / n if n else None) for x in ("R", "L", "N")}
+    """R/L/N rates of (t, episode, letter) responses in the last ``window`` seconds up to ``t_end``."""
+    return response_rates([(t, x) for t, _, x in responses], t_end - window, t_end)
 
 
 def generation_seed(chain_seed: int, generation: int) -> int:

@@ -26,11 +26,7 @@ FAILED_BELOW = 0.6     # a chain has failed by generation g when a learner of 1.
 
 
 def initials_for(args, n: int) -> list:
-    if args.no_expert:
-        return [None] * n
-    if args.initial == "both":
-        return ["R" if i % 2 == 0 else "L" for i in range(n)]
-    return [args.initial] * n
+    return [None] * n if args.no_expert else results.directions(args.initial, n)
 
 
 def fail_rate_by_generation(chains) -> list:

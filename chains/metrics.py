@@ -10,6 +10,13 @@ MATCH = 0.1           # probability matching: |learner - teacher| <= 0.1, away f
 STABLE_RUN = 3        # a stable chain: at least 3 consecutive learners dancing the same direction
 
 
+def response_rates(responses, t_from: float, t_to: float) -> dict:
+    """Fractions of R, L and N among responses (t, letter) with t_from < t <= t_to (None if there are none)."""
+    letters = [r for t, r in responses if t_from < t <= t_to]
+    n = len(letters)
+    return {x: (letters.count(x) / n if n else None) for x in ("R", "L", "N")}
+
+
 def half_life(fail_rates) -> int | None:
     """Fig. 5.5: the first generation by which at least half of the chains had failed (None if never)."""
     for g, rate in enumerate(fail_rates, start=1):

@@ -18,12 +18,6 @@ BASE_BRAIN = PAIR_BRAIN      # --set changes these
 from .progress import progress_bar
 
 
-def experts_for(choice: str, n: int) -> list[str]:
-    if choice == "both":                       # half R-experts, half L-experts, alternating
-        return ["R" if i % 2 == 0 else "L" for i in range(n)]
-    return [choice] * n
-
-
 def _chunk_job(seeds, experts, config, params, record):
     runs, agents = run_pairs(seeds, experts, config, params, record=record)
     return runs, agents.brain.snapshot(), agents.recordings
@@ -124,7 +118,7 @@ def run(args, params: BrainParams) -> dict:
     task = dataclasses.replace(PAIR_TASK, da_reward=args.da_reward, da_punish=args.da_punish,
                                repeat_dance_s=args.repeat_dance if args.repeat_dance is not None else PAIR_TASK.repeat_dance_s)
     seeds = [args.seed + i for i in range(args.runs)]
-    experts = experts_for(args.expert, args.runs)
+    experts = results.directions(args.expert, args.runs)
     conditions = []
     total_ticks = sum(round(t / 0.1) for t in args.t_learn)
     header_base = {"experiment": "pair", "command": results.command_line(), "seed": args.seed,

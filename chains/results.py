@@ -36,5 +36,12 @@ def write_csv(path: Path, header: list[str], rows) -> None:
     atomic_write_bytes(path, buf.getvalue().encode())
 
 
+def directions(choice: str, n: int) -> list[str]:
+    """"R", "L", or "both" (run i gets R for even i and L for odd i: half of each) for n runs."""
+    if choice == "both":
+        return ["R" if i % 2 == 0 else "L" for i in range(n)]
+    return [choice] * n
+
+
 def command_line() -> str:
     return " ".join(["python -m chains", *sys.argv[1:]])

@@ -15,6 +15,8 @@ from controller.brain import Brain
 from controller.kernels import EVENT_L, EVENT_NONE, EVENT_NULL, EVENT_R
 from controller.params import BrainParams
 
+from .metrics import response_rates  # noqa: F401  (re-exported: the vat's rates use it)
+
 EVENT_LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
 
 
@@ -106,10 +108,3 @@ def run_vat(seeds, rewarded, config: VatConfig = VatConfig(), params: BrainParam
         res.weights = w_arr[i]
         res.final_weights = brain.state.w[i].copy()
     return results, brain
-
-
-def response_rates(responses, t_from: float, t_to: float) -> dict:
-    """Fractions of R, L and N among the responses with t_from < t <= t_to."""
-    letters = [r for t, r in responses if t_from < t <= t_to]
-    n = len(letters)
-    return {x: (letters.count(x) / n if n else None) for x in ("R", "L", "N")}

@@ -12,17 +12,11 @@ from .progress import progress_bar
 from .vat import VatConfig, response_rates, run_vat
 
 
-def rewarded_directions(choice: str, n: int) -> list[str]:
-    if choice == "both":
-        return ["R" if i % 2 == 0 else "L" for i in range(n)]
-    return [choice] * n
-
-
 def run(args, params: BrainParams) -> dict:
     out = Path(args.out)
     config = VatConfig(minutes=args.minutes, learning=not args.no_learning)
     seeds = [args.seed + i for i in range(args.runs)]
-    rewarded = rewarded_directions(args.rewarded, args.runs)
+    rewarded = results.directions(args.rewarded, args.runs)
     n_ticks = round(config.minutes * 60 / params.tick_s)
     with progress_bar(n_ticks, f"vat x{args.runs}", enabled=not args.no_progress) as update:
         runs, brain = run_vat(seeds, rewarded, config, params, progress=update)
