@@ -11,6 +11,7 @@ validated first, and a rejected state leaves the running brain untouched.
 from __future__ import annotations
 
 import json
+import time
 
 import zenoh
 
@@ -71,7 +72,12 @@ class BrainService:
 
 
 def _one_reply(session, key, payload, timeout):
-    replies = list(session.get(key, payload=payload, timeout=timeout))
+    deadline = time.monotonic() + timeout
+    while True:                       # no route yet (a node starting, a link coming up): ask again
+        replies = list(session.get(key, payload=payload, timeout=max(0.01, deadline - time.monotonic())))
+        if replies or time.monotonic() >= deadline:
+            break
+        time.sleep(0.02)
     if not replies:
         raise BrainServiceError(f"no brain service answered on {key} within {timeout} s")
     reply = replies[0]

@@ -40,7 +40,7 @@ def controller_and_client():
 
     thread = threading.Thread(target=loop, daemon=True)
     thread.start()
-    time.sleep(0.3)                   # let the sessions connect
+    time.sleep(0.1)                   # (get/set also wait for the route themselves)
     try:
         yield brain, client, ticking, endpoint
     finally:

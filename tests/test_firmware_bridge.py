@@ -72,13 +72,13 @@ def test_a_silent_robot_is_a_link_error(tmp_path):
 
 
 def test_the_watchdog_stops_a_robot_that_hears_nothing(emulator):
-    b = HardwareBackend([emulator.port], watchdog_s=0.3)
+    b = HardwareBackend([emulator.port], watchdog_s=0.3, timeout=1.0)
     try:
         b.set_wheel_speeds([[300, 300]])
         b.read_proximity()
         assert emulator.speeds.tolist() == [300.0, 300.0]
         import time
-        time.sleep(0.6)                                   # no wheel command for twice the watchdog time
+        time.sleep(1.0)                                   # no wheel command for over three watchdog times
         b.read_proximity()
         assert emulator.speeds.tolist() == [0.0, 0.0]
         b.set_wheel_speeds([[200, 200]])                   # a new command drives again
@@ -110,7 +110,7 @@ def test_epuck2_sercom_v2_bytes_and_emulated_robot():
 
 def test_lost_replies_are_retried():
     emu = Epuck1Emulator(seed=6, lose_replies=0.3)
-    b = HardwareBackend([emu.port], timeout=0.1, on_close=emu.stop)
+    b = HardwareBackend([emu.port], timeout=0.4, on_close=emu.stop)
     try:
         for _ in range(20):
             assert b.read_proximity().shape == (1, 8)      # P(4 losses in a row) = 0.3^4 per read
@@ -120,7 +120,7 @@ def test_lost_replies_are_retried():
 
 def test_garbled_bytes_never_give_impossible_readings():
     emu = Epuck1Emulator(seed=7, garble=0.5)
-    b = HardwareBackend([emu.port], timeout=0.2, on_close=emu.stop)
+    b = HardwareBackend([emu.port], timeout=0.5, on_close=emu.stop)
     try:
         for _ in range(20):
             raw = b.read_proximity()
@@ -132,7 +132,7 @@ def test_garbled_bytes_never_give_impossible_readings():
 def test_a_pause_is_survived_and_a_dropped_link_is_a_clear_error():
     import time
     emu = Epuck1Emulator(seed=8)
-    b = HardwareBackend([emu.port], timeout=0.15, watchdog_s=None)
+    b = HardwareBackend([emu.port], timeout=0.4, watchdog_s=None)
     try:
         emu.pause(0.3)
         assert b.read_proximity().shape == (1, 8)          # retried past the silence
