@@ -71,16 +71,22 @@ class BrainService:
         self._queries.undeclare()
 
 
-def _one_reply(session, key, payload, timeout):
+def first_reply(session, key: str, payload, timeout: float):
+    """The first reply to a query on ``key``, asking again while no route exists yet; None after ``timeout``."""
     deadline = time.monotonic() + timeout
     while True:                       # no route yet (a node starting, a link coming up): ask again
         replies = list(session.get(key, payload=payload, timeout=max(0.01, deadline - time.monotonic())))
-        if replies or time.monotonic() >= deadline:
-            break
+        if replies:
+            return replies[0]
+        if time.monotonic() >= deadline:
+            return None
         time.sleep(0.02)
-    if not replies:
+
+
+def _one_reply(session, key, payload, timeout):
+    reply = first_reply(session, key, payload, timeout)
+    if reply is None:
         raise BrainServiceError(f"no brain service answered on {key} within {timeout} s")
-    reply = replies[0]
     if reply.ok is None:
         try:
             error = json.loads(reply.err.payload.to_string())["error"]

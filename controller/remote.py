@@ -24,7 +24,8 @@ from types import MappingProxyType
 import numpy as np
 
 from . import messages as m
-from .backend import Backend, NotSupported, TRUE_POSES, PLACE
+from .backend import PLACE, TRUE_POSES, Backend, NotSupported
+from .bus import first_reply
 
 SERVICES = ("robots", "ir", "wheels", "clock", "poses", "place")
 
@@ -130,15 +131,9 @@ class BusBackend(Backend):
 
     def _call(self, service: str, payload: bytes | None = None) -> bytes:
         key = node_key(self.node, service)
-        deadline = time.monotonic() + self.timeout
-        while True:                       # no route yet (node starting, link coming up): ask again
-            replies = list(self.session.get(key, payload=payload, timeout=max(0.01, deadline - time.monotonic())))
-            if replies or time.monotonic() >= deadline:
-                break
-            time.sleep(0.02)
-        if not replies:
+        reply = first_reply(self.session, key, payload, self.timeout)
+        if reply is None:
             raise BusError(f"no robot node answered on {key} within {self.timeout} s")
-        reply = replies[0]
         if reply.ok is None:
             text = reply.err.payload.to_string()
             kind, _, why = text.partition(": ")
