@@ -57,8 +57,8 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=50)
     args = parser.parse_args()
     seeds = range(1000, 1000 + args.runs)
-    print(f"| setting | reached w_max | median t_wmax (min) | 100% R last min | mean R last min "
-          f"| null rate, no learning | w12 | w13 | w24 | w23 |")
+    print("| setting | reached w_max | median t_wmax (min) | 100% R last min | mean R last min "
+          "| null rate, no learning | w12 | w13 | w24 | w23 |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for label, changes in CANDIDATES:
         m = measure(changes, seeds)

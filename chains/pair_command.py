@@ -32,11 +32,9 @@ def run_condition(seeds, experts, config, params, pool, chunks: int, progress, r
     if bus:
         from .bus_world import bus_world
         with bus_world(seeds, config) as world:
-            params = PAIR_BRAIN if params is None else params
             runs, agents = run_pairs(seeds, experts, config, params, progress=progress, record=record, world=world)
         return runs, agents.brain.snapshot(), agents.recordings
     if pool is None or len(seeds) < 2:
-        params = PAIR_BRAIN if params is None else params
         runs, agents = run_pairs(seeds, experts, config, params, progress=progress, record=record)
         return runs, agents.brain.snapshot(), agents.recordings
     parts = np.array_split(np.arange(len(seeds)), min(chunks, len(seeds)))

@@ -6,7 +6,7 @@ in docs/model.md. A BrainParams is shared by every agent of a batch.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 DA_SHAPES = ("tick", "impulse")
 

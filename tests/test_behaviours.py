@@ -1,5 +1,4 @@
 """The action module and the agents, in the simulator, judged by the pose-only observer."""
-import math
 
 import numpy as np
 import pytest

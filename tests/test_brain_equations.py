@@ -8,9 +8,8 @@ from hypothesis import strategies as st
 
 from controller.brain import Brain
 from controller.kernels import (BEHAVIOUR_L, BEHAVIOUR_NONE, BEHAVIOUR_R, EVENT_L, EVENT_NONE, EVENT_NULL,
-                                EVENT_R, select_behaviour)
+                                select_behaviour)
 from controller.network import dancer_network
-from controller.params import BrainParams
 from tests.conftest import QUIET, run_ticks
 
 
