@@ -7,81 +7,23 @@ import time
 from types import MappingProxyType
 
 import numpy as np
-import serial
 
-from controller.backend import ADD_REMOVE, DETERMINISTIC, PLACE, TRUE_POSES, Backend
+from controller.backend import ADD_REMOVE, DETERMINISTIC, IR_MAX_RAW, N_IR, PLACE, TRUE_POSES, Backend
 
-from . import protocol as p
+from .drivers import Driver
+from .link import NO_RECONNECT, Backoff, Epuck1Link, LinkError
 
-
-class LinkError(RuntimeError):
-    """The serial link to a robot failed; the robot cannot be driven."""
-
-
-class Epuck1Link:
-    """One robot's serial link: handshake (banner, lost first command), binary exchanges."""
-
-    def __init__(self, port: str, timeout: float = 1.0, retries: int = 3):
-        try:
-            self.serial = serial.serial_for_url(port, baudrate=115200, timeout=timeout, write_timeout=timeout)
-        except (serial.SerialException, OSError) as exc:
-            raise LinkError(f"cannot open {port}: {exc}") from None
-        self.port = port
-        self.retries = retries
-        self.firmware = self._handshake()
-
-    def _drain(self, quiet: float = 0.1) -> None:
-        end = time.monotonic() + 2.0
-        while time.monotonic() < end:
-            time.sleep(quiet)
-            if not self.serial.in_waiting:
-                return
-            self.serial.reset_input_buffer()
-
-    def _handshake(self) -> str:
-        self._drain()                           # the banner
-        self.serial.write(b"\r")                # the Bluetooth module often loses the first command
-        self._drain()
-        for _ in range(3):
-            self.serial.write(b"V\r")
-            lines = [self.serial.read_until(b"\r\n") for _ in range(2)]
-            try:
-                return p.parse_version(lines)
-            except p.ProtocolError:
-                self._drain()
-        raise LinkError(f"{self.port}: no version reply from the robot (is selector 3 set?)")
-
-    def exchange(self, request: bytes, reply_size: int) -> bytes:
-        """Send a binary request and read its reply; a lost or short reply is retried after a resync."""
-        for attempt in range(self.retries + 1):
-            try:
-                self.serial.write(request)
-                reply = self.serial.read(reply_size) if reply_size else b""
-            except (serial.SerialException, OSError) as exc:
-                raise LinkError(f"{self.port}: link lost: {exc}") from None
-            if len(reply) == reply_size:
-                return reply
-            self._resync()
-        raise LinkError(f"{self.port}: no complete reply after {self.retries + 1} attempts "
-                        f"({len(reply)} of {reply_size} bytes)")
-
-    def _resync(self) -> None:
-        """After a lost reply: let late bytes arrive, then throw them away so replies line up again."""
-        try:
-            time.sleep(0.02)
-            self.serial.reset_input_buffer()
-        except (serial.SerialException, OSError) as exc:
-            raise LinkError(f"{self.port}: link lost: {exc}") from None
-
-    def close(self) -> None:
-        try:
-            self.serial.close()
-        except (serial.SerialException, OSError):
-            pass
+__all__ = ["Backoff", "Epuck1Link", "Epuck2Backend", "HardwareBackend", "LinkError", "NO_RECONNECT"]
 
 
 class HardwareBackend(Backend):
-    """e-puck1s (advanced sercom) or e-puck2s (sercom v2) on serial links; ``model`` applies to all."""
+    """e-puck1s (advanced sercom) or e-puck2s (sercom v2) on serial links; ``model`` applies to all.
+
+    ``protocol``: "binary" (default) or "ascii". ``reconnect``: a Backoff for reopening a lost
+    port (NO_RECONNECT: fail at once). ``ir_baseline``: per robot, None or 8 counts measured with
+    nothing in range (``python -m firmware_bridge calibrate``); read_proximity() then returns
+    raw - baseline clipped at 0, so "far" reads about 0 on every robot whatever its own IR floor.
+    """
 
     name = "epuck1"
     capabilities = frozenset()
@@ -93,7 +35,8 @@ class HardwareBackend(Backend):
     })
 
     def __init__(self, ports, ids=None, timeout: float = 1.0, on_close=None, watchdog_s: float | None = 1.0,
-                 model: str = "e-puck1"):
+                 model: str = "e-puck1", protocol: str = "binary", reconnect: Backoff | None = None,
+                 ir_baseline=None):
         if model not in ("e-puck1", "e-puck2"):
             raise ValueError(f"model must be e-puck1 or e-puck2, got {model!r}")
         self.model = model
@@ -102,11 +45,13 @@ class HardwareBackend(Backend):
         if not ports:
             raise ValueError("HardwareBackend needs at least one port")
         self._ids = tuple(ids or [f"epuck{i}" for i in range(len(ports))])
-        self._links = []
+        self._baseline = self._check_baseline(ir_baseline, len(ports))
+        self._links, self._drivers = [], []
         try:
             for port in ports:
-                self._links.append(Epuck1Link(port, timeout))
-        except LinkError:
+                self._links.append(Epuck1Link(port, timeout, reconnect=reconnect))
+                self._drivers.append(Driver(self._links[-1], model, protocol))
+        except (LinkError, ValueError):
             self._close_links()
             raise
         self._t0 = time.monotonic()
@@ -115,6 +60,7 @@ class HardwareBackend(Backend):
         self._lock = threading.Lock()            # one exchange at a time per backend (watchdog vs caller)
         self._last_command = time.monotonic()
         self._moving = False
+        self.watchdog_stops = 0                  # times the watchdog stopped the robots
         self._watchdog = None
         atexit.register(self.close)              # a normal interpreter exit stops the wheels too
         if watchdog_s is not None:
@@ -124,16 +70,30 @@ class HardwareBackend(Backend):
             self._watchdog = threading.Thread(target=self._watch, name="epuck-watchdog", daemon=True)
             self._watchdog.start()
 
+    @staticmethod
+    def _check_baseline(baseline, n: int):
+        if baseline is None:
+            return None
+        rows = [np.zeros(N_IR) if row is None else np.asarray(row, dtype=np.float64) for row in baseline]
+        if len(rows) != n or any(r.shape != (N_IR,) or not np.all((r >= 0) & (r <= IR_MAX_RAW)) for r in rows):
+            raise ValueError(f"ir_baseline must give, for each of the {n} robots, None or {N_IR} counts in 0..4095")
+        return np.rint(np.stack(rows)).astype(np.int32)
+
     def _watch(self) -> None:
-        """Stop the robots when no wheel command has come for watchdog_s (the firmware would keep going)."""
+        """Stop the robots when no wheel command has come for watchdog_s (the firmware would keep going).
+
+        A robot whose link is down cannot be stopped: the watchdog keeps trying (each try reconnects
+        with backoff), so a robot that comes back is stopped at once.
+        """
         while not self._closed:
             time.sleep(min(0.05, self._watchdog_s / 4))
             if self._moving and time.monotonic() - self._last_command > self._watchdog_s:
                 try:
                     self._send_speeds(np.zeros((self.n_robots, 2)))
+                    self._moving = False
+                    self.watchdog_stops += 1
                 except LinkError:
                     pass
-                self._moving = False
 
     @property
     def robot_ids(self) -> tuple[str, ...]:
@@ -143,18 +103,28 @@ class HardwareBackend(Backend):
     def firmware(self) -> list[str]:
         return [link.firmware for link in self._links]
 
+    @property
+    def links(self) -> tuple[Epuck1Link, ...]:
+        return tuple(self._links)
+
     def read_proximity(self) -> np.ndarray:
         with self._lock:
-            if self.model == "e-puck2":
-                return np.stack([p.parse_sensors_proximity(link.exchange(p.sensors_request(), p.SENSORS_SIZE))
-                                 for link in self._links])
-            return np.stack([p.parse_proximity(link.exchange(p.proximity_request(), 16)) for link in self._links])
+            raw = np.stack([driver.proximity() for driver in self._drivers]).astype(np.int32)
+        if self._baseline is not None:
+            raw = np.clip(raw - self._baseline, 0, IR_MAX_RAW).astype(np.int32)
+        return raw
 
     def _send_speeds(self, speeds: np.ndarray) -> None:
+        """Every robot is commanded even if one link fails (a dead robot must not keep the others driving)."""
+        errors = []
         with self._lock:
-            request = p.actuators_request if self.model == "e-puck2" else p.speed_request
-            for link, (left, right) in zip(self._links, np.rint(speeds).astype(int)):
-                link.exchange(request(left, right), 0)
+            for driver, (left, right) in zip(self._drivers, np.rint(speeds).astype(int)):
+                try:
+                    driver.set_speed(int(left), int(right))
+                except LinkError as exc:
+                    errors.append(str(exc))
+        if errors:
+            raise LinkError("; ".join(errors))
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
         self._last_command = time.monotonic()

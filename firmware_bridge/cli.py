@@ -1,55 +1,122 @@
-"""`python -m firmware_bridge probe --port PORT --json`: is this robot there and working?
+"""`python -m firmware_bridge probe|calibrate`: is this robot there and working; measure its IR baseline.
 
-Connects, prints the firmware version, the 8 proximity values and the result of a
-short wheel test, leaves the wheels stopped. Any failure: a one-line error, exit 1.
+probe: connects, prints the firmware version, the 8 proximity values and the result of a short
+wheel test (the step counters must move the commanded way), leaves the wheels stopped.
+calibrate: with nothing in the robot's IR range, reads N proximity samples and writes the
+per-sensor median into the robot's TOML file as [calibration] ir_baseline.
+Any failure: one line on stderr saying what to check, exit code 1 (no traceback).
 """
 from __future__ import annotations
 
 import argparse
 import json
-import struct
 import sys
 import time
 
 from . import protocol as p
-from .backend import Epuck1Link, LinkError
+from .calibrate import baseline, measure, write_ir_baseline
+from .config import ConfigError, load_robot
+from .drivers import MODELS, PROTOCOLS, Driver
+from .link import Backoff, Epuck1Link, LinkError
+
+PROBE_SPEED, PROBE_SECONDS = 200, 0.3
 
 
-def probe(port: str, timeout: float) -> dict:
-    link = Epuck1Link(port, timeout)
+class ProbeFailed(RuntimeError):
+    pass
+
+
+def _stop_and_close(driver: Driver, link: Epuck1Link) -> None:
     try:
-        proximity = p.parse_proximity(link.exchange(p.proximity_request(), 16)).tolist()
-        link.exchange(p.speed_request(200, -200), 0)         # turn on the spot briefly
-        time.sleep(0.3)
-        link.exchange(p.speed_request(0, 0), 0)
-        steps = link.exchange(bytes([p.GET_STEPS, p.END]), 4)
-        return {"port": port, "model": "e-puck1", "firmware": link.firmware, "proximity": proximity,
-                "motor_test": {"commanded": [200, -200], "seconds": 0.3, "ok": True,
-                               "step_counters": list(struct.unpack("<2h", steps))}}
+        driver.stop()
+    except LinkError:
+        pass
+    link.close()
+
+
+def probe(port: str, timeout: float, model: str = "e-puck1", protocol: str = "binary",
+          reconnect: Backoff | None = None) -> dict:
+    link = Epuck1Link(port, timeout, reconnect=reconnect or Backoff(attempts=2, base_s=0.25, max_s=1.0))
+    driver = Driver(link, model, protocol)
+    try:
+        proximity = driver.proximity().tolist()
+        before = driver.steps()
+        driver.set_speed(PROBE_SPEED, -PROBE_SPEED)                 # turn on the spot briefly
+        time.sleep(PROBE_SECONDS)
+        driver.stop()
+        after = driver.steps()
+        moved = [_int16_delta(b, a) for b, a in zip(before, after)]
+        ok = moved[0] > 0 and moved[1] < 0
+        return {"port": port, "model": model, "protocol": protocol, "firmware": link.firmware,
+                "proximity": proximity,
+                "motor_test": {"commanded": [PROBE_SPEED, -PROBE_SPEED], "seconds": PROBE_SECONDS,
+                               "steps_moved": moved, "ok": ok}}
     finally:
-        try:
-            link.exchange(p.speed_request(0, 0), 0)
-        except LinkError:
-            pass
-        link.close()
+        _stop_and_close(driver, link)
+
+
+def _int16_delta(before: int, after: int) -> int:
+    return (after - before + 32768) % 65536 - 32768
+
+
+def calibrate(config: str, port: str | None, samples: int, timeout: float, protocol: str) -> dict:
+    robot = load_robot(config)
+    port = port or robot.port
+    if port == "emulated":
+        raise ConfigError(f"{robot.path}: transport.port: is 'emulated'; pass --port")
+    if robot.transport != "serial":
+        raise ConfigError(f"{robot.path}: transport.kind: calibrate needs a serial robot, got {robot.transport!r}")
+    link = Epuck1Link(port, timeout)
+    driver = Driver(link, robot.model, protocol)
+    try:
+        driver.stop()
+        values = baseline(measure(driver, samples))
+    finally:
+        _stop_and_close(driver, link)
+    write_ir_baseline(robot.path, values)
+    return {"config": str(robot.path), "robot": robot.id, "port": port, "samples": samples, "ir_baseline": values}
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m firmware_bridge", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m firmware_bridge", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     pr = sub.add_parser("probe", help="connect to one robot and test it")
     pr.add_argument("--port", required=True, help="serial port or pyserial URL, e.g. /dev/rfcomm0")
-    pr.add_argument("--model", choices=("e-puck1",), default="e-puck1")
-    pr.add_argument("--timeout", type=float, default=1.0)
+    pr.add_argument("--model", choices=MODELS, default="e-puck1")
+    pr.add_argument("--protocol", choices=PROTOCOLS, default="binary")
+    pr.add_argument("--timeout", type=float, default=1.0, help="seconds per reply (default 1)")
     pr.add_argument("--json", action="store_true", help="one JSON line")
+    ca = sub.add_parser("calibrate", help="measure the IR baseline (nothing in range!) into the robot's TOML")
+    ca.add_argument("--config", required=True, help="the robot's file, hw_configs/<lab>/robots/<robot>.toml")
+    ca.add_argument("--port", help="overrides the file's transport.port")
+    ca.add_argument("--samples", type=int, default=20, help="proximity readings, median per sensor (default 20)")
+    ca.add_argument("--protocol", choices=PROTOCOLS, default="binary")
+    ca.add_argument("--timeout", type=float, default=1.0)
     args = parser.parse_args(argv)
     try:
-        result = probe(args.port, args.timeout)
-    except (LinkError, p.ProtocolError) as exc:
-        print(f"probe failed: {exc}", file=sys.stderr)
+        if args.command == "calibrate":
+            if args.samples < 1:
+                raise ConfigError("--samples must be at least 1")
+            result = calibrate(args.config, args.port, args.samples, args.timeout, args.protocol)
+            print(json.dumps(result))
+            return 0
+        result = probe(args.port, args.timeout, args.model, args.protocol)
+        if args.json:
+            print(json.dumps(result))
+        else:
+            print(f"{result['port']}: {result['firmware']}; proximity {result['proximity']}; "
+                  f"wheel test {'ok' if result['motor_test']['ok'] else 'FAILED'}")
+        if not result["motor_test"]["ok"]:
+            raise ProbeFailed(f"the wheels did not turn as commanded (steps moved "
+                              f"{result['motor_test']['steps_moved']}): check the battery and the motors")
+    except (LinkError, p.ProtocolError, ConfigError, ProbeFailed) as exc:
+        print(f"{args.command} failed: {exc}", file=sys.stderr)
         return 1
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(f"{result['port']}: {result['firmware']}; proximity {result['proximity']}; wheel test ok")
+    except KeyboardInterrupt:
+        print(f"{args.command} interrupted (wheels stopped)", file=sys.stderr)
+        return 130
+    except Exception as exc:       # no traceback for the operator: say what broke
+        print(f"{args.command} failed: unexpected {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
     return 0

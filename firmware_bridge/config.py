@@ -24,7 +24,12 @@ class RobotConfig:
     port: str                     # serial port / pyserial URL, "emulated", or the CAN channel
     wheel_radius_m: float
     axle_m: float
-    ir_offsets: tuple
+    ir_baseline: tuple | None     # 8 counts read with nothing in range (calibrate); None: not calibrated
+
+    @property
+    def ir_offsets(self) -> tuple:
+        """Former name of ir_baseline (zeros when not calibrated)."""
+        return self.ir_baseline or (0,) * 8
 
 
 @dataclass(frozen=True)
@@ -46,10 +51,12 @@ class _Reader:
             self.data = tomllib.loads(path.read_text())
         except FileNotFoundError:
             raise ConfigError(f"{path}: file not found") from None
-        except (OSError, UnicodeDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, ValueError) as exc:   # ValueError: e.g. a NUL in the path
+            if isinstance(exc, tomllib.TOMLDecodeError):
+                raise ConfigError(f"{path}: not valid TOML: {exc}") from None
             raise ConfigError(f"{path}: cannot read: {exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        except RecursionError:
+            raise ConfigError(f"{path}: not valid TOML: nested too deeply") from None
 
     def fail(self, key: str, why: str) -> ConfigError:
         return ConfigError(f"{self.path}: {key}: {why}")
@@ -81,12 +88,23 @@ class _Reader:
         return value
 
 
+    def counts(self, key: str, n: int = 8):
+        """None when absent, else a tuple of n integers in 0..4095 (raw IR counts)."""
+        values = self.get(key, list, None)
+        if values is None:
+            return None
+        if len(values) != n or not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 4095
+                                       for v in values):
+            raise self.fail(key, f"must be {n} integers in 0..4095, got {values!r}")
+        return tuple(values)
+
+
 def load_robot(path) -> RobotConfig:
     r = _Reader(Path(path))
-    offsets = r.get("calibration.ir_offsets", list, [0] * 8)
-    if len(offsets) != 8 or not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 4095
-                                    for v in offsets):
-        raise r.fail("calibration.ir_offsets", f"must be 8 integers in 0..4095, got {offsets!r}")
+    if r.get("calibration.ir_offsets", list, None) is not None:
+        raise r.fail("calibration.ir_offsets", "renamed to calibration.ir_baseline "
+                     "(rerun python -m firmware_bridge calibrate, or rename the key)")
+    baseline = r.counts("calibration.ir_baseline")
     marker = r.get("robot.marker_id", int)
     if marker < 0:
         raise r.fail("robot.marker_id", f"must be >= 0, got {marker}")
@@ -97,7 +115,7 @@ def load_robot(path) -> RobotConfig:
         path=r.path, id=robot_id, model=r.choice("robot.model", MODELS), marker_id=marker,
         transport=r.choice("transport.kind", TRANSPORTS), port=r.get("transport.port", str),
         wheel_radius_m=r.number("calibration.wheel_radius_m", 0.01, 0.03, 0.0205),
-        axle_m=r.number("calibration.axle_m", 0.03, 0.08, 0.053), ir_offsets=tuple(offsets))
+        axle_m=r.number("calibration.axle_m", 0.03, 0.08, 0.053), ir_baseline=baseline)
 
 
 def load_lab(path) -> LabConfig:
@@ -105,7 +123,8 @@ def load_lab(path) -> LabConfig:
     width = r.number("arena.width_m", 0.2, 20.0)
     height = r.number("arena.height_m", 0.2, 20.0)
     corners = r.get("arena.corners_px", list, [])
-    if corners and (len(corners) != 4 or not all(isinstance(c, list) and len(c) == 2 for c in corners)):
+    if corners and (len(corners) != 4 or not all(
+            isinstance(c, list) and len(c) == 2 and all(_is_number(v) for v in c) for c in corners)):
         raise r.fail("arena.corners_px", "must be 4 [x, y] pixel pairs (the arena's corners in the camera image)")
     poses = []
     for i, pose in enumerate(r.get("start_poses", list, [])):
@@ -113,7 +132,7 @@ def load_lab(path) -> LabConfig:
         if not isinstance(pose, dict) or set(pose) != {"x", "y", "heading_deg"}:
             raise r.fail(key, "must be a table with x, y and heading_deg")
         x, y, h = pose["x"], pose["y"], pose["heading_deg"]
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (x, y, h)):
+        if not all(_is_number(v) and math.isfinite(v) for v in (x, y, h)):
             raise r.fail(key, f"x, y and heading_deg must be numbers, got {pose!r}")
         if not (0 < x < width and 0 < y < height):
             raise r.fail(key, f"({x}, {y}) lies outside the {width} x {height} m arena")
@@ -121,6 +140,11 @@ def load_lab(path) -> LabConfig:
     robot_files = r.get("robots", list)
     if not robot_files:
         raise r.fail("robots", "must list at least one robot file")
+    if not all(isinstance(f, str) and f for f in robot_files):
+        raise r.fail("robots", f"must be robot file names (strings), got {robot_files!r}")
+    connect = r.get("zenoh.connect", list, [])
+    if not all(isinstance(c, str) for c in connect):
+        raise r.fail("zenoh.connect", f"must be Zenoh endpoints (strings), got {connect!r}")
     robots = tuple(load_robot(r.path.parent / f) for f in robot_files)
     ids = [robot.id for robot in robots]
     if len(set(ids)) != len(ids):
@@ -129,4 +153,8 @@ def load_lab(path) -> LabConfig:
         path=r.path, name=r.get("lab.name", str), arena_size_m=(width, height),
         corners_px=tuple(tuple(c) for c in corners), start_poses=tuple(poses),
         zenoh_mode=r.choice("zenoh.mode", ("client", "peer", "router"), "client"),
-        zenoh_connect=tuple(r.get("zenoh.connect", list, [])), robots=robots)
+        zenoh_connect=tuple(connect), robots=robots)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)

@@ -1,18 +1,26 @@
 """An e-puck1 firmware emulator on a pseudo-terminal: the real bytes, a simulated body.
 
-It speaks the advanced-sercom subset the bridge uses (ASCII V, D, N, S; binary
-D, N, Q, L chained to 0x00; for e-puck2 also 0xF7/0xF8), prints the firmware
-banner at start, and moves a simulated e-puck (sim_backend) in wall-clock time.
+It speaks the advanced-sercom subset the bridge uses (ASCII V, D, E, N, Q, L, K,
+S; binary D, N, Q, L chained to 0x00; for e-puck2 also 0xF7/0xF8), prints the
+firmware banner at start, and moves a simulated e-puck (sim_backend) in
+wall-clock time, counting wheel steps. ``K`` stores the current readings as
+the firmware's IR offsets (later ``N`` replies subtract them, clamped at 0).
 Fault switches: ``lose_first`` (the first command after start is dropped, as the
 Bluetooth module often does), ``lose_replies`` and ``garble`` (probabilities
 per reply), ``delay_s`` (a slow link), ``pause(seconds)`` (the link goes silent
-and everything sent meanwhile is lost) and ``drop()`` (the link is gone).
+and everything sent meanwhile is lost), ``drop()`` (the link is gone) and
+``drop_after`` (the link drops by itself after that many commands).
+With ``reconnectable=True`` the port is a symlink that stays the same across
+``drop()`` and ``reconnect()`` (a new pty: the Bluetooth link coming back),
+as ``/dev/rfcommN`` does for a bound robot; the body keeps moving meanwhile.
 """
 from __future__ import annotations
 
 import os
 import select
+import shutil
 import struct
+import tempfile
 import threading
 import time
 import tty
@@ -31,23 +39,43 @@ class Epuck1Emulator:
     """``model`` "e-puck2" also answers the sercom v2 packets (0xF7 actuators, 0xF8 all sensors)."""
 
     def __init__(self, seed: int = 0, lose_first: bool = False, model: str = "e-puck1",
-                 lose_replies: float = 0.0, garble: float = 0.0, delay_s: float = 0.0):
-        self.master, slave = os.openpty()
-        tty.setraw(slave)
-        self.port = os.ttyname(slave)
-        self._slave = slave
+                 lose_replies: float = 0.0, garble: float = 0.0, delay_s: float = 0.0,
+                 reconnectable: bool = False, drop_after: int | None = None, calibration_s: float = 0.05):
         self.body = SimBackend(n_arenas=1, robots_per_arena=1, arena_size=(1.0, 1.0), seed=seed)
         self.body.place(0, (0.5, 0.5, 0.0))
         self.speeds = np.zeros(2)
+        self.steps = np.zeros(2)                       # the motor step counters (int16 on the wire)
+        self.ir_offsets = np.zeros(8, dtype=np.int64)  # set by K
+        self.leds = np.zeros(10, dtype=np.int8)
         self.lose_first = lose_first
         self.model = model
         self.lose_replies, self.garble, self.delay_s = lose_replies, garble, delay_s
+        self.drop_after, self.calibration_s = drop_after, calibration_s
+        self.commands = 0                              # commands handled since start
         self._faults = np.random.default_rng(seed + 7919)      # the emulator's own faults, not the robot's noise
         self._silent_until = 0.0
-        self._stop = threading.Event()
         self._t0 = time.monotonic()
-        os.write(self.master, p.BANNER)
-        self._thread = threading.Thread(target=self._run, name="epuck1-emulator", daemon=True)
+        self._dir = tempfile.mkdtemp(prefix="epuck-emu-") if reconnectable else None
+        self._thread = None
+        self._open_link(banner=True)
+
+    def _open_link(self, banner: bool) -> None:
+        self.master, slave = os.openpty()
+        tty.setraw(slave)
+        self._slave = slave
+        self._stop = threading.Event()
+        self.pty = os.ttyname(slave)
+        if self._dir is None:
+            self.port = self.pty
+        else:
+            self.port = os.path.join(self._dir, "robot")
+            tmp = self.port + ".new"
+            os.symlink(self.pty, tmp)
+            os.replace(tmp, self.port)             # the stable name now points at the new pty
+        if banner:
+            os.write(self.master, p.BANNER)
+        self._thread = threading.Thread(target=self._run, args=(self.master, self._stop),
+                                        name="epuck1-emulator", daemon=True)
         self._thread.start()
 
     # ---- body -------------------------------------------------------------------
@@ -55,34 +83,47 @@ class Epuck1Emulator:
         dt = self.body.world.physics_dt
         while self.body.time() + dt <= time.monotonic() - self._t0:
             self.body.advance(dt)
+            self.steps += self.speeds * dt
+
+    def _step_counters(self) -> list[int]:
+        wrapped = (np.rint(self.steps).astype(np.int64) + 32768) % 65536 - 32768
+        return wrapped.tolist()
 
     def _set_speed(self, left: int, right: int) -> None:
         self.speeds[:] = np.clip([left, right], -1000, 1000)
         self.body.set_wheel_speeds(self.speeds[None, :])
 
     def _proximity(self) -> np.ndarray:
-        return self.body.read_proximity()[0]
+        return np.maximum(self.body.read_proximity()[0] - self.ir_offsets, 0)
+
+    def _calibrate(self) -> None:
+        self.ir_offsets[:] = 0
+        self.ir_offsets[:] = np.mean([self._proximity() for _ in range(8)], axis=0).astype(np.int64)
 
     # ---- protocol -----------------------------------------------------------------
-    def _run(self) -> None:
+    def _run(self, master: int, stop: threading.Event) -> None:
         buf = bytearray()
-        while not self._stop.is_set():
-            ready, _, _ = select.select([self.master], [], [], 0.02)
-            self._catch_up()
-            if not ready:
-                continue
+        while not stop.is_set():
             try:
-                chunk = os.read(self.master, 4096)
-            except OSError:
+                ready, _, _ = select.select([master], [], [], 0.02)
+                self._catch_up()
+                if not ready:
+                    continue
+                chunk = os.read(master, 4096)
+            except (OSError, ValueError):
                 return
             if time.monotonic() < self._silent_until:
                 continue                                    # paused: what arrives now is lost
             buf += chunk
-            while buf:
+            while buf and not stop.is_set():
                 used = self._handle(buf)
                 if used == 0:
                     break
                 del buf[:used]
+                if self.drop_after is not None and self.commands >= self.drop_after:
+                    self.drop_after = None
+                    self._close_link()                      # from this thread: no join
+                    return
 
     def _handle(self, buf: bytearray) -> int:
         """Process one complete command at the start of buf; return the bytes used (0: incomplete)."""
@@ -91,6 +132,7 @@ class Epuck1Emulator:
         if buf[0] < 0x80:                                  # ASCII line
             for end, byte in enumerate(buf):
                 if byte in (0x0A, 0x0D):
+                    self.commands += 1
                     self._reply(self._ascii(bytes(buf[:end]).decode("ascii", "replace")))
                     return end + 1
             return 0
@@ -109,16 +151,21 @@ class Epuck1Emulator:
             elif cmd == p.GET_PROX:
                 replies += struct.pack("<8h", *self._proximity())
             elif cmd == p.GET_STEPS:
-                replies += struct.pack("<2h", 0, 0)
+                replies += struct.pack("<2h", *self._step_counters())
+            elif cmd == p.SET_LED:
+                if args[0] < len(self.leds):
+                    self.leds[args[0]] = args[1] if args[1] < 2 else 1 - self.leds[args[0]]
             elif cmd == p.SET_ACTUATORS and self.model == "e-puck2":
                 self._set_speed(*struct.unpack_from("<hh", args, 1))
             elif cmd == p.GET_SENSORS and self.model == "e-puck2":
                 sensors = bytearray(p.SENSORS_SIZE)
                 struct.pack_into("<8h", sensors, p.SENSORS_PROX_OFFSET, *self._proximity())
+                struct.pack_into("<2h", sensors, p.SENSORS_STEPS_OFFSET, *self._step_counters())
                 replies += sensors
             i += 1 + need
         if i >= len(buf):
             return 0
+        self.commands += 1
         self._reply(bytes(replies))
         return i + 1
 
@@ -140,8 +187,27 @@ class Epuck1Emulator:
             return b"d\r\n"
         if letter == "N":
             return ("n," + ",".join(str(v) for v in self._proximity()) + "\r\n").encode()
+        if letter == "Q":
+            return "q,{},{}\r\n".format(*self._step_counters()).encode()
+        if letter == "E":
+            return "e,{},{}\r\n".format(*np.rint(self.speeds).astype(int)).encode()
+        if letter == "L":
+            try:
+                _, led, state = line.split(",")
+                led, state = int(led), int(state)
+            except ValueError:
+                return b"z,Command not found\r\n"
+            if 0 <= led < len(self.leds):
+                self.leds[led] = state if state < 2 else 1 - self.leds[led]
+            return b"l\r\n"
+        if letter == "K":
+            self._write(b"k, Starting calibration - Remove any object in sensors range\r\n")
+            time.sleep(self.calibration_s)
+            self._calibrate()
+            return b"k, Calibration finished\r\n"
         if letter == "S":
             self._set_speed(0, 0)
+            self.leds[:] = 0
             return b"s\r\n"
         return b"z,Command not found\r\n"
 
@@ -156,21 +222,57 @@ class Epuck1Emulator:
             data = bytes(data)
         if self.delay_s:
             time.sleep(self.delay_s)
-        os.write(self.master, data)
+        self._write(data)
+
+    def _write(self, data: bytes) -> None:
+        try:
+            os.write(self.master, data)
+        except OSError:
+            pass                                            # the link went away meanwhile
 
     def pause(self, seconds: float) -> None:
         """The link goes silent for ``seconds``: nothing is answered, what is sent meanwhile is lost."""
         self._silent_until = time.monotonic() + seconds
 
     def drop(self) -> None:
-        """The link is gone for good (like a robot switched off): the emulator stops and its pty closes."""
-        self.stop()
+        """The link is gone (the robot out of range or switched off): the pty closes, the body stays.
+
+        Without ``reconnectable`` it is gone for good; with it, ``reconnect()`` brings it back.
+        """
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2)       # before closing: a closed fd number may be reused at once
+        self._close_link()
+
+    def reconnect(self, reset: bool = False, lose_first: bool = False) -> None:
+        """The link comes back under the same port name. ``reset``: the robot was power-cycled
+        (wheels stopped, banner printed again); otherwise it kept its last speed meanwhile."""
+        if self._dir is None:
+            raise RuntimeError("reconnect() needs Epuck1Emulator(reconnectable=True) (a stable port name)")
+        self.drop()
+        if reset:
+            self._catch_up()
+            self._set_speed(0, 0)
+        self.lose_first = lose_first
+        self._open_link(banner=reset)
+
+    @property
+    def connected(self) -> bool:
+        return not self._stop.is_set()
+
+    def _close_link(self) -> None:
+        self._stop.set()
+        if self._dir is not None:
+            try:
+                os.unlink(self.port)                        # nothing answers under that name now
+            except FileNotFoundError:
+                pass
+        fds, self.master, self._slave = (self.master, self._slave), -1, -1
+        for fd in fds:
+            if fd >= 0:
+                os.close(fd)
 
     def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        for fd in (self.master, self._slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
+        self.drop()
+        if self._dir is not None:
+            shutil.rmtree(self._dir, ignore_errors=True)

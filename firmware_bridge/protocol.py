@@ -64,8 +64,96 @@ def parse_sensors_proximity(reply: bytes) -> np.ndarray:
     return parse_proximity(reply[SENSORS_PROX_OFFSET: SENSORS_PROX_OFFSET + 16])
 
 
+def steps_request() -> bytes:
+    return bytes([GET_STEPS, END])
+
+
+def parse_steps(reply: bytes) -> tuple[int, int]:
+    if len(reply) != 4:
+        raise ProtocolError(f"steps reply of {len(reply)} bytes, expected 4")
+    return struct.unpack("<2h", reply)
+
+
+def led_request(led: int, state: int) -> bytes:
+    if not (0 <= led <= 9 and 0 <= state <= 2):
+        raise ValueError(f"LED {led} state {state}: LEDs are 0..9, states 0 off, 1 on, 2 toggle")
+    return bytes([SET_LED, led, state, END])
+
+
+def parse_sensors_steps(reply: bytes) -> tuple[int, int]:
+    if len(reply) != SENSORS_SIZE:
+        raise ProtocolError(f"sensors reply of {len(reply)} bytes, expected {SENSORS_SIZE}")
+    return struct.unpack_from("<2h", reply, SENSORS_STEPS_OFFSET)
+
+
 def parse_version(lines: list[bytes]) -> str:
     for line in lines:
         if line.startswith(b"v,"):
             return line[2:].strip().decode("ascii", "replace")
     raise ProtocolError(f"no version line in {lines!r}")
+
+
+# ---- ASCII mode (epuck.md §1.2): "X,a,b\r" -> "x,...\r\n" ----------------------------------------
+def ascii_request(letter: str, *args: int) -> bytes:
+    return ",".join([letter, *(str(int(a)) for a in args)]).encode("ascii") + b"\r"
+
+
+def ascii_fields(line: bytes, letter: str) -> list[str]:
+    """The comma-separated fields after the reply letter; ProtocolError for anything else."""
+    if not line.endswith(b"\r\n"):
+        raise ProtocolError(f"reply {line[:40]!r} is not a complete line (lost bytes?)")
+    try:
+        text = line[:-2].decode("ascii")
+    except UnicodeDecodeError:
+        raise ProtocolError(f"reply {line[:40]!r} is not ASCII (garbled?)") from None
+    if text.startswith("z,"):
+        raise ProtocolError(f"the robot does not know command {letter!r}: {text[2:]!r}")
+    head, *fields = text.split(",")
+    if head != letter.lower():
+        raise ProtocolError(f"reply {text[:40]!r} to {letter!r} should start with {letter.lower()!r}")
+    return fields
+
+
+def _ints(fields: list[str], what: str, lo: int, hi: int) -> list[int]:
+    try:
+        values = [int(f.strip()) for f in fields]
+    except ValueError:
+        raise ProtocolError(f"{what}: non-numeric field in {fields!r}") from None
+    if any(not lo <= v <= hi for v in values):
+        raise ProtocolError(f"{what}: value out of {lo}..{hi} in {values!r}")
+    return values
+
+
+def parse_ascii_ack(line: bytes, letter: str) -> None:
+    """Set commands (D, L, S, P, ...) answer only their lower-case letter."""
+    if ascii_fields(line, letter):
+        raise ProtocolError(f"reply {line!r} to {letter!r} carries unexpected fields")
+
+
+def parse_ascii_proximity(line: bytes) -> np.ndarray:
+    """`n,v0,...,v7` (8 values over Bluetooth; the Gumstix/York firmwares send 10: the first 8 are ps0..ps7)."""
+    fields = ascii_fields(line, "N")
+    if len(fields) not in (8, 10):
+        raise ProtocolError(f"proximity reply with {len(fields)} values, expected 8 (or 10)")
+    values = _ints(fields, "proximity", -32768, 32767)[:8]
+    return np.clip(np.array(values, dtype=np.int32), 0, 4095)
+
+
+def parse_ascii_steps(line: bytes) -> tuple[int, int]:
+    """`q,left,right`: the int16 motor step counters."""
+    fields = ascii_fields(line, "Q")
+    if len(fields) != 2:
+        raise ProtocolError(f"steps reply with {len(fields)} values, expected 2")
+    left, right = _ints(fields, "steps", -32768, 32767)
+    return left, right
+
+
+CALIBRATION_LINES = 2    # "k, Starting calibration - ..." then, when done, "k, Calibration finished"
+
+
+def parse_ascii_calibration(lines: list[bytes]) -> None:
+    if len(lines) != CALIBRATION_LINES:
+        raise ProtocolError(f"calibration: {len(lines)} reply lines, expected {CALIBRATION_LINES}")
+    first, last = (",".join(ascii_fields(line, "K")).strip().lower() for line in lines)
+    if not first.startswith("starting calibration") or not last.startswith("calibration finished"):
+        raise ProtocolError(f"calibration replies {lines!r} are not start and finish")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from firmware_bridge import protocol as p
-from firmware_bridge.backend import HardwareBackend, LinkError
+from firmware_bridge.backend import NO_RECONNECT, HardwareBackend, LinkError
 from firmware_bridge.cli import main
 from firmware_bridge.emulator import Epuck1Emulator
 
@@ -132,7 +132,7 @@ def test_garbled_bytes_never_give_impossible_readings():
 def test_a_pause_is_survived_and_a_dropped_link_is_a_clear_error():
     import time
     emu = Epuck1Emulator(seed=8)
-    b = HardwareBackend([emu.port], timeout=0.4, watchdog_s=None)
+    b = HardwareBackend([emu.port], timeout=0.4, watchdog_s=None, reconnect=NO_RECONNECT)  # see test_bridge_faults
     try:
         emu.pause(0.3)
         assert b.read_proximity().shape == (1, 8)          # retried past the silence

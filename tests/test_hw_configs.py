@@ -36,7 +36,11 @@ ROBOT = """[robot]\nid = "r1"\nmodel = "e-puck1"\nmarker_id = 1\n[transport]\nki
     (ROBOT.replace("marker_id = 1", 'marker_id = "one"'), "robot.marker_id", "must be int"),
     (ROBOT.replace('port = "/dev/x"\n', ""), "transport.port", "missing"),
     (ROBOT + "[calibration]\naxle_m = 0.5\n", "calibration.axle_m", "between"),
-    (ROBOT + "[calibration]\nir_offsets = [1, 2]\n", "calibration.ir_offsets", "8 integers"),
+    (ROBOT + "[calibration]\nir_baseline = [1, 2]\n", "calibration.ir_baseline", "8 integers"),
+    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 4096]\n", "calibration.ir_baseline", "0..4095"),
+    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, -1]\n", "calibration.ir_baseline", "0..4095"),
+    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 1.5]\n", "calibration.ir_baseline", "integers"),
+    (ROBOT + "[calibration]\nir_offsets = [0, 0, 0, 0, 0, 0, 0, 0]\n", "calibration.ir_offsets", "renamed"),
     (ROBOT.replace('id = "r1"', 'id = "a/b"'), "robot.id", "without '/'"),
     ("robot = [", "", "not valid TOML"),
 ])
