@@ -9,7 +9,9 @@ Fault switches: ``lose_first`` (the first command after start is dropped, as the
 Bluetooth module often does), ``lose_replies`` and ``garble`` (probabilities
 per reply), ``delay_s`` (a slow link), ``pause(seconds)`` (the link goes silent
 and everything sent meanwhile is lost), ``drop()`` (the link is gone) and
-``drop_after`` (the link drops by itself after that many commands).
+``drop_after`` (the link drops by itself after that many commands), and
+``stuck_wheels`` (speeds are taken but the wheels do not turn: a flat battery).
+``received`` counts the commands by protocol and letter, e.g. ("ascii", "N").
 With ``reconnectable=True`` the port is a symlink that stays the same across
 ``drop()`` and ``reconnect()`` (a new pty: the Bluetooth link coming back),
 as ``/dev/rfcommN`` does for a bound robot; the body keeps moving meanwhile.
@@ -17,6 +19,7 @@ as ``/dev/rfcommN`` does for a bound robot; the body keeps moving meanwhile.
 from __future__ import annotations
 
 import os
+from collections import Counter
 import select
 import shutil
 import struct
@@ -40,7 +43,8 @@ class Epuck1Emulator:
 
     def __init__(self, seed: int = 0, lose_first: bool = False, model: str = "e-puck1",
                  lose_replies: float = 0.0, garble: float = 0.0, delay_s: float = 0.0,
-                 reconnectable: bool = False, drop_after: int | None = None, calibration_s: float = 0.05):
+                 reconnectable: bool = False, drop_after: int | None = None, calibration_s: float = 0.05,
+                 stuck_wheels: bool = False):
         self.body = SimBackend(n_arenas=1, robots_per_arena=1, arena_size=(1.0, 1.0), seed=seed)
         self.body.place(0, (0.5, 0.5, 0.0))
         self.speeds = np.zeros(2)
@@ -52,6 +56,9 @@ class Epuck1Emulator:
         self.lose_replies, self.garble, self.delay_s = lose_replies, garble, delay_s
         self.drop_after, self.calibration_s = drop_after, calibration_s
         self.commands = 0                              # commands handled since start
+        self.received = Counter()
+        self.stuck_wheels = stuck_wheels
+        self.dropped_at = None                         # time.monotonic() of the last drop
         self._faults = np.random.default_rng(seed + 7919)      # the emulator's own faults, not the robot's noise
         self._silent_until = 0.0
         self._t0 = time.monotonic()
@@ -83,7 +90,8 @@ class Epuck1Emulator:
         dt = self.body.world.physics_dt
         while self.body.time() + dt <= time.monotonic() - self._t0:
             self.body.advance(dt)
-            self.steps += self.speeds * dt
+            if not self.stuck_wheels:
+                self.steps += self.speeds * dt
 
     def _step_counters(self) -> list[int]:
         wrapped = (np.rint(self.steps).astype(np.int64) + 32768) % 65536 - 32768
@@ -91,7 +99,7 @@ class Epuck1Emulator:
 
     def _set_speed(self, left: int, right: int) -> None:
         self.speeds[:] = np.clip([left, right], -1000, 1000)
-        self.body.set_wheel_speeds(self.speeds[None, :])
+        self.body.set_wheel_speeds(np.zeros((1, 2)) if self.stuck_wheels else self.speeds[None, :])
 
     def _proximity(self) -> np.ndarray:
         return np.maximum(self.body.read_proximity()[0] - self.ir_offsets, 0)
@@ -146,6 +154,7 @@ class Epuck1Emulator:
             if i + 1 + need > len(buf):
                 return 0
             args = bytes(buf[i + 1: i + 1 + need])
+            self.received["binary", chr(-cmd & 0xFF) if cmd < 0xF0 else hex(cmd)] += 1
             if cmd == p.SET_SPEED:
                 self._set_speed(*struct.unpack("<hh", args))
             elif cmd == p.GET_PROX:
@@ -176,6 +185,7 @@ class Epuck1Emulator:
         if self.lose_first:
             self.lose_first = False
             return b""
+        self.received["ascii", letter] += 1
         if letter == "V":
             return VERSION_TEXT[self.model]
         if letter == "D":
@@ -261,6 +271,8 @@ class Epuck1Emulator:
         return not self._stop.is_set()
 
     def _close_link(self) -> None:
+        if self.master >= 0:
+            self.dropped_at = time.monotonic()
         self._stop.set()
         if self._dir is not None:
             try:
