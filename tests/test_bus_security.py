@@ -1,0 +1,349 @@
+"""The secured lab bus over loopback: TLS + user/password + access control (docs/bus-security.md).
+
+The router is the shipped example config (hw_configs/zenoh/router.json5) run by
+``python -m controller.bus_security router`` in its own process, with test
+certificates (made with the openssl CLI) and random passwords in a tmp dir;
+only its listen endpoint is changed to a free loopback port. Multicast scouting
+is off everywhere.
+"""
+import json
+import secrets
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+zenoh = pytest.importorskip("zenoh")
+
+from controller.brain import Brain  # noqa: E402
+from controller.bus import BrainService, BrainServiceError, brain_key, get_brain, session_config, set_brain  # noqa: E402
+from controller.bus_security import (  # noqa: E402
+    SecurityConfigError, client_config, lab_acl, load_config, router_config, write_router_config)
+from controller.state_io import from_bytes  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLE = REPO / "hw_configs" / "zenoh"
+OPENSSL = shutil.which("openssl")
+needs_openssl = pytest.mark.skipif(OPENSSL is None, reason="the openssl CLI is not installed: it makes the test certificates")
+USERS = ("experiment", "controller", "observer", "epuck-3", "epuck-7")
+BRAIN = brain_key("lab", "epuck-3")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def openssl(*args, cwd):
+    subprocess.run([OPENSSL, *args], cwd=cwd, check=True, capture_output=True, timeout=30)
+
+
+def make_cert(d: Path, name: str, ca: str, cn: str, ext: str) -> None:
+    """An EC P-256 certificate signed by ``ca``; the extensions file makes it X.509 v3 (rustls refuses v1)."""
+    (d / f"{name}.ext").write_text(ext + "\n")
+    openssl("req", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes", "-keyout", f"{name}.key",
+            "-out", f"{name}.csr", "-subj", f"/CN={cn}", cwd=d)
+    openssl("x509", "-req", "-in", f"{name}.csr", "-CA", f"{ca}.crt", "-CAkey", f"{ca}.key", "-CAcreateserial",
+            "-out", f"{name}.crt", "-days", "2", "-extfile", f"{name}.ext", cwd=d)
+
+
+def make_ca(d: Path, name: str) -> None:
+    openssl("req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes", "-keyout",
+            f"{name}.key", "-out", f"{name}.crt", "-days", "2", "-subj", f"/CN={name}", cwd=d)
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory):
+    """The example router, in its own process, with the files it names laid out next to a copy of it."""
+    if OPENSSL is None:
+        pytest.skip("the openssl CLI is not installed: it makes the test certificates")
+    d = tmp_path_factory.mktemp("lab")
+    certs = d / "certs"
+    certs.mkdir()
+    make_ca(certs, "ca")
+    make_ca(certs, "other-ca")                       # a CA the router does not use
+    make_cert(certs, "router", "ca", "localhost", "subjectAltName=DNS:localhost,IP:127.0.0.1")
+    make_cert(certs, "client", "ca", "epuck-3", "basicConstraints=CA:FALSE")   # for mutual TLS
+    passwords = {u: secrets.token_urlsafe(16) for u in USERS}
+    (d / "credentials.txt").write_text("".join(f"{u}:{p}\n" for u, p in passwords.items()))
+    shutil.copy(EXAMPLE / "router.json5", d / "router.json5")
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    router = subprocess.Popen([sys.executable, "-m", "controller.bus_security", "router", "--config",
+                               str(d / "router.json5"), "--listen", endpoint],
+                              cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ready, log = threading.Event(), []
+
+    def drain():                                     # read all its output (zenoh logs to stdout) so it never blocks
+        for line in router.stdout:
+            log.append(line)
+            if line.startswith("router "):
+                ready.set()
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    try:
+        if not ready.wait(20):
+            router.kill()
+            router.wait(timeout=5)
+            reader.join(timeout=5)
+            pytest.fail(f"the router did not start: {''.join(log)[-2000:]}")
+        yield {"dir": d, "certs": certs, "endpoint": endpoint, "passwords": passwords, "log": log}
+    finally:
+        if router.poll() is None:
+            router.terminate()                       # SIGTERM: the router closes its session and exits 0
+            try:
+                router.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                router.kill()
+                router.wait(timeout=5)
+        reader.join(timeout=5)
+        router.stdout.close()
+    assert router.returncode == 0, f"the router exited with {router.returncode}: {''.join(log)[-2000:]}"
+
+
+@pytest.fixture
+def open_client(lab):
+    """Open clients of the lab router; every session opened here is closed after the test."""
+    sessions = []
+
+    def connect(user, password=None, ca="ca", endpoint=None):
+        config = client_config([endpoint or lab["endpoint"]], user, password or lab["passwords"][user],
+                               lab["certs"] / f"{ca}.crt")
+        session = zenoh.open(config)
+        sessions.append(session)
+        return session
+
+    yield connect
+    for session in reversed(sessions):
+        session.close()
+
+
+class Controller:
+    """A brain service on a controller session, served from its own loop as the real controller does."""
+
+    def __init__(self, session, key=BRAIN):
+        self.brain = Brain(seeds=[1])
+        self.service = BrainService(session, key, self.brain)
+        self.served = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def _loop(self):
+        while not self._stop.is_set():
+            self.served += self.service.serve_pending()
+            time.sleep(0.001)
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.service.close()
+
+
+@pytest.fixture
+def controller(open_client):
+    c = Controller(open_client("controller"))
+    yield c
+    c.close()
+
+
+def donor_state() -> bytes:
+    donor = Brain(seeds=[99])
+    for k in range(50):
+        donor.tick(np.array([k % 10 < 5]), np.array([1.0 if k % 17 == 0 else 0.0]))
+    return donor.to_bytes()
+
+
+def test_only_the_experiment_user_may_set_a_brain(lab, open_client, controller):
+    experiment = open_client("experiment")
+    outgoing, *_ = from_bytes(get_brain(experiment, BRAIN))          # the route is up: the experiment can get
+    assert outgoing.equals(controller.brain.state)
+    before, served = controller.brain.snapshot(), controller.served
+    data = donor_state()
+    for intruder in ("epuck-7", "epuck-3", "observer"):               # authenticated, but not allowed to query brains
+        session = open_client(intruder)
+        with pytest.raises(BrainServiceError):
+            set_brain(session, BRAIN, data, timeout=0.5)
+        with pytest.raises(BrainServiceError):
+            get_brain(session, BRAIN, timeout=0.3)
+    time.sleep(0.1)
+    assert controller.served == served, "an unauthorised query reached the brain service"
+    assert controller.service.replaced == 0 and controller.brain.state.equals(before)
+
+    assert set_brain(experiment, BRAIN, data) == {"ok": True, "ticks": 50}   # the experiment's set works
+    assert controller.service.replaced == 1
+    assert controller.brain.state.equals(from_bytes(data)[0])
+
+
+def test_nobody_but_the_controller_can_serve_a_brain(lab, open_client, controller):
+    impostor = open_client("epuck-7")
+    fake = impostor.declare_queryable(BRAIN, lambda q: (q.reply(BRAIN, b"fake state"), q.drop()))
+    try:
+        experiment = open_client("experiment")
+        get_brain(experiment, BRAIN)                                  # the real service is reachable
+        time.sleep(0.2)
+        every = experiment.get(BRAIN, timeout=1.0, consolidation=zenoh.ConsolidationMode.NONE)   # no merging by key
+        replies = [r.ok.payload.to_bytes() for r in every if r.ok is not None]
+        assert len(replies) == 1 and b"fake state" not in replies
+        from_bytes(replies[0])                                        # a real neural-state archive
+    finally:
+        fake.undeclare()
+
+
+@pytest.mark.parametrize("user, password, ca", [
+    ("experiment", "wrong-password", "ca"),
+    ("stranger", "any-password", "ca"),               # not in the dictionary
+    ("experiment", None, "other-ca"),                 # right password, but the client does not trust the router's CA
+])
+def test_a_bad_login_or_an_untrusted_router_is_refused(lab, open_client, user, password, ca):
+    with pytest.raises(zenoh.ZError, match="Unable to connect"):
+        open_client(user, password or lab["passwords"][user], ca=ca)
+
+
+def test_a_client_without_credentials_is_refused(lab):
+    config = session_config("client", connect=[lab["endpoint"]])
+    config.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(str(lab["certs"] / "ca.crt")))
+    with pytest.raises(zenoh.ZError, match="Unable to connect"):
+        zenoh.open(config).close()
+    config = session_config("client", connect=[lab["endpoint"].replace("tls/", "tcp/")])   # plain TCP to the TLS port
+    config.insert_json5("connect/timeout_ms", "1000")
+    with pytest.raises(zenoh.ZError, match="Unable to connect"):
+        zenoh.open(config).close()
+
+
+def test_the_right_login_opens(lab, open_client):
+    session = open_client("experiment")
+    assert len(list(session.info.routers_zid())) == 1
+
+
+def test_only_a_robots_own_node_publishes_its_ir(lab, open_client):
+    controller = open_client("controller")
+    received = []
+    def keep(sample):
+        received.append((str(sample.key_expr), sample.payload.to_bytes()))
+    subs = [controller.declare_subscriber("epuck/lab/*/ir", keep),     # what the controller may subscribe to
+            controller.declare_subscriber("epuck/lab/*/da", keep)]
+    try:
+        owner, other, observer = open_client("epuck-3"), open_client("epuck-7"), open_client("observer")
+        deadline = time.monotonic() + 5
+        while ("epuck/lab/epuck-3/ir", b"own ir 3") not in received:   # the owner's IR reaches the controller
+            assert time.monotonic() < deadline, f"the owner's IR never arrived: {received}"
+            owner.put("epuck/lab/epuck-3/ir", b"own ir 3")
+            time.sleep(0.05)
+        other.put("epuck/lab/epuck-3/ir", b"spoofed by epuck-7")
+        other.put("epuck/lab/epuck-7/ir", b"own ir 7")                # same link, sent after the spoof: a marker
+        observer.put("epuck/lab/epuck-3/ir", b"spoofed by observer")
+        observer.put("epuck/lab/epuck-3/da", b"observer da")          # the observer may publish dopamine
+        owner.put("epuck/lab/epuck-3/ir", b"last")
+        while not {("epuck/lab/epuck-7/ir", b"own ir 7"), ("epuck/lab/epuck-3/da", b"observer da"),
+                   ("epuck/lab/epuck-3/ir", b"last")} <= set(received):
+            assert time.monotonic() < deadline, f"a legitimate message never arrived: {received}"
+            time.sleep(0.02)
+        time.sleep(0.1)
+        payloads = {p for _, p in received}
+        assert not payloads & {b"spoofed by epuck-7", b"spoofed by observer"}, received
+    finally:
+        for sub in subs:
+            sub.undeclare()
+
+
+def test_a_robot_node_gets_only_its_own_wheels_from_the_controller(lab, open_client):
+    robot3, robot7, wide7, controller = (open_client(u) for u in ("epuck-3", "epuck-7", "epuck-7", "controller"))
+    got3, got7, got_wide = [], [], []
+    subs = [robot3.declare_subscriber("epuck/lab/epuck-3/wheels", lambda s: got3.append(s.payload.to_bytes())),
+            robot7.declare_subscriber("epuck/lab/epuck-7/wheels", lambda s: got7.append(s.payload.to_bytes())),
+            # wider than its own wheels: the router refuses this declaration as a whole
+            wide7.declare_subscriber("epuck/lab/**", lambda s: got_wide.append(s.payload.to_bytes()))]
+    try:
+        deadline = time.monotonic() + 5
+        while not (got3 and got7):
+            assert time.monotonic() < deadline, f"the controller's wheels never arrived: {got3} {got7}"
+            controller.put("epuck/lab/epuck-3/wheels", b"w3")
+            controller.put("epuck/lab/epuck-7/wheels", b"w7")
+            time.sleep(0.05)
+        robot3.put("epuck/lab/epuck-7/wheels", b"forged by epuck-3")  # only the controller publishes wheels
+        robot3.put("epuck/lab/epuck-3/ir", b"ir 3")
+        time.sleep(0.2)
+        controller.put("epuck/lab/epuck-7/wheels", b"w7 last")
+        while b"w7 last" not in got7:
+            assert time.monotonic() < deadline, f"the controller's last wheels never arrived: {got7}"
+            time.sleep(0.02)
+        time.sleep(0.1)
+        assert b"forged by epuck-3" not in got7 and set(got3) == {b"w3"}
+        assert got_wide == []                 # neither wheels nor IR reach a too-wide subscription
+    finally:
+        for s in subs:
+            s.undeclare()
+
+
+def test_without_access_control_the_intruder_would_succeed(lab, open_client):
+    """Control: the same router without its access_control lets a robot set a brain (so the tests above can fail)."""
+    d, certs = lab["dir"], lab["certs"]
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    with zenoh.open(router_config([endpoint], certs / "router.crt", certs / "router.key", d / "credentials.txt",
+                                  acl=None)):
+        c = Controller(open_client("controller", endpoint=endpoint))
+        try:
+            answer = set_brain(open_client("epuck-7", endpoint=endpoint), BRAIN, donor_state())
+            assert answer["ok"] and c.service.replaced == 1
+        finally:
+            c.close()
+
+
+def test_mutual_tls_requires_a_client_certificate(lab):
+    d, certs = lab["dir"], lab["certs"]
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    password = lab["passwords"]["epuck-3"]
+    with zenoh.open(router_config([endpoint], certs / "router.crt", certs / "router.key", d / "credentials.txt",
+                                  acl=lab_acl("lab", ["epuck-3", "epuck-7"]), client_ca=certs / "ca.crt")):
+        with pytest.raises(zenoh.ZError, match="Unable to connect"):
+            zenoh.open(client_config([endpoint], "epuck-3", password, certs / "ca.crt")).close()
+        with zenoh.open(client_config([endpoint], "epuck-3", password, certs / "ca.crt",
+                                      certificate=certs / "client.crt", private_key=certs / "client.key")) as s:
+            assert len(list(s.info.routers_zid())) == 1
+
+
+def normalized_acl(acl) -> dict:
+    """An access_control section as zenoh reads it back (absent subject properties become null)."""
+    c = zenoh.Config()
+    c.insert_json5("access_control", json.dumps(acl))
+    return json.loads(c.get_json("access_control"))
+
+
+def test_the_example_configs_parse_and_match_the_generator(tmp_path):
+    router = zenoh.Config.from_file(str(EXAMPLE / "router.json5"))
+    acl = json.loads(router.get_json("access_control"))
+    assert acl == normalized_acl(lab_acl("lab", ["epuck-3", "epuck-7"]))
+    assert acl["enabled"] is True and acl["default_permission"] == "deny"
+    assert json.loads(router.get_json("listen/endpoints"))[0].startswith("tls/")
+    assert json.loads(router.get_json("scouting/multicast/enabled")) is False
+    client = zenoh.Config.from_file(str(EXAMPLE / "client.json5"))
+    assert json.loads(client.get_json("mode")) == "client"
+    assert json.loads(client.get_json("transport/auth/usrpwd/user")) == "epuck-3"
+    users = [line.split(":", 1)[0] for line in (EXAMPLE / "credentials.example.txt").read_text().splitlines() if line]
+    assert sorted(users) == sorted(USERS)
+    # the loader takes relative paths relative to the file; the writer makes loadable configs for other labs
+    loaded = load_config(EXAMPLE / "router.json5", listen=["tls/127.0.0.1:7999"])
+    assert json.loads(loaded.get_json("transport/link/tls/listen_certificate")) == str(EXAMPLE / "certs" / "router.crt")
+    assert json.loads(loaded.get_json("listen/endpoints")) == ["tls/127.0.0.1:7999"]
+    written = load_config(write_router_config(tmp_path / "r.json5", "arena2", ["r1", "r2", "r3"]))
+    assert len(json.loads(written.get_json("access_control"))["subjects"]) == 6
+
+
+@pytest.mark.parametrize("call, why", [
+    (lambda: lab_acl("lab", ["epuck/3"]), "robot id"),
+    (lambda: lab_acl("lab", ["experiment"]), "distinct"),
+    (lambda: lab_acl("lab", []), "at least one robot"),
+    (lambda: router_config(["tcp/127.0.0.1:7447"], "x", "y", "z", None), "tls/"),
+    (lambda: router_config(["tls/127.0.0.1:7447"], "/nonexistent.crt", "y", "z", None), "no such file"),
+])
+def test_unusable_settings_are_refused_clearly(call, why):
+    with pytest.raises(SecurityConfigError, match=why):
+        call()
