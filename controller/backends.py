@@ -13,6 +13,7 @@ BACKENDS: dict[str, str] = {
     "sim": "sim_backend.backend:SimBackend",
     "epuck1": "firmware_bridge.backend:HardwareBackend",
     "epuck2": "firmware_bridge.backend:Epuck2Backend",
+    "epuck2-can": "firmware_bridge.can_transport:CanEpuck2Backend",
 }
 
 

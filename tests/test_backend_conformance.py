@@ -16,6 +16,19 @@ def emulated(model="e-puck1", n=2):
     return backends.create(model.replace("-", ""), ports=[e.port for e in emulators], on_close=stop_all)
 
 
+def can_emulated(n=2):
+    from firmware_bridge.can_emulator import CanEpuck2Emulator, unique_channel
+
+    channel = unique_channel()
+    emulators = [CanEpuck2Emulator(channel, node_id=42 + i, seed=i) for i in range(n)]
+
+    def stop_all():
+        for e in emulators:
+            e.stop()
+    return backends.create("epuck2-can", node_ids=[e.node_id for e in emulators], interface="virtual",
+                           channel=channel, ignore_config=True, on_close=stop_all)
+
+
 def bus_remote():
     """A simulator served by a robot node; the backend under test reaches it over loopback Zenoh."""
     import socket
@@ -49,6 +62,7 @@ FACTORIES = {
     "bus-remote": bus_remote,
     "epuck1-emulated": lambda: emulated("e-puck1"),
     "epuck2-emulated": lambda: emulated("e-puck2"),
+    "epuck2-can-emulated": can_emulated,
     "sim": lambda: backends.create("sim", n_arenas=2, robots_per_arena=2, seed=3),
     "sim-single": lambda: backends.create("sim", n_arenas=1, robots_per_arena=1, seed=4),
 }
@@ -61,7 +75,8 @@ def test_conformance(backend, check):
 
 
 def test_every_registered_backend_has_a_factory_here():
-    assert set(backends.available()) <= {name.split("-")[0] for name in FACTORIES}
+    for name in backends.available():
+        assert any(factory == name or factory.startswith(name + "-") for factory in FACTORIES), name
 
 
 def test_the_bus_carries_exactly_what_the_in_process_path_passes():
@@ -98,5 +113,5 @@ def test_the_emulated_robot_moves_and_stops():
 
 
 def test_unknown_backend_is_a_clear_error():
-    with pytest.raises(ValueError, match="unknown backend .nope.; available: epuck1, epuck2, sim"):
+    with pytest.raises(ValueError, match="unknown backend .nope.; available: epuck1, epuck2, epuck2-can, sim"):
         backends.create("nope")
