@@ -102,6 +102,37 @@ class EpisodeRecording:
     outcome: list = field(default_factory=list)     # observer outcome per tick
 
 
+def agent_layout(seeds, experts, partners=None) -> tuple[list, list, list]:
+    """Run seeds, the kind of every robot (agent0, agent1 per run) and every agent's seed."""
+    seeds = [int(s) for s in seeds]
+    experts = list(experts)
+    if len(experts) != len(seeds) or not set(experts) <= {"R", "L", "learner"}:
+        raise ValueError("experts must give 'R', 'L' or 'learner' for every seed")
+    partners = ["learner"] * len(seeds) if partners is None else list(partners)
+    kinds = [k for e, p in zip(experts, partners) for k in (e, p)]
+    agent_seeds = [s for seed in seeds for s in (2 * seed + 1, seed)]   # the learner's brain is keyed by the run seed
+    return seeds, kinds, agent_seeds
+
+
+def tick_counts(config: PairConfig) -> tuple[int, int]:
+    """Ticks of the whole run and of one episode."""
+    n_ticks = round(config.t_learn_s / TICK_S)
+    reset_every = round(config.t_reset_s / TICK_S)
+    if n_ticks < 1 or reset_every < 1 or abs(n_ticks * TICK_S - config.t_learn_s) > 1e-6:
+        raise ValueError("t_learn and t_reset must be positive multiples of 0.1 s")
+    return n_ticks, reset_every
+
+
+def finish_runs(runs, episode_ends, config: PairConfig) -> None:
+    """Success after each episode and final success (mean over the last final_window_s)."""
+    t_end = round(config.t_learn_s / TICK_S) * TICK_S
+    for run in runs:
+        target = run.expert if run.expert in ("R", "L") else None
+        run.episode_success = success_series(run.responses, target, episode_ends, config.success_window)
+        tail = [s for t, s in run.episode_success if t > t_end - config.final_window_s and s is not None]
+        run.final_success = float(np.mean(tail)) if tail else None
+
+
 def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: BrainParams | None = None,
               progress=None, record=(), partners=None, initial_state=None, world=None) -> tuple[list[PairRun], Agents]:
     """Run every (seed, expert) pair for config.t_learn_s; ``record`` lists (run, episode) to record.
@@ -114,28 +145,18 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     ``world``: any backend with two robots per run, ``place`` and true poses (default: a simulator
     made here; e.g. a ``controller.remote.BusBackend`` to a world served over the bus).
     """
-    seeds = [int(s) for s in seeds]
-    experts = list(experts)
-    if len(experts) != len(seeds) or not set(experts) <= {"R", "L", "learner"}:
-        raise ValueError("experts must give 'R', 'L' or 'learner' for every seed")
+    seeds, kinds, agent_seeds = agent_layout(seeds, experts, partners)
     n = len(seeds)
-    n_ticks = round(config.t_learn_s / TICK_S)
-    reset_every = round(config.t_reset_s / TICK_S)
-    if n_ticks < 1 or reset_every < 1 or abs(n_ticks * TICK_S - config.t_learn_s) > 1e-6:
-        raise ValueError("t_learn and t_reset must be positive multiples of 0.1 s")
-
+    n_ticks, reset_every = tick_counts(config)
     brain_params = PAIR_BRAIN if brain_params is None else brain_params
     world = world if world is not None else make_world(seeds, config)
-    partners = ["learner"] * n if partners is None else list(partners)
-    kinds = [k for e, p in zip(experts, partners) for k in (e, p)]
-    agent_seeds = [s for seed in seeds for s in (2 * seed + 1, seed)]   # the learner's brain is keyed by the run seed
     agents = Agents(kinds, agent_seeds, learning=config.learning, brain_params=brain_params,
                     action_params=config.action)
     if initial_state is not None:
         agents.brain.restore(initial_state)
     observer = RewardObserver(n, config.task, TICK_S)
     expert_pose, learner_pose = start_poses(config)
-    runs = [PairRun(seed=s, expert=e) for s, e in zip(seeds, experts)]
+    runs = [PairRun(seed=s, expert=k) for s, k in zip(seeds, kinds[::2])]
     da_robots = np.zeros(2 * n)
     episode_ends = []
     recordings = {(r, e): EpisodeRecording(r, e) for r, e in record}
@@ -188,12 +209,8 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
         if progress is not None:
             progress(1)
 
-    t_end = n_ticks * TICK_S
+    finish_runs(runs, episode_ends, config)
     for k, run in enumerate(runs):
-        target = run.expert if run.expert in ("R", "L") else None
-        run.episode_success = success_series(run.responses, target, episode_ends, config.success_window)
-        tail = [s for t, s in run.episode_success if t > t_end - config.final_window_s and s is not None]
-        run.final_success = float(np.mean(tail)) if tail else None
         if run.episode_weights:
             run.final_weights = agents.brain.state.w[agent1_brain_row(agents, k)].copy()
     agents.recordings = [recordings[key] for key in record]

@@ -27,13 +27,13 @@ def run_condition(seeds, experts, config, params, pool, chunks: int, progress, r
                   bus: bool = False) -> tuple[list, object, list]:
     """All runs of one t_learn, in this process or split over an executor (same numbers either way).
 
-    ``bus``: the simulated world runs as a separate process served over Zenoh (chains.bus_world).
+    ``bus``: every component runs as a separate process over Zenoh (chains.bus_stack); no renderings.
     """
     if bus:
-        from .bus_world import bus_world
-        with bus_world(seeds, config) as world:
-            runs, agents = run_pairs(seeds, experts, config, params, progress=progress, record=record, world=world)
-        return runs, agents.brain.snapshot(), agents.recordings
+        from .bus_pairs import bus_stack_for, run_pairs_bus
+        with bus_stack_for(len(seeds), config) as stack:
+            runs, state = run_pairs_bus(stack, seeds, experts, config, params, progress=progress)
+        return runs, state, []
     if pool is None or len(seeds) < 2:
         runs, agents = run_pairs(seeds, experts, config, params, progress=progress, record=record)
         return runs, agents.brain.snapshot(), agents.recordings

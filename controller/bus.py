@@ -29,12 +29,41 @@ def session_config(mode: str = "peer", listen=(), connect=(), multicast: bool = 
     return c
 
 
+def publisher(session, key: str):
+    """A publisher for lockstep traffic: sent at once, and never dropped under load (a lost IR or DA
+    message would stall the lockstep clock until its timeout)."""
+    return session.declare_publisher(key, express=True, congestion_control=zenoh.CongestionControl.BLOCK)
+
+
 def brain_key(arena: str, robot: str) -> str:
     return f"epuck/{arena}/{robot}/brain"
 
 
 class BrainServiceError(RuntimeError):
     """A brain get/set that was refused, or got no answer."""
+
+
+def answer_brain_query(query, key: str, brain, agent: int = 0) -> bool:
+    """Answer one get/set query on a brain's key; True if a new state was applied."""
+    payload = query_payload(query)
+    if brain is None:
+        query.reply_err(json.dumps({"ok": False, "error": f"{key}: this robot runs a rule-based expert, "
+                                                         "which has no neural state"}))
+        return False
+    if not payload:
+        query.reply(key, brain.to_bytes(agents=[agent]), encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM)
+        return False
+    try:
+        brain.replace_agent_from_bytes(agent, payload, source=f"brain set on {key}")
+    except StateError as exc:
+        query.reply_err(json.dumps({"ok": False, "error": str(exc)}))
+        return False
+    query.reply(key, json.dumps({"ok": True, "ticks": int(brain.state.ticks[agent])}))
+    return True
+
+
+def query_payload(query) -> bytes:
+    return query.payload.to_bytes() if query.payload is not None else b""
 
 
 class BrainService:
@@ -49,23 +78,9 @@ class BrainService:
         served = 0
         while (query := self._queries.try_recv()) is not None:
             with query:
-                self._answer(query)
+                self.replaced += answer_brain_query(query, self.key, self.brain, self.agent)
             served += 1
         return served
-
-    def _answer(self, query) -> None:
-        payload = query.payload.to_bytes() if query.payload is not None else b""
-        if not payload:
-            query.reply(self.key, self.brain.to_bytes(agents=[self.agent]),
-                        encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM)
-            return
-        try:
-            self.brain.replace_agent_from_bytes(self.agent, payload, source=f"brain set on {self.key}")
-        except StateError as exc:
-            query.reply_err(json.dumps({"ok": False, "error": str(exc)}))
-            return
-        self.replaced += 1
-        query.reply(self.key, json.dumps({"ok": True, "ticks": int(self.brain.state.ticks[self.agent])}))
 
     def close(self) -> None:
         self._queries.undeclare()
@@ -83,22 +98,28 @@ def first_reply(session, key: str, payload, timeout: float):
         time.sleep(0.02)
 
 
-def _one_reply(session, key, payload, timeout):
+def request(session, key: str, payload, timeout: float, error=BrainServiceError) -> bytes:
+    """The payload of the first reply on ``key``; ``error`` if none came or the reply is an error."""
     reply = first_reply(session, key, payload, timeout)
     if reply is None:
-        raise BrainServiceError(f"no brain service answered on {key} within {timeout} s")
+        raise error(f"nothing answered on {key} within {timeout} s")
     if reply.ok is None:
+        text = reply.err.payload.to_string()
         try:
-            error = json.loads(reply.err.payload.to_string())["error"]
-        except (ValueError, KeyError):
-            error = reply.err.payload.to_string()
-        raise BrainServiceError(f"{key}: {error}")
+            text = json.loads(text)["error"]
+        except (ValueError, KeyError, TypeError):
+            pass
+        raise error(f"{key}: {text}")
     return reply.ok.payload.to_bytes()
 
 
+def request_json(session, key: str, message: dict, timeout: float, error=BrainServiceError) -> dict:
+    return json.loads(request(session, key, json.dumps(message).encode(), timeout, error))
+
+
 def get_brain(session, key: str, timeout: float = 5.0) -> bytes:
-    return _one_reply(session, key, None, timeout)
+    return request(session, key, None, timeout)
 
 
 def set_brain(session, key: str, data: bytes, timeout: float = 5.0) -> dict:
-    return json.loads(_one_reply(session, key, data, timeout))
+    return json.loads(request(session, key, data, timeout))

@@ -1,17 +1,29 @@
 """A backend over the bus: a robot node serves any backend; BusBackend drives it through the same contract.
 
-Node-level services (queryables), for a node named N (docs/bus.md, "Remote backend"):
+Node-level services (queryables), for a node named N (docs/bus.md, "Robot node"):
 
-    epuck/node/N/robots   -> JSON {ids, capabilities, unsupported, name}
-    epuck/node/N/ir       -> the IR messages of every robot, concatenated in robot order
-    epuck/node/N/wheels   <- the WHEELS messages of every robot, concatenated; reply "ok" or an error
-    epuck/node/N/clock    <- empty: the time; or an f64 dt: advance by dt; reply the time as f64
-    epuck/node/N/poses    -> POSE messages, concatenated (if the backend has true poses)
-    epuck/node/N/place    <- u32 robot + POSE message; reply "ok" or an error
+    epuck/node/N/robots    -> JSON {ids, capabilities, unsupported, name}
+    epuck/node/N/ir        -> the IR messages of every robot, concatenated in robot order
+    epuck/node/N/wheels    <- the WHEELS messages of every robot, concatenated; reply "ok" or an error
+    epuck/node/N/clock     <- empty: the time; or an f64 dt: advance by dt; reply the time as f64
+    epuck/node/N/poses     -> POSE messages, concatenated (if the backend has true poses)
+    epuck/node/N/place     <- u32 robot + POSE message; reply "ok" or an error
+    epuck/node/N/step      <- u32 tick k + f64 dt: lockstep tick (below); reply the POSE messages after it
+    epuck/node/N/reset     <- JSON {"place": [[robot, x, y, heading], ...], "stop": true}
+    epuck/node/N/configure <- JSON handed to the node's ``rebuild`` (a new simulated world); reply "ok"
 
-Requests are answered one at a time by the node's own thread, in arrival order, so a
-wheel command is applied before a later clock advance: a simulated backend stays
-deterministic over the bus.
+Per robot it also speaks the robot topics (``epuck/<arena>/<robot>/ir|pose|wheels``) and holds
+the liveliness token ``epuck/alive/robot/<arena>/<robot>``:
+
+- **lockstep** (``step``): publish IR message k of every robot, wait for every robot's WHEELS
+  message k (from its controller node), apply them, advance dt, publish the poses (sequence
+  k + 1) and reply with them. A controller that does not answer within ``step_timeout`` s
+  fails the step with an error naming it, and the robots are stopped: nothing hangs.
+- **wall clock** (``stream_period_s``): every period, publish every robot's IR (and pose);
+  apply each WHEELS message as it arrives.
+
+Everything is handled by one thread in arrival order (controller.inbox), so a wheel command
+always lands before a later advance: a simulated world stays deterministic over the bus.
 """
 from __future__ import annotations
 
@@ -24,10 +36,14 @@ from types import MappingProxyType
 import numpy as np
 
 from . import messages as m
-from .backend import PLACE, TRUE_POSES, Backend, NotSupported
-from .bus import first_reply
+from .backend import DETERMINISTIC, PLACE, TRUE_POSES, Backend, NotSupported
+from .bus import first_reply, publisher, query_payload
+from .inbox import Inbox, guarded
+from .topics import alive_key, robot_prefix, topic
 
-SERVICES = ("robots", "ir", "wheels", "clock", "poses", "place")
+SERVICES = ("robots", "ir", "wheels", "clock", "poses", "place", "step", "reset", "configure")
+STEP = struct.Struct("<Id")
+OK = b'{"ok": true}'
 
 
 class BusError(RuntimeError):
@@ -38,52 +54,95 @@ def node_key(node: str, service: str) -> str:
     return f"epuck/node/{node}/{service}"
 
 
-class RobotNode:
-    """Serves ``backend`` under node name ``name`` on ``session`` from a thread of its own."""
+def records(kind: int, seq: int, t: float, rows) -> bytes:
+    return b"".join(m.encode(kind, seq, t, row) for row in rows)
 
-    def __init__(self, session, backend: Backend, name: str):
-        self.backend, self.name = backend, name
-        self._queryables = {s: session.declare_queryable(node_key(name, s)) for s in SERVICES}
+
+def split_records(data: bytes, kind: int) -> list:
+    size = m.HEADER.size + m.BODIES[kind].size
+    if len(data) % size:
+        raise m.MessageError(f"{len(data)} bytes is not a whole number of {m.NAMES[kind]} messages")
+    return [m.decode(data[i:i + size], expect=kind) for i in range(0, len(data), size)]
+
+
+class RobotNode:
+    """Serves ``backend`` under node name ``name`` on ``session`` from a thread of its own.
+
+    ``rebuild(config) -> Backend`` (optional) makes the ``configure`` service replace the
+    backend (a simulated world with new seeds); ``arena`` names the arena of robot ids
+    without one (real robots).
+    """
+
+    def __init__(self, session, backend: Backend, name: str, arena: str | None = None, rebuild=None,
+                 stream_period_s: float | None = None, step_timeout: float = 10.0):
+        self.backend, self.name, self.arena = backend, name, arena
+        self._rebuild, self.period, self.step_timeout = rebuild, stream_period_s, step_timeout
+        self.session = session
+        self.inbox = Inbox(session)
+        for s in SERVICES:
+            self.inbox.serve(node_key(name, s), s)
         self._seq = 0
+        self._pending_step = None
+        self._declare_robots()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name=f"robot-node-{name}", daemon=True)
         self._thread.start()
 
+    def _declare_robots(self) -> None:
+        b = self.backend
+        self.prefixes = [robot_prefix(r, self.arena) for r in b.robot_ids]
+        self._index = {topic(p, "wheels"): i for i, p in enumerate(self.prefixes)}
+        for key in self._index:
+            self.inbox.subscribe(key, "wheel-topic")
+        self._pub_ir = [publisher(self.session, topic(p, "ir")) for p in self.prefixes]
+        self._pub_pose = [publisher(self.session, topic(p, "pose")) for p in self.prefixes]
+        self._tokens = [self.session.liveliness().declare_token(alive_key("robot", p[len("epuck/"):]))
+                        for p in self.prefixes]
+        self._speeds = np.zeros((b.n_robots, 2))
+        self._wheels_in: dict[int, np.ndarray] = {}
+
+    # ---- the loop ------------------------------------------------------------
     def _serve(self) -> None:
+        next_sample = time.monotonic()
         while not self._stop.is_set():
-            served = False
-            for service, queryable in self._queryables.items():
-                query = queryable.try_recv()
-                if query is not None:
-                    served = True
-                    with query:
-                        try:
-                            query.reply(str(query.key_expr), self._answer(service, query))
-                        except (ValueError, NotSupported, m.MessageError, IndexError) as exc:
-                            query.reply_err(f"{type(exc).__name__}: {exc}")
-            if not served:
-                time.sleep(0.0002)
+            wait = 0.05 if self.period is None else max(0.0, next_sample - time.monotonic())
+            item = self.inbox.get(timeout=wait)
+            if item is not None:
+                guarded(self._handle, *item)
+            if self._pending_step is not None and time.monotonic() > self._pending_step[3]:
+                self._fail_step()
+            if self.period is not None and time.monotonic() >= next_sample:
+                next_sample += self.period
+                self._stream_sample()
 
-    def _payload(self, query) -> bytes:
-        return query.payload.to_bytes() if query.payload is not None else b""
+    def _handle(self, tag: str, key: str, item) -> None:
+        if tag == "wheel-topic":
+            self._on_wheels(self._index[key], item)
+            return
+        if tag == "step":
+            self._start_step(item)
+            return
+        with item:
+            try:
+                item.reply(key, self._answer(tag, query_payload(item)))
+            except (ValueError, NotSupported, m.MessageError, IndexError, KeyError, TypeError) as exc:
+                item.reply_err(f"{type(exc).__name__}: {exc}")
 
-    def _answer(self, service: str, query) -> bytes:
+    def _answer(self, service: str, data: bytes) -> bytes:
         b, t = self.backend, self.backend.time()
         self._seq += 1
         if service == "robots":
             return json.dumps({"ids": list(b.robot_ids), "name": b.name, "capabilities": sorted(b.capabilities),
-                               "unsupported": dict(b.unsupported)}).encode()
+                               "unsupported": dict(b.unsupported), "prefixes": self.prefixes}).encode()
         if service == "ir":
-            return b"".join(m.encode(m.IR, self._seq, t, row) for row in b.read_proximity())
+            return records(m.IR, self._seq, t, b.read_proximity())
         if service == "poses":
-            return b"".join(m.encode(m.POSE, self._seq, t, row) for row in b.poses())
-        data = self._payload(query)
+            return records(m.POSE, self._seq, t, b.poses())
         if service == "wheels":
-            size = m.HEADER.size + m.BODIES[m.WHEELS].size
-            if len(data) != size * b.n_robots:
+            msgs = split_records(data, m.WHEELS)
+            if len(msgs) != b.n_robots:
                 raise ValueError(f"expected {b.n_robots} WHEELS messages")
-            b.set_wheel_speeds([m.decode(data[i:i + size], expect=m.WHEELS).values
-                                for i in range(0, len(data), size)])
+            b.set_wheel_speeds([msg.values for msg in msgs])
             return b"ok"
         if service == "clock":
             if data:
@@ -94,13 +153,106 @@ class RobotNode:
             (robot,) = struct.unpack_from("<I", data)
             b.place(robot, m.decode(data[4:], expect=m.POSE).values)
             return b"ok"
+        if service == "reset":
+            cmd = json.loads(data)
+            for robot, *pose in cmd.get("place", []):
+                b.place(int(robot), pose)
+            if cmd.get("stop", True):
+                b.stop()
+                self._speeds[:] = 0.0
+            return OK
+        if service == "configure":
+            return self._configure(json.loads(data))
         raise ValueError(f"unknown service {service}")
+
+    def _configure(self, config: dict) -> bytes:
+        if self._rebuild is None:
+            raise ValueError(f"robot node {self.name} serves fixed robots; it cannot be reconfigured")
+        backend = self._rebuild(config)
+        if tuple(backend.robot_ids) != tuple(self.backend.robot_ids):
+            backend.close()
+            raise ValueError("a reconfigured world must keep the same robot ids")
+        self.backend.close()
+        self.backend = backend
+        self._speeds[:] = 0.0
+        self._wheels_in.clear()
+        return OK
+
+    # ---- robot topics ----------------------------------------------------------
+    def _on_wheels(self, robot: int, data: bytes) -> None:
+        try:
+            msg = m.decode(data, expect=m.WHEELS)
+        except m.MessageError:
+            return                                   # a malformed command moves nothing
+        if self._pending_step is not None:
+            if msg.seq == self._pending_step[1]:
+                self._wheels_in[robot] = np.asarray(msg.values, dtype=np.float64)
+                if len(self._wheels_in) == self.backend.n_robots:
+                    self._finish_step()
+            return
+        if self.period is not None:                  # wall clock: apply at once
+            self._speeds[robot] = msg.values
+            self.backend.set_wheel_speeds(self._speeds)
+
+    def _publish_ir(self, seq: int, t: float) -> None:
+        for pub, row in zip(self._pub_ir, self.backend.read_proximity()):
+            pub.put(m.encode(m.IR, seq, t, row))
+
+    def _publish_poses(self, seq: int, t: float) -> bytes:
+        if TRUE_POSES not in self.backend.capabilities:
+            return b""
+        out = []
+        for pub, row in zip(self._pub_pose, self.backend.poses()):
+            out.append(m.encode(m.POSE, seq, t, row))
+            pub.put(out[-1])
+        return b"".join(out)
+
+    def _start_step(self, query) -> None:
+        try:
+            k, dt = STEP.unpack(query_payload(query))
+        except struct.error:
+            with query:
+                query.reply_err(f"ValueError: a step request is {STEP.size} bytes: u32 tick, f64 dt")
+            return
+        self._wheels_in.clear()
+        self._pending_step = (query, k, dt, time.monotonic() + self.step_timeout)
+        self._publish_ir(k, self.backend.time())
+
+    def _finish_step(self) -> None:
+        query, k, dt, _ = self._pending_step
+        self._pending_step = None
+        b = self.backend
+        b.set_wheel_speeds(np.array([self._wheels_in[i] for i in range(b.n_robots)]))
+        b.advance(dt)
+        with query:
+            query.reply(str(query.key_expr), self._publish_poses(k + 1, b.time()))
+
+    def _fail_step(self) -> None:
+        query, k, _, _ = self._pending_step
+        self._pending_step = None
+        missing = [self.prefixes[i] for i in range(self.backend.n_robots) if i not in self._wheels_in]
+        self.backend.stop()
+        with query:
+            query.reply_err(f"StepTimeout: no wheel command for tick {k} within {self.step_timeout} s "
+                            f"from {', '.join(missing)}")
+
+    def _stream_sample(self) -> None:
+        b = self.backend
+        if DETERMINISTIC in b.capabilities:
+            b.advance(self.period)                   # a simulated body: its clock moves with the stream
+        self._seq += 1
+        t = b.time()
+        self._publish_ir(self._seq, t)
+        self._publish_poses(self._seq, t)
 
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2)
-        for queryable in self._queryables.values():
-            queryable.undeclare()
+        for token in self._tokens:
+            token.undeclare()
+        for pub in self._pub_ir + self._pub_pose:
+            pub.undeclare()
+        self.inbox.close()
 
 
 class BusBackend(Backend):
@@ -149,17 +301,14 @@ class BusBackend(Backend):
         return self._ids
 
     def _records(self, service: str, kind: int) -> np.ndarray:
-        data = self._call(service)
-        size = m.HEADER.size + m.BODIES[kind].size
-        return np.array([m.decode(data[i:i + size], expect=kind).values for i in range(0, len(data), size)])
+        return np.array([msg.values for msg in split_records(self._call(service), kind)])
 
     def read_proximity(self) -> np.ndarray:
         return self._records("ir", m.IR).astype(np.int32).reshape(self.n_robots, -1)
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
         self._seq += 1
-        payload = b"".join(m.encode(m.WHEELS, self._seq, 0.0, np.rint(row).astype(int)) for row in speeds)
-        self._call("wheels", payload)
+        self._call("wheels", records(m.WHEELS, self._seq, 0.0, np.rint(speeds).astype(int)))
 
     def time(self) -> float:
         return struct.unpack("<d", self._call("clock"))[0]

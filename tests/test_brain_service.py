@@ -85,7 +85,7 @@ def test_a_malformed_state_is_refused_and_the_brain_untouched(controller_and_cli
 
 def test_no_service_is_a_clear_error():
     with zenoh.open(session_config()) as lonely:
-        with pytest.raises(BrainServiceError, match="no brain service answered"):
+        with pytest.raises(BrainServiceError, match="nothing answered on"):
             get_brain(lonely, brain_key("a9", "r9"), timeout=0.5)
 
 

@@ -1,0 +1,141 @@
+"""`--bus`: every component as a separate process, talking over Zenoh on loopback.
+
+The experiment process opens the hub session (a peer listening on a free loopback port,
+multicast scouting off); the world node, the observer node and one controller node per robot
+are spawned processes (spawn start method: never fork after zenoh.open) connecting to it as
+clients, which the hub routes for. They are all stopped at the end, also on Ctrl-C or failure:
+SIGTERM first, then SIGKILL for anything still alive; a node also exits when its parent dies.
+"""
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import socket
+import time
+
+from controller import messages as m
+from controller.bus import get_brain, request, request_json, set_brain
+from controller.remote import STEP, BusBackend, BusError, node_key, split_records
+from controller.topics import alive_key, topic
+
+from . import nodes
+from .observer_node import control_key
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+class BusStack:
+    """The processes of a bus run and the experiment's handle on them."""
+
+    def __init__(self, n_arenas: int, arena_size=(2.0, 2.0), timeout: float = 30.0):
+        import zenoh
+
+        from controller.bus import session_config
+
+        self.timeout = timeout
+        self.endpoint = free_endpoint()
+        self.session = zenoh.open(session_config(mode="peer", listen=[self.endpoint]))
+        self._ctx = multiprocessing.get_context("spawn")
+        self.processes: dict[str, multiprocessing.Process] = {}
+        self.outgoing: list = []          # (label, robot prefix, archive bytes) of every replaced agent
+        self._alive: set = set()
+        self._alive_sub = self.session.liveliness().declare_subscriber(
+            "epuck/alive/**", self._on_alive, history=True)
+        try:
+            self._spawn("world", nodes.world_main, [self.endpoint], "world", list(range(n_arenas)),
+                        {"arena_size": list(arena_size)})
+            self._spawn("observer", nodes.observer_main, [self.endpoint], "observer")
+            self._wait_alive([alive_key("world", "world"), alive_key("observer", "observer")])
+            self.world = BusBackend(self.session, "world", timeout=timeout)
+            self.prefixes = json.loads(request(self.session, node_key("world", "robots"), None, timeout,
+                                               BusError))["prefixes"]
+            for prefix in self.prefixes:
+                robot = prefix[len("epuck/"):]
+                self._spawn(f"controller {robot}", nodes.controller_main, [self.endpoint], robot)
+            self._wait_alive([alive_key("controller", p[len("epuck/"):]) for p in self.prefixes])
+        except BaseException:
+            self.close()
+            raise
+
+    def _on_alive(self, sample) -> None:
+        import zenoh
+
+        key = str(sample.key_expr)
+        (self._alive.add if sample.kind == zenoh.SampleKind.PUT else self._alive.discard)(key)
+
+    def _spawn(self, label: str, target, *args) -> None:
+        process = self._ctx.Process(target=target, args=args, kwargs={"parent": os.getpid()},
+                                    name=label, daemon=True)
+        process.start()
+        self.processes[label] = process
+
+    def _wait_alive(self, keys) -> None:
+        deadline = time.monotonic() + self.timeout
+        while True:
+            missing = [k for k in keys if k not in self._alive]
+            if not missing:
+                return
+            dead = [label for label, p in self.processes.items() if not p.is_alive()]
+            if dead:
+                raise RuntimeError(f"bus node(s) {', '.join(dead)} exited while starting")
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"bus node(s) not up within {self.timeout} s: {', '.join(missing)}")
+            time.sleep(0.02)
+
+    # ---- the experiment's calls ------------------------------------------------
+    def missing_nodes(self) -> list:
+        expected = [alive_key("world", "world"), alive_key("observer", "observer")]
+        expected += [alive_key("controller", p[len("epuck/"):]) for p in self.prefixes]
+        return [k for k in expected if k not in self._alive]
+
+    def configure_world(self, seeds, arena_size) -> None:
+        request_json(self.session, node_key("world", "configure"),
+                     {"seeds": [int(s) for s in seeds], "arena_size": list(arena_size)}, self.timeout, BusError)
+
+    def control(self, prefix: str, cmd: dict) -> dict:
+        return request_json(self.session, topic(prefix, "control"), cmd, self.timeout, BusError)
+
+    def observer(self, cmd: dict) -> dict:
+        return request_json(self.session, control_key("observer"), cmd, self.timeout, BusError)
+
+    def reset_world(self, places) -> None:
+        request_json(self.session, node_key("world", "reset"),
+                     {"place": [[i, *pose] for i, pose in places], "stop": True}, self.timeout, BusError)
+
+    def step(self, k: int, dt: float):
+        """One lockstep tick of the whole stack; the poses after it (sequence k + 1)."""
+        data = request(self.session, node_key("world", "step"), STEP.pack(k, dt), self.timeout, BusError)
+        return split_records(data, m.POSE)
+
+    def get_brain(self, prefix: str) -> bytes:
+        return get_brain(self.session, topic(prefix, "brain"), self.timeout)
+
+    def set_brain(self, prefix: str, data: bytes) -> dict:
+        return set_brain(self.session, topic(prefix, "brain"), data, self.timeout)
+
+    def close(self) -> None:
+        for label, process in self.processes.items():
+            if process.is_alive():
+                process.terminate()
+        deadline = time.monotonic() + 10
+        for process in self.processes.values():
+            process.join(timeout=max(0.1, deadline - time.monotonic()))
+            if process.is_alive():
+                process.kill()
+                process.join(timeout=5)
+        try:
+            self._alive_sub.undeclare()
+        finally:
+            self.session.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+

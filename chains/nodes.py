@@ -1,0 +1,113 @@
+"""The bus nodes as processes: `python -m chains node world|robot|controller|observer ...`.
+
+Each ``*_main`` opens its own Zenoh session, serves until SIGTERM/SIGINT, a ``stop`` control
+command, or (with ``parent``) the death of the process that started it, then closes cleanly.
+The experiment's ``--bus`` path starts these same functions as spawned processes
+(chains.bus_stack); a lab starts them by hand on its PCs (docs/lab.md).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import threading
+
+
+def _session(connect, listen=(), mode="client"):
+    import zenoh
+
+    from controller.bus import session_config
+    return zenoh.open(session_config(mode=mode, connect=list(connect), listen=list(listen)))
+
+
+def _stopper(parent: int | None):
+    stop = threading.Event()
+
+    def on_signal(*_):
+        stop.set()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, on_signal)
+    return lambda: stop.is_set() or (parent is not None and os.getppid() != parent)
+
+
+def world_main(connect, name: str, seeds, pair_config: dict | None = None, parent: int | None = None,
+               stream_period_s: float | None = None) -> None:
+    """A simulated world of one arena per seed (chains.pair.make_world), served as robot node ``name``."""
+    import time
+
+    from controller.remote import RobotNode
+
+    from .pair import PairConfig, make_world
+
+    def rebuild(cfg: dict):
+        return make_world(cfg["seeds"], PairConfig(arena_size=tuple(cfg.get("arena_size", (2.0, 2.0)))))
+
+    should_stop = _stopper(parent)
+    with _session(connect) as session:
+        node = RobotNode(session, rebuild({"seeds": seeds, **(pair_config or {})}), name, rebuild=rebuild,
+                         stream_period_s=stream_period_s)
+        try:
+            from controller.topics import alive_key
+            token = session.liveliness().declare_token(alive_key("world", name))
+            while not should_stop():
+                time.sleep(0.05)
+            token.undeclare()
+        finally:
+            node.close()
+            node.backend.close()
+
+
+def controller_main(connect, robot_id: str, arena: str | None = None, lockstep: bool = True,
+                    stale_s: float = 1.0, parent: int | None = None) -> None:
+    from controller.controller_node import ControllerNode
+
+    should_stop = _stopper(parent)
+    with _session(connect) as session:
+        node = ControllerNode(session, robot_id, arena=arena, lockstep=lockstep, stale_s=stale_s)
+        try:
+            node.run(should_stop)
+        finally:
+            node.close()
+
+
+def observer_main(connect, name: str = "observer", parent: int | None = None) -> None:
+    from .observer_node import ObserverNode
+
+    should_stop = _stopper(parent)
+    with _session(connect) as session:
+        node = ObserverNode(session, name)
+        try:
+            node.run(should_stop)
+        finally:
+            node.close()
+
+
+def main(argv) -> int:
+    parser = argparse.ArgumentParser(prog="python -m chains node", description=__doc__)
+    sub = parser.add_subparsers(dest="kind", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--connect", action="append", required=True,
+                        help="Zenoh endpoint of the lab's router, e.g. tcp/192.0.2.10:7447 (repeatable)")
+    w = sub.add_parser("world", parents=[common], help="a simulated world of N arenas with two e-pucks each")
+    w.add_argument("--name", default="world")
+    w.add_argument("--seeds", default="0", help="comma-separated arena seeds, one arena per seed")
+    w.add_argument("--stream", type=float, default=None, metavar="PERIOD_S",
+                   help="wall-clock mode: publish IR every PERIOD_S (default: lockstep, stepped by the experiment)")
+    c = sub.add_parser("controller", parents=[common], help="one agent's brain and behaviours")
+    c.add_argument("--robot", required=True, help="robot id, e.g. a0/r1 (simulator) or epuck-3 with --arena")
+    c.add_argument("--arena", default=None)
+    c.add_argument("--wall-clock", action="store_true", help="answer each IR reading at once (real robots)")
+    c.add_argument("--stale", type=float, default=1.0, help="pause after this many s without IR (wall clock)")
+    o = sub.add_parser("observer", parents=[common], help="the reward observer (poses in, DA out)")
+    o.add_argument("--name", default="observer")
+    args = parser.parse_args(argv)
+    if args.kind == "world":
+        world_main(args.connect, args.name, [int(s) for s in args.seeds.split(",")],
+                   stream_period_s=args.stream)
+    elif args.kind == "controller":
+        controller_main(args.connect, args.robot, args.arena, lockstep=not args.wall_clock, stale_s=args.stale)
+    else:
+        observer_main(args.connect, args.name)
+    print(json.dumps({"node": args.kind, "stopped": True}))
+    return 0

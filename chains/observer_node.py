@@ -1,0 +1,168 @@
+"""The reward observer as a bus node: poses in, DA out (docs/bus.md, "Nodes").
+
+Subscribes ``epuck/*/*/pose`` (simulator truth or the overhead tracker's filtered poses; the
+observer cannot tell), judges each configured pair with chains.observer.RewardObserver and
+publishes DA messages on both robots' ``da`` keys. Control (JSON queries on
+``epuck/node/<name>/control``): ``configure`` (pairs of robot key prefixes, task parameters,
+clock), ``reset`` and ``outcomes``; both take ``after``: a tick whose poses must be judged
+first, which keeps a lockstep run in the in-process order.
+
+- lockstep: pose messages of sequence s from every robot -> judged at t = s * tick_s -> one
+  DA message of sequence s per robot, zero included (the controllers wait for it);
+- wall clock: the latest pose of each robot is judged every tick_s; only deliveries are sent.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from controller import messages as m
+from controller.bus import publisher, query_payload
+from controller.inbox import Inbox, guarded
+from controller.topics import alive_key, topic
+
+from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
+
+KIND = {OUTCOME_DANCE: "dance", OUTCOME_CRASH: "crash"}
+
+
+def control_key(name: str) -> str:
+    return f"epuck/node/{name}/control"
+
+
+class ObserverNode:
+    def __init__(self, session, name: str = "observer"):
+        self.session, self.name = session, name
+        self.inbox = Inbox(session)
+        self.inbox.subscribe("epuck/*/*/pose", "pose")
+        self.inbox.serve(control_key(name), "control")
+        self._da_pubs: dict = {}
+        self.observer = None
+        self.lockstep, self.judged = True, 0
+        self._deferred: list = []                     # control queries waiting for a tick to be judged
+        self.dropped = 0
+        self._stop = False
+        self._token = session.liveliness().declare_token(alive_key("observer", name))
+
+    def configure(self, cmd: dict) -> dict:
+        pairs = [tuple(p) for p in cmd["pairs"]]
+        if not pairs or any(len(p) != 2 for p in pairs):
+            raise ValueError("pairs must be a non-empty list of [robot prefix, robot prefix]")
+        self.tick_s = float(cmd.get("tick_s", 0.1))
+        self.lockstep = bool(cmd.get("lockstep", True))
+        self.observer = RewardObserver(len(pairs), TaskParams(**cmd.get("task", {})), self.tick_s)
+        self.robots = [r for p in pairs for r in p]
+        self._index = {topic(r, "pose"): i for i, r in enumerate(self.robots)}
+        for pub in self._da_pubs.values():
+            pub.undeclare()
+        self._da_pubs = {r: publisher(self.session, topic(r, "da")) for r in self.robots}
+        self.judged = int(cmd.get("tick0", 0))        # last judged sequence
+        self._poses: dict[int, dict] = {}
+        self._latest = np.full((len(self.robots), 3), np.nan)
+        self._t0 = time.monotonic()
+        self._next = self._t0 + self.tick_s
+        self.outcomes: list = []                      # (sequence, pair, "dance" | "crash", da)
+        return {"ok": True, "pairs": len(pairs)}
+
+    # ---- the loop ------------------------------------------------------------
+    def run(self, should_stop=lambda: False) -> None:
+        while not (self._stop or should_stop()):
+            timeout = 0.05
+            if self.observer is not None and not self.lockstep:
+                timeout = max(0.0, self._next - time.monotonic())
+            item = self.inbox.get(timeout=timeout)
+            if item is not None:
+                guarded(self.handle, *item)
+            if self.observer is not None and not self.lockstep and time.monotonic() >= self._next:
+                self._next += self.tick_s
+                if np.isfinite(self._latest).all():
+                    self._judge(0, time.monotonic() - self._t0, self._latest)
+
+    def handle(self, tag: str, key: str, item) -> None:
+        if tag == "pose":
+            self._on_pose(key, item)
+        else:
+            self._on_control(key, item)
+
+    def _on_pose(self, key: str, data: bytes) -> None:
+        if self.observer is None or key not in self._index:
+            return
+        try:
+            msg = m.decode(data, expect=m.POSE)
+        except m.MessageError:
+            self.dropped += 1
+            return
+        robot = self._index[key]
+        if not self.lockstep:
+            self._latest[robot] = msg.values
+            return
+        if msg.seq <= self.judged:
+            return
+        self._poses.setdefault(msg.seq, {})[robot] = msg.values
+        while (ready := self._poses.get(self.judged + 1)) is not None and len(ready) == len(self.robots):
+            s = self.judged + 1
+            del self._poses[s]
+            self._judge(s, round(s * self.tick_s, 6), np.array([ready[i] for i in range(len(self.robots))]))
+        self._serve_deferred()
+
+    def _judge(self, seq: int, t: float, poses: np.ndarray) -> None:
+        judged = self.observer.update(t, poses.reshape(-1, 2, 3))
+        self.judged = max(self.judged, seq)
+        for k in np.flatnonzero(judged.outcome):
+            if judged.outcome[k] in KIND:
+                self.outcomes.append((seq, int(k), KIND[int(judged.outcome[k])], float(judged.da[k])))
+        for i, robot in enumerate(self.robots):
+            da = float(judged.da[i // 2])
+            if self.lockstep or da != 0.0:
+                self._da_pubs[robot].put(m.encode(m.DA, seq, t, [da]))
+
+    # ---- control ---------------------------------------------------------------
+    def _on_control(self, key: str, query) -> None:
+        try:
+            cmd = json.loads(query_payload(query) or b"{}")
+            op = cmd.get("op")
+            if op not in ("configure", "reset", "outcomes", "status", "stop"):
+                raise ValueError(f"unknown control op {op!r}; known: configure, reset, outcomes, status, stop")
+            if op != "configure" and op != "stop" and self.observer is None and op != "status":
+                raise ValueError("the observer is not configured yet")
+        except (ValueError, TypeError, AttributeError) as exc:
+            with query:
+                query.reply_err(json.dumps({"ok": False, "error": str(exc)}))
+            return
+        self._deferred.append((key, query, cmd))
+        self._serve_deferred()
+
+    def _serve_deferred(self) -> None:
+        waiting = []
+        for key, query, cmd in self._deferred:
+            if self.observer is not None and self.lockstep and int(cmd.get("after", 0)) > self.judged:
+                waiting.append((key, query, cmd))
+                continue
+            with query:
+                try:
+                    query.reply(key, json.dumps(self._apply(cmd)))
+                except (ValueError, TypeError, KeyError) as exc:
+                    query.reply_err(json.dumps({"ok": False, "error": f"{type(exc).__name__}: {exc}"}))
+        self._deferred = waiting
+
+    def _apply(self, cmd: dict) -> dict:
+        op = cmd["op"]
+        if op == "configure":
+            return self.configure(cmd)
+        if op == "reset":
+            self.observer.reset(cmd.get("pairs"))
+            return {"ok": True}
+        if op == "outcomes":
+            return {"ok": True, "outcomes": self.outcomes}
+        if op == "stop":
+            self._stop = True
+            return {"ok": True}
+        return {"ok": True, "node": "observer", "judged": getattr(self, "judged", None), "dropped": self.dropped}
+
+    def close(self) -> None:
+        self._token.undeclare()
+        self.inbox.close()
+        for pub in self._da_pubs.values():
+            pub.undeclare()
