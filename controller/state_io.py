@@ -12,7 +12,9 @@ import io
 import json
 import os
 import tempfile
+import tokenize
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +26,11 @@ from .state import ARRAY_SPECS, NeuralState, StateError, validate
 FORMAT_NAME = "epuck-ctrnn-neural-state"
 FORMAT_VERSION = 1
 MAX_BYTES = 64 * 1024 * 1024  # refuse absurd payloads before unpacking them
+# What zipfile and numpy raise on corrupt input (found by tests/test_fuzz_parsers.py): corrupt deflate
+# data is a zlib.error, an unknown compression method NotImplementedError, an encrypted member
+# RuntimeError; a corrupt .npy header reaches numpy's header parser as SyntaxError or TokenError.
+_UNREADABLE = (zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError, ValueError, OSError, EOFError,
+               SyntaxError, tokenize.TokenError)
 
 
 def to_bytes(state: NeuralState, network: Network, params: BrainParams, meta: dict | None = None) -> bytes:
@@ -65,7 +72,7 @@ def from_bytes(data: bytes, source: str = "<bytes>") -> tuple[NeuralState, Netwo
             manifest = json.loads(zf.read("manifest.json"))
         except KeyError:
             raise fail("manifest.json is missing") from None
-        except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        except _UNREADABLE as exc:
             raise fail(f"manifest.json unreadable: {exc}") from None
         if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_NAME:
             raise fail(f"format is {manifest.get('format') if isinstance(manifest, dict) else None!r}, expected {FORMAT_NAME!r}")
@@ -83,7 +90,7 @@ def from_bytes(data: bytes, source: str = "<bytes>") -> tuple[NeuralState, Netwo
                 raise fail(f"array {member} is missing")
             try:
                 arrays[name] = np.lib.format.read_array(io.BytesIO(zf.read(member)), allow_pickle=False)
-            except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+            except _UNREADABLE as exc:
                 raise fail(f"array {member} unreadable: {exc}") from None
     state = NeuralState(**arrays)
     try:
@@ -92,7 +99,10 @@ def from_bytes(data: bytes, source: str = "<bytes>") -> tuple[NeuralState, Netwo
         raise fail(str(exc)) from None
     if manifest.get("n_agents") != state.n_agents or manifest.get("n_nodes") != network.n_nodes:
         raise fail("manifest n_agents/n_nodes disagree with the arrays")
-    return state, network, params, manifest.get("meta", {})
+    meta = manifest.get("meta", {})
+    if not isinstance(meta, dict):
+        raise fail(f"manifest meta must be a JSON object, got {type(meta).__name__}")
+    return state, network, params, meta
 
 
 def _umask() -> int:
