@@ -27,7 +27,7 @@ FORMAT_NAME = "epuck-ctrnn-neural-state"
 FORMAT_VERSION = 1
 MAX_BYTES = 64 * 1024 * 1024  # refuse absurd payloads before unpacking them
 # What zipfile and numpy raise on corrupt input (found by tests/test_fuzz_parsers.py): corrupt deflate
-# data is a zlib.error, an unknown compression method NotImplementedError, an encrypted member
+# data is a zlib.error, an unknown zip or compression version NotImplementedError, an encrypted member
 # RuntimeError; a corrupt .npy header reaches numpy's header parser as SyntaxError or TokenError.
 _UNREADABLE = (zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError, ValueError, OSError, EOFError,
                SyntaxError, tokenize.TokenError)
@@ -65,7 +65,7 @@ def from_bytes(data: bytes, source: str = "<bytes>") -> tuple[NeuralState, Netwo
     try:
         zf = zipfile.ZipFile(io.BytesIO(data))
         names = set(zf.namelist())
-    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+    except _UNREADABLE as exc:
         raise fail(f"not a neural-state archive (truncated or corrupt: {exc})") from None
     with zf:
         try:
