@@ -10,8 +10,11 @@ weights by brain get at every episode end. The numbers are the in-process ones, 
 from __future__ import annotations
 
 import dataclasses
+from contextlib import contextmanager
 
 from controller import state_io
+from controller.bus import BrainServiceError
+from controller.remote import BusError
 from controller.state import NeuralState
 
 from .pair import (PAIR_BRAIN, TICK_S, PairConfig, PairRun, agent_layout, finish_runs, start_poses,
@@ -22,13 +25,33 @@ def _state(data: bytes) -> NeuralState:
     return state_io.from_bytes(data, "brain get")[0]
 
 
+class _Clock:
+    """Tick numbers of the run <-> sequence numbers on the bus (they part after a recovery)."""
+
+    def __init__(self):
+        self.segments = [(0, 0)]              # (first sequence, first tick) of each stretch
+
+    def seq(self, tick: int) -> int:
+        s0, t0 = self.segments[-1]
+        return s0 + tick - t0
+
+    def tick(self, seq: int) -> int:
+        s0, t0 = max(seg for seg in self.segments if seg[0] <= seq)
+        return t0 + seq - s0
+
+    def jump(self, tick: int, seq: int) -> None:
+        self.segments.append((seq, tick))
+
+
 def run_pairs_bus(stack, seeds, experts, config: PairConfig = PairConfig(), brain_params=None,
                   progress=None, partners=None, initial_state: NeuralState | None = None,
-                  label: str = "") -> tuple[list[PairRun], NeuralState | None]:
+                  label: str = "", log=print) -> tuple[list[PairRun], NeuralState | None]:
     """As run_pairs (no recordings); returns the runs and the brains' final states in robot order.
 
-    Before the new agents are set, every brain on the robots is read back and archived in
-    ``stack.outgoing`` (the outgoing agents of a generation switch).
+    Before the new agents are set, every brain that has lived on the robots is read back and
+    archived in ``stack.outgoing`` (the outgoing agents of a generation switch). If a node
+    vanishes mid-run the run pauses until it is back (chains.bus_stack restarts the nodes it
+    started) and resumes with the robots at their start poses; see docs/bus.md, "Faults".
     """
     seeds, kinds, agent_seeds = agent_layout(seeds, experts, partners)
     n = len(seeds)
@@ -38,59 +61,112 @@ def run_pairs_bus(stack, seeds, experts, config: PairConfig = PairConfig(), brai
     params = PAIR_BRAIN if brain_params is None else brain_params
     prefixes = stack.prefixes
     brains = [p for p, k in zip(prefixes, kinds) if k == "learner"]
+    from controller.network import dancer_network
+    network = dancer_network()
 
     for prefix in prefixes:
         try:
-            stack.outgoing.append((label, prefix, stack.get_brain(prefix)))
-        except Exception:          # an expert or a freshly started controller: nothing to archive
-            pass
-    stack.configure_world(seeds, config.arena_size)
-    for prefix, kind, seed in zip(prefixes, kinds, agent_seeds):
+            data = stack.get_brain(prefix)
+        except BrainServiceError:            # a rule-based expert: no neural state
+            continue
+        if _state(data).ticks[0] > 0:
+            stack.outgoing.append((label, prefix, data))
+    last_states = {p: state_io.to_bytes(initial_state.select([row]), network, params)
+                   for row, p in enumerate(brains)} if initial_state is not None else {}
+    if initial_state is not None and initial_state.n_agents != len(brains):
+        raise ValueError(f"initial_state holds {initial_state.n_agents} agents for {len(brains)} brains")
+    clock = _Clock()
+    expert_pose, learner_pose = start_poses(config)
+
+    def configure_agent(prefix, kind, seed, tick0):
         stack.control(prefix, {"op": "configure", "kind": kind, "seed": seed, "learning": config.learning,
                                "brain": params.to_dict(), "action": dataclasses.asdict(config.action),
-                               "tick0": 0})
-    if initial_state is not None:
-        if initial_state.n_agents != len(brains):
-            raise ValueError(f"initial_state holds {initial_state.n_agents} agents for {len(brains)} brains")
-        from controller.network import dancer_network
-        for row, prefix in enumerate(brains):
-            stack.set_brain(prefix, state_io.to_bytes(initial_state.select([row]), dancer_network(), params))
+                               "tick0": tick0})
+        if prefix in last_states:
+            stack.set_brain(prefix, last_states[prefix])
+
+    def reset_episode(tick):
+        stack.observer({"op": "reset", "after": clock.seq(tick)})
+        stack.reset_world([(i, expert_pose if i % 2 == 0 else learner_pose) for i in range(2 * n)])
+        for prefix in prefixes:
+            stack.control(prefix, {"op": "reset_body"})
+
+    def recover(tick, error):
+        log(f"bus run paused at t = {tick * TICK_S:.1f} s: {error}")
+        restarted = stack.wait_for_nodes()
+        seq = clock.seq(n_ticks) + 1 + 10 * reset_every      # fresh sequence numbers, past anything sent
+        clock.jump(tick, seq)
+        if "world" in restarted:
+            stack.configure_world(seeds, config.arena_size)
+        for prefix, kind, seed in zip(prefixes, kinds, agent_seeds):
+            if f"controller {prefix[len('epuck/'):]}" in restarted:
+                configure_agent(prefix, kind, seed, seq)      # back to its last episode-end state
+            else:
+                stack.control(prefix, {"op": "resync", "tick0": seq})
+        stack.observer({"op": "resync", "tick0": seq})
+        reset_episode(tick)
+        log(f"bus run resumed (restarted: {', '.join(restarted) or 'none'})")
+
+    stack.configure_world(seeds, config.arena_size)
+    for prefix, kind, seed in zip(prefixes, kinds, agent_seeds):
+        configure_agent(prefix, kind, seed, 0)
     stack.observer({"op": "configure", "pairs": [prefixes[2 * k: 2 * k + 2] for k in range(n)],
                     "task": dataclasses.asdict(config.task), "tick_s": TICK_S, "lockstep": True, "tick0": 0})
 
     runs = [PairRun(seed=s, expert=k) for s, k in zip(seeds, kinds[::2])]
-    expert_pose, learner_pose = start_poses(config)
+
+    def collect(last_seq):
+        """The responses and verdicts since the last call (fetched every episode: a node that is
+        restarted loses at most the current episode's)."""
+        for i, prefix in enumerate(prefixes):
+            log_ = runs[i // 2].responses if i % 2 else runs[i // 2].agent0_responses
+            for seq, letter in stack.control(prefix, {"op": "events", "clear": True})["events"]:
+                t = clock.tick(seq)
+                log_.append((round((t + 1) * TICK_S, 6), t // reset_every, letter))
+        for seq, k, kind, da in stack.observer({"op": "outcomes", "after": last_seq, "clear": True})["outcomes"]:
+            t = clock.tick(seq)
+            runs[k].outcomes.append((round(t * TICK_S, 6), (t - 1) // reset_every, kind, da))
+
     episode_ends = []
-    for tick in range(n_ticks):
-        if tick % reset_every == 0:
-            stack.observer({"op": "reset", "after": tick})
-            stack.reset_world([(i, expert_pose if i % 2 == 0 else learner_pose) for i in range(2 * n)])
-            for prefix in prefixes:
-                stack.control(prefix, {"op": "reset_body"})
-        stack.step(tick, TICK_S)
+    tick = 0
+    while tick < n_ticks:
+        try:
+            if tick % reset_every == 0:
+                reset_episode(tick)
+            stack.step(clock.seq(tick), TICK_S)
+            if (tick + 1) % reset_every == 0 or tick + 1 == n_ticks:
+                for prefix in brains:
+                    last_states[prefix] = stack.get_brain(prefix)
+                collect(clock.seq(tick + 1))
+        except (BusError, BrainServiceError) as exc:
+            if not stack.missing_nodes():
+                raise
+            recover(tick, exc)
+            continue
         if (tick + 1) % reset_every == 0 or tick + 1 == n_ticks:
             episode_ends.append(round((tick + 1) * TICK_S, 6))
             for k, run in enumerate(runs):
                 if kinds[2 * k + 1] == "learner":
-                    run.episode_weights.append(_state(stack.get_brain(prefixes[2 * k + 1])).w[0])
+                    run.episode_weights.append(_state(last_states[prefixes[2 * k + 1]]).w[0])
         if progress is not None:
             progress(1)
+        tick += 1
 
-    for i, prefix in enumerate(prefixes):
-        log = runs[i // 2].responses if i % 2 else runs[i // 2].agent0_responses
-        for seq, letter in stack.control(prefix, {"op": "events"})["events"]:
-            log.append((round((seq + 1) * TICK_S, 6), seq // reset_every, letter))
-    for seq, k, kind, da in stack.observer({"op": "outcomes", "after": n_ticks})["outcomes"]:
-        runs[k].outcomes.append((round(seq * TICK_S, 6), (seq - 1) // reset_every, kind, da))
     finish_runs(runs, episode_ends, config)
     for run in runs:
         if run.episode_weights:
             run.final_weights = run.episode_weights[-1].copy()
-    states = [_state(stack.get_brain(p)) for p in brains]
+    states = [_state(last_states[p]) for p in brains]
     return runs, (NeuralState.stack(states) if states else None)
 
 
-def bus_stack_for(n_runs: int, config: PairConfig):
+@contextmanager
+def bus_stack(enabled: bool, n_runs: int, config: PairConfig):
+    """A chains.bus_stack.BusStack for ``n_runs`` pairs if ``enabled`` (stopped on exit), else None."""
+    if not enabled:
+        yield None
+        return
     from .bus_stack import BusStack
-    return BusStack(n_runs, config.arena_size)
+    with BusStack(n_runs, config.arena_size) as stack:
+        yield stack
 

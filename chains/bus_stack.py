@@ -42,6 +42,7 @@ class BusStack:
         self.session = zenoh.open(session_config(mode="peer", listen=[self.endpoint]))
         self._ctx = multiprocessing.get_context("spawn")
         self.processes: dict[str, multiprocessing.Process] = {}
+        self._specs: dict = {}
         self.outgoing: list = []          # (label, robot prefix, archive bytes) of every replaced agent
         self._alive: set = set()
         self._alive_sub = self.session.liveliness().declare_subscriber(
@@ -69,6 +70,7 @@ class BusStack:
         (self._alive.add if sample.kind == zenoh.SampleKind.PUT else self._alive.discard)(key)
 
     def _spawn(self, label: str, target, *args) -> None:
+        self._specs[label] = (target, args)
         process = self._ctx.Process(target=target, args=args, kwargs={"parent": os.getpid()},
                                     name=label, daemon=True)
         process.start()
@@ -89,9 +91,28 @@ class BusStack:
 
     # ---- the experiment's calls ------------------------------------------------
     def missing_nodes(self) -> list:
-        expected = [alive_key("world", "world"), alive_key("observer", "observer")]
-        expected += [alive_key("controller", p[len("epuck/"):]) for p in self.prefixes]
-        return [k for k in expected if k not in self._alive]
+        """Liveliness tokens of this run's nodes that are not there (a node crashed or lost its link)."""
+        return [k for k in self._expected() if k not in self._alive]
+
+    def wait_for_nodes(self, timeout: float | None = None) -> list[str]:
+        """After a fault: restart the nodes this stack started that have died, wait until every node
+        is alive again (or raise after ``timeout``); the labels of the restarted nodes."""
+        restarted = []
+        for label, process in list(self.processes.items()):
+            if not process.is_alive():
+                process.join(timeout=1)
+                self._spawn(label, self._specs[label][0], *self._specs[label][1])
+                restarted.append(label)
+        saved, self.timeout = self.timeout, timeout or self.timeout
+        try:
+            self._wait_alive([k for k in self._expected()])
+        finally:
+            self.timeout = saved
+        return restarted
+
+    def _expected(self) -> list:
+        keys = [alive_key("world", "world"), alive_key("observer", "observer")]
+        return keys + [alive_key("controller", p[len("epuck/"):]) for p in self.prefixes]
 
     def configure_world(self, seeds, arena_size) -> None:
         request_json(self.session, node_key("world", "configure"),
@@ -109,7 +130,8 @@ class BusStack:
 
     def step(self, k: int, dt: float):
         """One lockstep tick of the whole stack; the poses after it (sequence k + 1)."""
-        data = request(self.session, node_key("world", "step"), STEP.pack(k, dt), self.timeout, BusError)
+        data = request(self.session, node_key("world", "step"), STEP.pack(k, dt), self.timeout, BusError,
+                       retry=False)
         return split_records(data, m.POSE)
 
     def get_brain(self, prefix: str) -> bytes:

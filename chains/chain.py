@@ -98,9 +98,24 @@ def new_chains(seeds, initials) -> tuple[list, list]:
     return [Chain(seed=s, initial=i) for s, i in zip(seeds, initials)], teachers
 
 
+def _generation_bus(stack, generation, run_seeds, kinds, config, params, initial_state):
+    """One generation over the bus: the agents enter the robots' controllers by brain set."""
+    from .bus_pairs import run_pairs_bus
+
+    runs, state = run_pairs_bus(stack, run_seeds, kinds, config, params, initial_state=initial_state,
+                                label=f"before generation {generation}")
+    rows, brains = [], 0                  # the brains come in robot order; experts have none
+    for kind in kinds:
+        brains += kind == "learner"
+        rows.append(brains)
+        brains += 1
+    return [r.responses for r in runs], state.select(rows)
+
+
 def advance_chains(chains, teachers, generation: int, config: PairConfig, params: BrainParams,
-                   executor=None, chunks: int = 1) -> None:
-    """Run one generation of every chain in place (over ``executor`` in ``chunks`` if given)."""
+                   executor=None, chunks: int = 1, stack=None) -> None:
+    """Run one generation of every chain in place (over ``executor`` in ``chunks`` if given, or over
+    the bus ``stack``: chains.bus_stack)."""
     network = dancer_network()
     run_seeds = [generation_seed(c.seed, generation) for c in chains]
     kinds = [c.initial if generation == 1 and c.initial else "learner" for c in chains]
@@ -111,7 +126,10 @@ def advance_chains(chains, teachers, generation: int, config: PairConfig, params
         return ([run_seeds[i] for i in idx], [kinds[i] for i in idx], config, params, NeuralState.stack(rows))
 
     parts = np.array_split(np.arange(len(chains)), max(1, min(chunks, len(chains))))
-    if executor is None:
+    if stack is not None:
+        parts = [np.arange(len(chains))]
+        outputs = [_generation_bus(stack, generation, *job(parts[0]))]
+    elif executor is None:
         outputs = [_generation(*job(idx)) for idx in parts]
     else:
         outputs = [f.result() for f in [executor.submit(_generation, *job(idx)) for idx in parts]]

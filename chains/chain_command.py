@@ -16,6 +16,7 @@ from controller.state import NeuralState  # noqa: E402
 from . import metrics, results  # noqa: E402
 from .chain import Chain, ChainAgent, advance_chains, new_chains  # noqa: E402
 from .durations import label  # noqa: E402
+from .bus_pairs import bus_stack  # noqa: E402
 from .executors import executor  # noqa: E402
 from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig  # noqa: E402
 from .progress import progress_bar  # noqa: E402
@@ -74,6 +75,14 @@ def load_checkpoint(out: Path):
     return record["generation"], chains
 
 
+def archive_outgoing(out: Path, stack) -> None:
+    """The agents a bus run replaced on the robots, as read back from their controllers (--bus)."""
+    for label, prefix, data in stack.outgoing:
+        name = f"{label.replace(' ', '_')}_{prefix.removeprefix('epuck/').replace('/', '_')}.npz"
+        state_io.atomic_write_bytes(out / "outgoing" / name, data)
+    stack.outgoing.clear()
+
+
 def run(args, params) -> dict:
     out = Path(args.out)
     seeds = [args.seed + i for i in range(args.runs)]
@@ -88,11 +97,14 @@ def run(args, params) -> dict:
         teachers = [c.agents[-1].state for c in chains]
     per_generation = round(args.t_learn / 0.1)
     with executor(args.workers, getattr(args, "dask", None)) as (pool, chunks), \
+            bus_stack(getattr(args, "bus", False), args.runs, config) as stack, \
             progress_bar(per_generation * args.generations, f"{args.experiment} x{args.runs}",
                          enabled=not args.no_progress) as update:
         update(per_generation * done)
         for g in range(done + 1, args.generations + 1):
-            advance_chains(chains, teachers, g, config, params, pool, chunks)
+            advance_chains(chains, teachers, g, config, params, pool, chunks, stack=stack)
+            if stack is not None:
+                archive_outgoing(out, stack)
             save_checkpoint(out, g, chains, params)
             update(per_generation)
     summary = {

@@ -34,6 +34,12 @@ def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> Brai
         raise SystemExit(f"error: {exc}") from None
 
 
+def add_bus_flag(parser) -> None:
+    parser.add_argument("--bus", action="store_true",
+                        help="run every component (world, controllers, observer) as a separate process "
+                             "over Zenoh on loopback; same numbers, slower (docs/bus.md)")
+
+
 RUN_RECORD = "run.json"
 
 
@@ -158,8 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="reward a continuing dance again every DURATION (default 0.1s: every tick)")
     pair.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     pair.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
-    pair.add_argument("--bus", action="store_true",
-                      help="run the simulated world as a separate process over Zenoh on loopback (docs/bus.md)")
+    add_bus_flag(pair)
     pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
     pair.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
     pair.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -185,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
         chain.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
         chain.add_argument("--dask", metavar="ADDRESS",
                            help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
+        add_bus_flag(chain)
         chain.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
         chain.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -200,6 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     emergence.add_argument("--da-punish", type=float, default=-0.5)
     emergence.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     emergence.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster (docs/scaling.md)")
+    add_bus_flag(emergence)
     emergence.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     emergence.add_argument("--no-progress", action="store_true")
 

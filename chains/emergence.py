@@ -32,11 +32,12 @@ def discovery(run, episode_ends, threshold: float, window_s: float = 120.0) -> t
 
 
 def run_emergence(seeds, config: PairConfig = PairConfig(t_learn_s=3600.0), brain_params=None,
-                  threshold: float = 0.9, progress=None, pool=None, chunks: int = 1) -> list[Discovery]:
+                  threshold: float = 0.9, progress=None, pool=None, chunks: int = 1,
+                  bus: bool = False) -> list[Discovery]:
     from .pair_command import run_condition
 
     seeds = list(seeds)
     runs, _, _ = run_condition(seeds, ["learner"] * len(seeds), config, brain_params, pool, chunks,
-                               progress or (lambda k: None), record=[])
+                               progress or (lambda k: None), record=[], bus=bus)
     ends = [t for t, _ in runs[0].episode_success]
     return [Discovery(r.seed, *discovery(r, ends, threshold)) for r in runs]

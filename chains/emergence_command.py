@@ -27,7 +27,8 @@ def run(args, params) -> dict:
     seeds = [args.seed + i for i in range(args.runs)]
     with executor(args.workers, args.dask) as (pool, chunks), \
             progress_bar(round(args.t_learn / 0.1), f"emergence x{args.runs}", enabled=not args.no_progress) as update:
-        found = run_emergence(seeds, config, params, args.threshold, progress=update, pool=pool, chunks=chunks)
+        found = run_emergence(seeds, config, params, args.threshold, progress=update, pool=pool, chunks=chunks,
+                              bus=getattr(args, "bus", False))
     times = sorted(d.discovered_s for d in found if d.discovered_s is not None)
     summary = {
         "experiment": "emergence", "command": results.command_line(), "seed": args.seed,

@@ -26,6 +26,7 @@ from controller.topics import alive_key, topic
 from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
 
 KIND = {OUTCOME_DANCE: "dance", OUTCOME_CRASH: "crash"}
+OPS = ("configure", "reset", "outcomes", "resync", "status", "stop")
 
 
 def control_key(name: str) -> str:
@@ -123,8 +124,8 @@ class ObserverNode:
         try:
             cmd = json.loads(query_payload(query) or b"{}")
             op = cmd.get("op")
-            if op not in ("configure", "reset", "outcomes", "status", "stop"):
-                raise ValueError(f"unknown control op {op!r}; known: configure, reset, outcomes, status, stop")
+            if op not in OPS:
+                raise ValueError(f"unknown control op {op!r}; known: {', '.join(OPS)}")
             if op != "configure" and op != "stop" and self.observer is None and op != "status":
                 raise ValueError("the observer is not configured yet")
         except (ValueError, TypeError, AttributeError) as exc:
@@ -155,7 +156,14 @@ class ObserverNode:
             self.observer.reset(cmd.get("pairs"))
             return {"ok": True}
         if op == "outcomes":
-            return {"ok": True, "outcomes": self.outcomes}
+            outcomes = self.outcomes
+            if cmd.get("clear"):
+                self.outcomes = []
+            return {"ok": True, "outcomes": outcomes}
+        if op == "resync":               # after a fault: the clock restarts at a fresh tick; nothing pending
+            self.judged = int(cmd["tick0"])
+            self._poses.clear()
+            return {"ok": True}
         if op == "stop":
             self._stop = True
             return {"ok": True}

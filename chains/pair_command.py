@@ -30,8 +30,8 @@ def run_condition(seeds, experts, config, params, pool, chunks: int, progress, r
     ``bus``: every component runs as a separate process over Zenoh (chains.bus_stack); no renderings.
     """
     if bus:
-        from .bus_pairs import bus_stack_for, run_pairs_bus
-        with bus_stack_for(len(seeds), config) as stack:
+        from .bus_pairs import bus_stack, run_pairs_bus
+        with bus_stack(True, len(seeds), config) as stack:
             runs, state = run_pairs_bus(stack, seeds, experts, config, params, progress=progress)
         return runs, state, []
     if pool is None or len(seeds) < 2:

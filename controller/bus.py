@@ -86,21 +86,22 @@ class BrainService:
         self._queries.undeclare()
 
 
-def first_reply(session, key: str, payload, timeout: float):
-    """The first reply to a query on ``key``, asking again while no route exists yet; None after ``timeout``."""
+def first_reply(session, key: str, payload, timeout: float, retry: bool = True):
+    """The first reply to a query on ``key``, asking again while no route exists yet (unless not
+    ``retry``: a request that must not be repeated); None after ``timeout``."""
     deadline = time.monotonic() + timeout
     while True:                       # no route yet (a node starting, a link coming up): ask again
         replies = list(session.get(key, payload=payload, timeout=max(0.01, deadline - time.monotonic())))
         if replies:
             return replies[0]
-        if time.monotonic() >= deadline:
+        if not retry or time.monotonic() >= deadline:
             return None
         time.sleep(0.02)
 
 
-def request(session, key: str, payload, timeout: float, error=BrainServiceError) -> bytes:
+def request(session, key: str, payload, timeout: float, error=BrainServiceError, retry: bool = True) -> bytes:
     """The payload of the first reply on ``key``; ``error`` if none came or the reply is an error."""
-    reply = first_reply(session, key, payload, timeout)
+    reply = first_reply(session, key, payload, timeout, retry)
     if reply is None:
         raise error(f"nothing answered on {key} within {timeout} s")
     if reply.ok is None:

@@ -93,13 +93,20 @@ class ControllerNode:
             self.agents.reset_body()
             return {"ok": True}
         if op == "events":
-            return {"ok": True, "events": self.events}
+            events = self.events
+            if cmd.get("clear"):
+                self.events = []
+            return {"ok": True, "events": events}
+        if op == "resync":               # after a fault: the clock restarts at a fresh tick; nothing pending
+            self.tick0 = int(cmd["tick0"])
+            self._ir, self._da = {}, {}
+            return {"ok": True}
         if op == "status":
             return {"ok": True, **self.status()}
         if op == "stop":
             self._stop = True
             return {"ok": True}
-        raise ValueError(f"unknown control op {op!r}; known: configure, reset_body, events, status, stop")
+        raise ValueError(f"unknown control op {op!r}; known: configure, reset_body, events, resync, status, stop")
 
     def status(self) -> dict:
         return {"node": "controller", "robot": self.name, "kind": self.kind, "ticks": self.ticks,
