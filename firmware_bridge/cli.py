@@ -36,7 +36,8 @@ def _stop_and_close(driver: Driver, link: Epuck1Link) -> None:
 
 def probe(port: str, timeout: float, model: str = "e-puck1", protocol: str = "binary",
           reconnect: Backoff | None = None) -> dict:
-    link = Epuck1Link(port, timeout, reconnect=reconnect or Backoff(attempts=2, base_s=0.25, max_s=1.0))
+    # One reopening only: on Bluetooth, opening an absent robot's port blocks for the page timeout (~5 s).
+    link = Epuck1Link(port, timeout, reconnect=reconnect or Backoff(attempts=1, base_s=0.5, max_s=0.5))
     driver = Driver(link, model, protocol)
     try:
         proximity = driver.proximity().tolist()

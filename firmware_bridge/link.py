@@ -176,8 +176,9 @@ class Epuck1Link:
             except LOST as exc:
                 last = f"lost during the handshake: {exc}"
             self._close_serial()
-        raise LinkError(f"{self.port}: {cause}; not back after {self.reconnect.attempts} reconnection "
-                        f"attempts ({last}); is the robot on and in range?")
+        n = self.reconnect.attempts
+        raise LinkError(f"{self.port}: {cause}; not back after {n} reconnection attempt{'s' * (n != 1)} "
+                        f"({last}); is the robot on and in range?")
 
     def _close_serial(self) -> None:
         if self.serial is not None:
