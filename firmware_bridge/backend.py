@@ -56,7 +56,7 @@ class HardwareBackend(Backend):
             raise
         self._t0 = time.monotonic()
         self._on_close = on_close
-        self._closed = False
+        self._closed = self._closing = False
         self._lock = threading.Lock()            # one exchange at a time per backend (watchdog vs caller)
         self._last_command = time.monotonic()
         self._moving = False
@@ -87,7 +87,7 @@ class HardwareBackend(Backend):
         """
         while not self._closed:
             time.sleep(min(0.05, self._watchdog_s / 4))
-            if self._moving and time.monotonic() - self._last_command > self._watchdog_s:
+            if self._moving and not self._closing and time.monotonic() - self._last_command > self._watchdog_s:
                 try:
                     self._send_speeds(np.zeros((self.n_robots, 2)))
                     self._moving = False
@@ -129,7 +129,11 @@ class HardwareBackend(Backend):
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
         self._last_command = time.monotonic()
         self._moving = bool(np.any(speeds != 0))
-        self._send_speeds(speeds)
+        try:
+            self._send_speeds(speeds)
+        except LinkError:
+            self._moving = True       # a robot that did not get the command may still be driving
+            raise
 
     def time(self) -> float:
         return time.monotonic() - self._t0
@@ -145,6 +149,7 @@ class HardwareBackend(Backend):
     def close(self) -> None:
         if self._closed:
             return
+        self._closing = True                    # the watchdog starts no new attempt
         try:
             self.stop()                         # wheels to zero before letting go
         except LinkError:
@@ -154,7 +159,8 @@ class HardwareBackend(Backend):
             atexit.unregister(self.close)
             if self._watchdog is not None:
                 self._watchdog.join(timeout=1)
-            self._close_links()
+            with self._lock:                    # not under a watchdog attempt still reconnecting
+                self._close_links()
             if self._on_close is not None:
                 self._on_close()
 

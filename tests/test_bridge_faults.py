@@ -97,9 +97,9 @@ def test_disconnect_mid_episode_then_reconnection(model, protocol):
         emu.drop()
         start = time.monotonic()
         errors = 0
-        for _ in range(2):                                        # the controller carries on, and fails cleanly
+        for call in (b.stop, b.read_proximity):                   # the controller carries on, and fails cleanly
             with pytest.raises(LinkError, match="not back after 3 reconnection attempts"):
-                b.read_proximity()
+                call()                                            # (a failed stop leaves the watchdog armed)
             errors += 1
         down_s = time.monotonic() - start
         bound = 2 * 2 * sum(FAST.delays()) + 2.0                 # two calls, each may wait for the watchdog's round
