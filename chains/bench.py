@@ -41,6 +41,18 @@ def measure(repeats: int = 3, single_s: float = 120.0, batch_s: float = 30.0) ->
 
 
 def main(args) -> int:
+    if getattr(args, "bus", False):
+        from .bus_bench import GOALS_MS, measure as measure_bus
+
+        result = measure_bus()
+        if args.json:
+            print(json.dumps(result))
+        else:
+            for key, goal in GOALS_MS.items():
+                print(f"{key:>20}: {result[key]:.3f} ms (goal < {goal} ms: "
+                      f"{'met' if result['goals_met'][key] else 'NOT met'})")
+            print(f"{result['samples']} samples, {result['lost']} lost")
+        return 0
     result = measure(args.repeats)
     if args.json:
         print(json.dumps(result))

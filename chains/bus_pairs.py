@@ -139,7 +139,7 @@ def run_pairs_bus(stack, seeds, experts, config: PairConfig = PairConfig(), brai
                     last_states[prefix] = stack.get_brain(prefix)
                 collect(clock.seq(tick + 1))
         except (BusError, BrainServiceError) as exc:
-            if not stack.missing_nodes():
+            if not stack.node_fault():
                 raise
             recover(tick, exc)
             continue

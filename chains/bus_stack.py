@@ -32,7 +32,7 @@ def free_endpoint() -> str:
 class BusStack:
     """The processes of a bus run and the experiment's handle on them."""
 
-    def __init__(self, n_arenas: int, arena_size=(2.0, 2.0), timeout: float = 30.0):
+    def __init__(self, n_arenas: int, arena_size=(2.0, 2.0), timeout: float = 30.0, step_timeout: float = 10.0):
         import zenoh
 
         from controller.bus import session_config
@@ -49,7 +49,7 @@ class BusStack:
             "epuck/alive/**", self._on_alive, history=True)
         try:
             self._spawn("world", nodes.world_main, [self.endpoint], "world", list(range(n_arenas)),
-                        {"arena_size": list(arena_size)})
+                        {"arena_size": list(arena_size)}, step_timeout=step_timeout)
             self._spawn("observer", nodes.observer_main, [self.endpoint], "observer")
             self._wait_alive([alive_key("world", "world"), alive_key("observer", "observer")])
             self.world = BusBackend(self.session, "world", timeout=timeout)
@@ -69,9 +69,9 @@ class BusStack:
         key = str(sample.key_expr)
         (self._alive.add if sample.kind == zenoh.SampleKind.PUT else self._alive.discard)(key)
 
-    def _spawn(self, label: str, target, *args) -> None:
-        self._specs[label] = (target, args)
-        process = self._ctx.Process(target=target, args=args, kwargs={"parent": os.getpid()},
+    def _spawn(self, label: str, target, *args, **kwargs) -> None:
+        self._specs[label] = (target, args, kwargs)
+        process = self._ctx.Process(target=target, args=args, kwargs={"parent": os.getpid(), **kwargs},
                                     name=label, daemon=True)
         process.start()
         self.processes[label] = process
@@ -90,6 +90,17 @@ class BusStack:
             time.sleep(0.02)
 
     # ---- the experiment's calls ------------------------------------------------
+    def node_fault(self, grace: float = 3.0) -> bool:
+        """After a failed call: is a node gone (its token vanished or its process died)? A vanished
+        node's token can take a moment to disappear, hence the grace period."""
+        deadline = time.monotonic() + grace
+        while True:
+            if self.missing_nodes() or any(not p.is_alive() for p in self.processes.values()):
+                return True
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.02)
+
     def missing_nodes(self) -> list:
         """Liveliness tokens of this run's nodes that are not there (a node crashed or lost its link)."""
         return [k for k in self._expected() if k not in self._alive]
@@ -101,7 +112,8 @@ class BusStack:
         for label, process in list(self.processes.items()):
             if not process.is_alive():
                 process.join(timeout=1)
-                self._spawn(label, self._specs[label][0], *self._specs[label][1])
+                target, args, kwargs = self._specs[label]
+                self._spawn(label, target, *args, **kwargs)
                 restarted.append(label)
         saved, self.timeout = self.timeout, timeout or self.timeout
         try:

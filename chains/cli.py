@@ -234,10 +234,19 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="speed of the pair simulation (see docs/performance.md)")
     bench.add_argument("--json", action="store_true", help="one JSON line")
     bench.add_argument("--repeats", type=positive_int, default=3)
+    bench.add_argument("--bus", action="store_true",
+                       help="instead: IR -> controller node -> wheel command latency over Zenoh on loopback")
+    sub.add_parser("node", help="run one bus node: world, controller or observer (`python -m chains node -h`)",
+                   add_help=False)
     return parser
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["node"]:
+        from .nodes import main as node_main
+
+        return node_main(argv[1:])
     args = build_parser().parse_args(argv)
     if args.command == "bench":
         from . import bench

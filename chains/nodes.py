@@ -32,7 +32,7 @@ def _stopper(parent: int | None):
 
 
 def world_main(connect, name: str, seeds, pair_config: dict | None = None, parent: int | None = None,
-               stream_period_s: float | None = None) -> None:
+               stream_period_s: float | None = None, step_timeout: float = 10.0) -> None:
     """A simulated world of one arena per seed (chains.pair.make_world), served as robot node ``name``."""
     import time
 
@@ -46,7 +46,7 @@ def world_main(connect, name: str, seeds, pair_config: dict | None = None, paren
     should_stop = _stopper(parent)
     with _session(connect) as session:
         node = RobotNode(session, rebuild({"seeds": seeds, **(pair_config or {})}), name, rebuild=rebuild,
-                         stream_period_s=stream_period_s)
+                         stream_period_s=stream_period_s, step_timeout=step_timeout)
         try:
             from controller.topics import alive_key
             token = session.liveliness().declare_token(alive_key("world", name))

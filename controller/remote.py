@@ -113,7 +113,7 @@ class RobotNode:
                 self._fail_step()
             if self.period is not None and time.monotonic() >= next_sample:
                 next_sample += self.period
-                self._stream_sample()
+                guarded(lambda *_: self._stream_sample(), "stream", self.name, None)
 
     def _handle(self, tag: str, key: str, item) -> None:
         if tag == "wheel-topic":

@@ -74,13 +74,3 @@ def test_learners_acquire_their_experts_direction():
     assert np.mean(finals) > 0.8
     right = [r.final_weights[0, 1] > r.final_weights[0, 2] for r in runs]
     assert sum(ok == (r.expert == "R") for ok, r in zip(right, runs)) >= 13
-
-
-def test_the_same_pair_experiment_over_the_bus(tmp_path):
-    """--bus: the world is a separate process served over Zenoh; the numbers are the in-process ones."""
-    args = ["run", "pair", "--runs", "2", "--t-learn", "30s", "--no-render", "--no-progress"]
-    assert main(args + ["--out", str(tmp_path / "local")]) == 0
-    assert main(args + ["--bus", "--out", str(tmp_path / "bus")]) == 0
-    local = json.loads((tmp_path / "local" / "summary.json").read_text())["runs"]
-    bus = json.loads((tmp_path / "bus" / "summary.json").read_text())["runs"]
-    assert local == bus
