@@ -47,6 +47,7 @@ class BusStack:
         self._alive: set = set()
         self._alive_sub = self.session.liveliness().declare_subscriber(
             "epuck/alive/**", self._on_alive, history=True)
+        self._token = self.session.liveliness().declare_token(alive_key("experiment", "experiment"))
         try:
             self._spawn("world", nodes.world_main, [self.endpoint], "world", list(range(n_arenas)),
                         {"arena_size": list(arena_size)}, step_timeout=step_timeout)
@@ -163,6 +164,7 @@ class BusStack:
                 process.kill()
                 process.join(timeout=5)
         try:
+            self._token.undeclare()
             self._alive_sub.undeclare()
         finally:
             self.session.close()

@@ -88,12 +88,21 @@ def brain_command(args) -> int:
     from controller.bus import BrainServiceError, get_brain, session_config, set_brain
     from controller.state import StateError
 
-    if not args.connect:
-        raise SystemExit("error: give the Zenoh endpoint of the robot's controller or router with --connect")
+    if not args.connect and not args.zenoh_config:
+        raise SystemExit("error: give the Zenoh endpoint of the robot's controller or router with --connect "
+                         "(or a Zenoh client config with --zenoh-config)")
     try:
-        session = zenoh.open(session_config(mode="client", connect=args.connect))
+        if args.zenoh_config:
+            from controller.bus_security import SecurityConfigError, load_config
+            try:
+                config = load_config(args.zenoh_config)
+            except SecurityConfigError as exc:
+                raise SystemExit(f"error: {exc}") from None
+        else:
+            config = session_config(mode="client", connect=args.connect)
+        session = zenoh.open(config)
     except zenoh.ZError as exc:
-        raise SystemExit(f"error: cannot connect to {', '.join(args.connect)}: {exc}") from None
+        raise SystemExit(f"error: cannot connect to {', '.join(args.connect) or args.zenoh_config}: {exc}") from None
     with session:
         try:
             if args.action == "get":
@@ -225,6 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     brain.add_argument("file", help="state file to write (get) or send (set)")
     brain.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                        help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    brain.add_argument("--zenoh-config", metavar="FILE",
+                       help="a Zenoh client config (secured lab: TLS, user/password; hw_configs/zenoh/client.json5)")
     brain.add_argument("--timeout", type=float, default=5.0)
 
     resume = sub.add_parser("resume", help="continue an interrupted chain, long-chain or thesis run")

@@ -14,10 +14,15 @@ import signal
 import threading
 
 
-def _session(connect, listen=(), mode="client"):
+def _session(connect, listen=(), mode="client", zenoh_config=None):
+    """A client session to ``connect``; or, with ``zenoh_config``, the session a Zenoh config file
+    describes (a secured lab: TLS, user/password; docs/bus-security.md)."""
     import zenoh
 
     from controller.bus import session_config
+    if zenoh_config:
+        from controller.bus_security import load_config
+        return zenoh.open(load_config(zenoh_config))
     return zenoh.open(session_config(mode=mode, connect=list(connect), listen=list(listen)))
 
 
@@ -32,7 +37,7 @@ def _stopper(parent: int | None):
 
 
 def world_main(connect, name: str, seeds, pair_config: dict | None = None, parent: int | None = None,
-               stream_period_s: float | None = None, step_timeout: float = 10.0) -> None:
+               stream_period_s: float | None = None, step_timeout: float = 10.0, zenoh_config=None) -> None:
     """A simulated world of one arena per seed (chains.pair.make_world), served as robot node ``name``."""
     import time
 
@@ -44,7 +49,7 @@ def world_main(connect, name: str, seeds, pair_config: dict | None = None, paren
         return make_world(cfg["seeds"], PairConfig(arena_size=tuple(cfg.get("arena_size", (2.0, 2.0)))))
 
     should_stop = _stopper(parent)
-    with _session(connect) as session:
+    with _session(connect, zenoh_config=zenoh_config) as session:
         node = RobotNode(session, rebuild({"seeds": seeds, **(pair_config or {})}), name, rebuild=rebuild,
                          stream_period_s=stream_period_s, step_timeout=step_timeout)
         try:
@@ -59,11 +64,11 @@ def world_main(connect, name: str, seeds, pair_config: dict | None = None, paren
 
 
 def controller_main(connect, robot_id: str, arena: str | None = None, lockstep: bool = True,
-                    stale_s: float = 1.0, parent: int | None = None) -> None:
+                    stale_s: float = 1.0, parent: int | None = None, zenoh_config=None) -> None:
     from controller.controller_node import ControllerNode
 
     should_stop = _stopper(parent)
-    with _session(connect) as session:
+    with _session(connect, zenoh_config=zenoh_config) as session:
         node = ControllerNode(session, robot_id, arena=arena, lockstep=lockstep, stale_s=stale_s)
         try:
             node.run(should_stop)
@@ -71,11 +76,11 @@ def controller_main(connect, robot_id: str, arena: str | None = None, lockstep: 
             node.close()
 
 
-def observer_main(connect, name: str = "observer", parent: int | None = None) -> None:
+def observer_main(connect, name: str = "observer", parent: int | None = None, zenoh_config=None) -> None:
     from .observer_node import ObserverNode
 
     should_stop = _stopper(parent)
-    with _session(connect) as session:
+    with _session(connect, zenoh_config=zenoh_config) as session:
         node = ObserverNode(session, name)
         try:
             node.run(should_stop)
@@ -87,8 +92,10 @@ def main(argv) -> int:
     parser = argparse.ArgumentParser(prog="python -m chains node", description=__doc__)
     sub = parser.add_subparsers(dest="kind", required=True)
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--connect", action="append", required=True,
+    common.add_argument("--connect", action="append", default=[],
                         help="Zenoh endpoint of the lab's router, e.g. tcp/192.0.2.10:7447 (repeatable)")
+    common.add_argument("--zenoh-config", metavar="FILE",
+                        help="a Zenoh client config instead (TLS, user/password: hw_configs/zenoh/client.json5)")
     w = sub.add_parser("world", parents=[common], help="a simulated world of N arenas with two e-pucks each")
     w.add_argument("--name", default="world")
     w.add_argument("--seeds", default="0", help="comma-separated arena seeds, one arena per seed")
@@ -102,12 +109,16 @@ def main(argv) -> int:
     o = sub.add_parser("observer", parents=[common], help="the reward observer (poses in, DA out)")
     o.add_argument("--name", default="observer")
     args = parser.parse_args(argv)
+    if not args.connect and not args.zenoh_config:
+        parser.error("give the router's endpoint with --connect, or a Zenoh config with --zenoh-config")
+    secured = {"zenoh_config": args.zenoh_config}
     if args.kind == "world":
         world_main(args.connect, args.name, [int(s) for s in args.seeds.split(",")],
-                   stream_period_s=args.stream)
+                   stream_period_s=args.stream, **secured)
     elif args.kind == "controller":
-        controller_main(args.connect, args.robot, args.arena, lockstep=not args.wall_clock, stale_s=args.stale)
+        controller_main(args.connect, args.robot, args.arena, lockstep=not args.wall_clock, stale_s=args.stale,
+                        **secured)
     else:
-        observer_main(args.connect, args.name)
+        observer_main(args.connect, args.name, **secured)
     print(json.dumps({"node": args.kind, "stopped": True}))
     return 0

@@ -203,3 +203,27 @@ def test_a_node_killed_during_a_lockstep_run_pauses_the_run_and_it_resumes(victi
         assert state.ticks[0] == 450 - 50     # back to its last episode-end state: 50 ticks of learning lost
     reference, _ = run_pairs([7], ["R"], config)
     assert runs[0].responses[:1] == reference[0].responses[:1]      # identical up to the fault
+
+
+def test_a_node_runs_on_its_own_from_the_command_line_and_stops_on_sigterm():
+    import subprocess
+    import sys
+
+    hub, endpoint = _hub()
+    seen = []
+    sub = hub.liveliness().declare_subscriber("epuck/alive/controller/**", lambda s: seen.append(str(s.kind)))
+    proc = subprocess.Popen([sys.executable, "-m", "chains", "node", "controller", "--robot", "lab/epuck-3",
+                             "--connect", endpoint], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait(lambda: any("PUT" in k for k in seen), 60, "the controller's liveliness token")
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+        assert proc.returncode == 0, err
+        assert json.loads(out.strip().splitlines()[-1]) == {"node": "controller", "stopped": True}
+        _wait(lambda: any("DELETE" in k for k in seen), 5, "the token to vanish")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        sub.undeclare()
+        hub.close()
