@@ -227,3 +227,21 @@ def test_a_node_runs_on_its_own_from_the_command_line_and_stops_on_sigterm():
             proc.communicate()
         sub.undeclare()
         hub.close()
+
+
+def test_the_plain_lab_router_config_parses_and_opens_a_router_on_loopback():
+    from pathlib import Path
+
+    from controller.bus_security import load_config
+
+    path = Path(__file__).parent.parent / "hw_configs" / "zenoh" / "router-plain.json5"
+    endpoint = free_endpoint()
+    config = load_config(path, listen=[endpoint])
+    assert json.loads(config.get_json("mode")) == "router"
+    assert json.loads(config.get_json("scouting/multicast/enabled")) is False
+    with zenoh.open(config) as router, zenoh.open(session_config(mode="client", connect=[endpoint])) as client:
+        got = []
+        sub = router.declare_subscriber("epuck/**", lambda s: got.append(s.payload.to_bytes()))
+        client.put("epuck/lab/epuck-3/status", b"{}")
+        _wait(lambda: got == [b"{}"], 5, "a message through the router")
+        sub.undeclare()
