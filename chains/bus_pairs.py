@@ -120,10 +120,10 @@ def run_pairs_bus(stack, seeds, experts, config: PairConfig = PairConfig(), brai
         restarted loses at most the current episode's)."""
         for i, prefix in enumerate(prefixes):
             log_ = runs[i // 2].responses if i % 2 else runs[i // 2].agent0_responses
-            for seq, letter in stack.control(prefix, {"op": "events", "clear": True})["events"]:
+            for seq, letter, _ in stack.control(prefix, {"op": "events", "clear": True})["events"]:
                 t = clock.tick(seq)
                 log_.append((round((t + 1) * TICK_S, 6), t // reset_every, letter))
-        for seq, k, kind, da in stack.observer({"op": "outcomes", "after": last_seq, "clear": True})["outcomes"]:
+        for seq, k, kind, da, _ in stack.observer({"op": "outcomes", "after": last_seq, "clear": True})["outcomes"]:
             t = clock.tick(seq)
             runs[k].outcomes.append((round(t * TICK_S, 6), (t - 1) // reset_every, kind, da))
 
@@ -161,12 +161,18 @@ def run_pairs_bus(stack, seeds, experts, config: PairConfig = PairConfig(), brai
 
 
 @contextmanager
-def bus_stack(enabled: bool, n_runs: int, config: PairConfig):
-    """A chains.bus_stack.BusStack for ``n_runs`` pairs if ``enabled`` (stopped on exit), else None."""
+def bus_stack(enabled: bool, n_runs: int, config: PairConfig, lab: str | None = None, clock_scale: float = 1.0):
+    """The nodes of a bus run, stopped on exit: a lockstep simulated world for ``n_runs`` pairs if
+    ``enabled``, the lab of ``lab`` (chains.lab_pairs) if given, else None (in-process)."""
+    if lab:
+        from .lab_pairs import lab_stack
+        with lab_stack(lab, clock_scale) as stack:
+            yield stack
+        return
     if not enabled:
         yield None
         return
     from .bus_stack import BusStack
-    with BusStack(n_runs, config.arena_size) as stack:
+    with BusStack.simulated(n_runs, config.arena_size) as stack:
         yield stack
 

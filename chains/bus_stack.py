@@ -19,7 +19,7 @@ from controller.bus import get_brain, request, request_json, set_brain
 from controller.remote import STEP, BusBackend, BusError, node_key, split_records
 from controller.topics import alive_key, topic
 
-from . import nodes
+from . import nodes as nodes_module
 from .observer_node import control_key
 
 
@@ -30,39 +30,57 @@ def free_endpoint() -> str:
 
 
 class BusStack:
-    """The processes of a bus run and the experiment's handle on them."""
+    """The processes of a bus run and the experiment's handle on them.
 
-    def __init__(self, n_arenas: int, arena_size=(2.0, 2.0), timeout: float = 30.0, step_timeout: float = 10.0):
+    ``nodes``: (label, target, args, kwargs, liveliness key) of the nodes started first (a robot
+    node named ``robot_node``, the observer, ...); then one controller node per robot the robot
+    node serves, with ``controller_options``. ``BusStack.simulated`` and ``BusStack.lab`` (a
+    dry run on emulated e-pucks, chains.lab_pairs) build the two stacks the experiments use.
+    """
+
+    def __init__(self, nodes, robot_node: str = "world", controller_options: dict | None = None,
+                 timeout: float = 30.0):
         import zenoh
 
         from controller.bus import session_config
 
-        self.timeout = timeout
+        self.timeout, self.robot_node = timeout, robot_node
         self.endpoint = free_endpoint()
         self.session = zenoh.open(session_config(mode="peer", listen=[self.endpoint]))
         self._ctx = multiprocessing.get_context("spawn")
         self.processes: dict[str, multiprocessing.Process] = {}
         self._specs: dict = {}
         self.outgoing: list = []          # (label, robot prefix, archive bytes) of every replaced agent
+        self.prefixes: list = []
         self._alive: set = set()
+        self._start_keys = [spec[4] for spec in nodes]
         self._alive_sub = self.session.liveliness().declare_subscriber(
             "epuck/alive/**", self._on_alive, history=True)
         self._token = self.session.liveliness().declare_token(alive_key("experiment", "experiment"))
         try:
-            self._spawn("world", nodes.world_main, [self.endpoint], "world", list(range(n_arenas)),
-                        {"arena_size": list(arena_size)}, step_timeout=step_timeout)
-            self._spawn("observer", nodes.observer_main, [self.endpoint], "observer")
-            self._wait_alive([alive_key("world", "world"), alive_key("observer", "observer")])
-            self.world = BusBackend(self.session, "world", timeout=timeout)
-            self.prefixes = json.loads(request(self.session, node_key("world", "robots"), None, timeout,
+            for label, target, args, kwargs, _ in nodes:
+                self._spawn(label, target, [self.endpoint], *args, **kwargs)
+            self._wait_alive(self._start_keys)
+            self.world = BusBackend(self.session, robot_node, timeout=timeout)
+            self.prefixes = json.loads(request(self.session, node_key(robot_node, "robots"), None, timeout,
                                                BusError))["prefixes"]
             for prefix in self.prefixes:
                 robot = prefix[len("epuck/"):]
-                self._spawn(f"controller {robot}", nodes.controller_main, [self.endpoint], robot)
-            self._wait_alive([alive_key("controller", p[len("epuck/"):]) for p in self.prefixes])
+                self._spawn(f"controller {robot}", nodes_module.controller_main, [self.endpoint], robot,
+                            **(controller_options or {}))
+            self._wait_alive(self._expected())
         except BaseException:
             self.close()
             raise
+
+    @classmethod
+    def simulated(cls, n_arenas: int, arena_size=(2.0, 2.0), timeout: float = 30.0, step_timeout: float = 10.0):
+        """A lockstep simulated world of ``n_arenas`` pairs, the observer and the controllers."""
+        return cls([("world", nodes_module.world_main, ("world", list(range(n_arenas)),
+                                                        {"arena_size": list(arena_size)}),
+                     {"step_timeout": step_timeout}, alive_key("world", "world")),
+                    ("observer", nodes_module.observer_main, ("observer",), {}, alive_key("observer", "observer"))],
+                   timeout=timeout)
 
     def _on_alive(self, sample) -> None:
         import zenoh
@@ -124,11 +142,10 @@ class BusStack:
         return restarted
 
     def _expected(self) -> list:
-        keys = [alive_key("world", "world"), alive_key("observer", "observer")]
-        return keys + [alive_key("controller", p[len("epuck/"):]) for p in self.prefixes]
+        return self._start_keys + [alive_key("controller", p[len("epuck/"):]) for p in self.prefixes]
 
     def configure_world(self, seeds, arena_size) -> None:
-        request_json(self.session, node_key("world", "configure"),
+        request_json(self.session, node_key(self.robot_node, "configure"),
                      {"seeds": [int(s) for s in seeds], "arena_size": list(arena_size)}, self.timeout, BusError)
 
     def control(self, prefix: str, cmd: dict) -> dict:
@@ -138,12 +155,12 @@ class BusStack:
         return request_json(self.session, control_key("observer"), cmd, self.timeout, BusError)
 
     def reset_world(self, places) -> None:
-        request_json(self.session, node_key("world", "reset"),
+        request_json(self.session, node_key(self.robot_node, "reset"),
                      {"place": [[i, *pose] for i, pose in places], "stop": True}, self.timeout, BusError)
 
     def step(self, k: int, dt: float):
         """One lockstep tick of the whole stack; the poses after it (sequence k + 1)."""
-        data = request(self.session, node_key("world", "step"), STEP.pack(k, dt), self.timeout, BusError,
+        data = request(self.session, node_key(self.robot_node, "step"), STEP.pack(k, dt), self.timeout, BusError,
                        retry=False)
         return split_records(data, m.POSE)
 

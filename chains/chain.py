@@ -102,8 +102,9 @@ def _generation_bus(stack, generation, run_seeds, kinds, config, params, initial
     """One generation over the bus: the agents enter the robots' controllers by brain set."""
     from .bus_pairs import run_pairs_bus
 
-    runs, state = run_pairs_bus(stack, run_seeds, kinds, config, params, initial_state=initial_state,
-                                label=f"before generation {generation}")
+    run = getattr(stack, "run_pairs", run_pairs_bus)          # a lab stack runs them in its lab
+    runs, state = run(stack, run_seeds, kinds, config, params, initial_state=initial_state,
+                      label=f"before generation {generation}")
     rows, brains = [], 0                  # the brains come in robot order; experts have none
     for kind in kinds:
         brains += kind == "learner"

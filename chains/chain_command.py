@@ -97,7 +97,8 @@ def run(args, params) -> dict:
         teachers = [c.agents[-1].state for c in chains]
     per_generation = round(args.t_learn / 0.1)
     with executor(args.workers, getattr(args, "dask", None)) as (pool, chunks), \
-            bus_stack(getattr(args, "bus", False), args.runs, config) as stack, \
+            bus_stack(getattr(args, "bus", False), args.runs, config, getattr(args, "lab", None),
+                      getattr(args, "clock_scale", 1.0)) as stack, \
             progress_bar(per_generation * args.generations, f"{args.experiment} x{args.runs}",
                          enabled=not args.no_progress) as update:
         update(per_generation * done)

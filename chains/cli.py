@@ -34,10 +34,16 @@ def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> Brai
         raise SystemExit(f"error: {exc}") from None
 
 
-def add_bus_flag(parser) -> None:
+def add_bus_flag(parser, lab: bool = False) -> None:
     parser.add_argument("--bus", action="store_true",
                         help="run every component (world, controllers, observer) as a separate process "
                              "over Zenoh on loopback; same numbers, slower (docs/bus.md)")
+    if lab:
+        parser.add_argument("--lab", metavar="LAB_TOML",
+                            help="run in the lab of this config: robots through the firmware bridge, the overhead "
+                                 "tracker, homing resets (hw_configs/emulated_lab/lab.toml: a dry run; docs/lab.md)")
+        parser.add_argument("--clock-scale", type=float, default=1.0, metavar="K",
+                            help="with an emulated lab: run its clock K times faster than real time (default 1)")
 
 
 RUN_RECORD = "run.json"
@@ -173,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="reward a continuing dance again every DURATION (default 0.1s: every tick)")
     pair.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     pair.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
-    add_bus_flag(pair)
+    add_bus_flag(pair, lab=True)
     pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
     pair.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
     pair.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -199,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
         chain.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
         chain.add_argument("--dask", metavar="ADDRESS",
                            help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
-        add_bus_flag(chain)
+        add_bus_flag(chain, lab=True)
         chain.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
         chain.add_argument("--no-progress", action="store_true", help="no progress bar")
 

@@ -63,6 +63,67 @@ def world_main(connect, name: str, seeds, pair_config: dict | None = None, paren
             node.backend.close()
 
 
+def lab_main(connect, lab_path: str, clock_scale: float = 1.0, camera_seed: int = 0, parent: int | None = None,
+             zenoh_config=None) -> None:
+    """A lab's robots (hw_configs/<lab>/lab.toml) as robot node ``lab``, publishing IR every 0.1 s of
+    the lab clock. With emulated robots (a dry run) the same process runs the simulated overhead
+    camera over their shared world, publishing detection frames for the tracker node."""
+    import time
+
+    from controller.bus import publisher
+    from controller.remote import RobotNode
+    from controller.topics import alive_key
+    from firmware_bridge.config import load_lab
+    from firmware_bridge.detections import encode_frame
+    from firmware_bridge.lab import open_lab
+    from firmware_bridge.tracker_node import detections_key
+
+    lab = load_lab(lab_path)
+    should_stop = _stopper(parent)
+    with _session(connect, zenoh_config=zenoh_config) as session:
+        backend = open_lab(lab, clock_scale=clock_scale)
+        node = RobotNode(session, backend, "lab", arena=lab.name, stream_period_s=0.1 / clock_scale)
+        token = session.liveliness().declare_token(alive_key("world", "lab"))
+        try:
+            world = backend.emulated_world
+            if world is None:
+                while not should_stop():
+                    time.sleep(0.05)
+                return
+            from sim_backend.overhead_camera import OverheadCamera
+            camera = OverheadCamera([r.marker_id for r in lab.robots], seed=camera_seed)
+            frames = publisher(session, detections_key(lab.name))
+            period = 1.0 / (camera.params.frame_rate * clock_scale)
+            while not should_stop():
+                t, poses = world.poses()
+                for frame in camera.step(t, poses):
+                    frames.put(encode_frame(frame.seq, frame.t, frame.detections))
+                time.sleep(period)
+        finally:
+            token.undeclare()
+            node.close()
+            node.backend.close()
+
+
+def tracker_main(connect, lab_path: str, parent: int | None = None, zenoh_config=None) -> None:
+    """The tracker node for a lab's markers (firmware_bridge.tracker_node)."""
+    from controller.topics import alive_key
+    from firmware_bridge.config import load_lab
+    from firmware_bridge.tracker_node import TrackerNode
+
+    lab = load_lab(lab_path)
+    should_stop = _stopper(parent)
+    with _session(connect, zenoh_config=zenoh_config) as session:
+        node = TrackerNode(session, lab.name, {r.marker_id: r.id for r in lab.robots})
+        token = session.liveliness().declare_token(alive_key("tracker", lab.name))
+        try:
+            while not should_stop():
+                node.process(timeout=0.02)
+        finally:
+            token.undeclare()
+            node.close()
+
+
 def controller_main(connect, robot_id: str, arena: str | None = None, lockstep: bool = True,
                     stale_s: float = 1.0, parent: int | None = None, zenoh_config=None) -> None:
     from controller.controller_node import ControllerNode

@@ -53,6 +53,7 @@ class ObserverNode:
             raise ValueError("pairs must be a non-empty list of [robot prefix, robot prefix]")
         self.tick_s = float(cmd.get("tick_s", 0.1))
         self.lockstep = bool(cmd.get("lockstep", True))
+        self.clock_scale = float(cmd.get("clock_scale", 1.0))   # wall clock: judge every tick_s / clock_scale
         self.observer = RewardObserver(len(pairs), TaskParams(**cmd.get("task", {})), self.tick_s)
         self.robots = [r for p in pairs for r in p]
         self._index = {topic(r, "pose"): i for i, r in enumerate(self.robots)}
@@ -62,9 +63,10 @@ class ObserverNode:
         self.judged = int(cmd.get("tick0", 0))        # last judged sequence
         self._poses: dict[int, dict] = {}
         self._latest = np.full((len(self.robots), 3), np.nan)
-        self._t0 = time.monotonic()
-        self._next = self._t0 + self.tick_s
-        self.outcomes: list = []                      # (sequence, pair, "dance" | "crash", da)
+        self._latest_t = -np.inf
+        self._last_judged_t = -np.inf
+        self._next = time.monotonic() + self.tick_s / self.clock_scale
+        self.outcomes: list = []                      # (sequence, pair, "dance" | "crash", da, t)
         return {"ok": True, "pairs": len(pairs)}
 
     # ---- the loop ------------------------------------------------------------
@@ -77,9 +79,10 @@ class ObserverNode:
             if item is not None:
                 guarded(self.handle, *item)
             if self.observer is not None and not self.lockstep and time.monotonic() >= self._next:
-                self._next += self.tick_s
-                if np.isfinite(self._latest).all():
-                    self._judge(0, time.monotonic() - self._t0, self._latest)
+                self._next += self.tick_s / self.clock_scale
+                if np.isfinite(self._latest).all() and self._latest_t > self._last_judged_t:
+                    self._last_judged_t = self._latest_t      # the poses' own clock (the tracker's capture time)
+                    self._judge(0, self._latest_t, self._latest)
 
     def handle(self, tag: str, key: str, item) -> None:
         if tag == "pose":
@@ -98,6 +101,7 @@ class ObserverNode:
         robot = self._index[key]
         if not self.lockstep:
             self._latest[robot] = msg.values
+            self._latest_t = max(self._latest_t, msg.t)
             return
         if msg.seq <= self.judged:
             return
@@ -113,7 +117,7 @@ class ObserverNode:
         self.judged = max(self.judged, seq)
         for k in np.flatnonzero(judged.outcome):
             if judged.outcome[k] in KIND:
-                self.outcomes.append((seq, int(k), KIND[int(judged.outcome[k])], float(judged.da[k])))
+                self.outcomes.append((seq, int(k), KIND[int(judged.outcome[k])], float(judged.da[k]), t))
         for i, robot in enumerate(self.robots):
             da = float(judged.da[i // 2])
             if self.lockstep or da != 0.0:

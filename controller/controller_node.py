@@ -80,8 +80,9 @@ class ControllerNode:
                         action_params=action_params_from_dict(cmd.get("action", {})))
         self.agents, self.kind = agents, kind
         self.tick0 = int(cmd.get("tick0", 0))
+        self.held = bool(cmd.get("hold", False))
         self._ir, self._da, self._da_sum = {}, {}, 0.0
-        self.events: list = []             # (tick, letter) of every response since configure
+        self.events: list = []             # (tick, letter, time of its IR reading) of every response since configure
         self.ticks = 0
         return {"ok": True, "kind": kind}
 
@@ -92,6 +93,10 @@ class ControllerNode:
         if op == "reset_body":
             self.agents.reset_body()
             return {"ok": True}
+        if op == "hold":                 # while someone else drives the robot (homing): no ticks, no commands
+            self.held = bool(cmd.get("hold", True))
+            self._da_sum = 0.0
+            return {"ok": True, "held": self.held}
         if op == "events":
             events = self.events
             if cmd.get("clear"):
@@ -106,11 +111,11 @@ class ControllerNode:
         if op == "stop":
             self._stop = True
             return {"ok": True}
-        raise ValueError(f"unknown control op {op!r}; known: configure, reset_body, events, resync, status, stop")
+        raise ValueError(f"unknown control op {op!r}; known: configure, reset_body, hold, events, resync, status, stop")
 
     def status(self) -> dict:
         return {"node": "controller", "robot": self.name, "kind": self.kind, "ticks": self.ticks,
-                "state": "paused" if self.paused else "running", "reason": self.paused, "dropped": self.dropped,
+                "state": "paused" if self.paused else "held" if self.held else "running", "reason": self.paused, "dropped": self.dropped,
                 "lockstep": self.lockstep}
 
     # ---- the loop ------------------------------------------------------------
@@ -156,6 +161,8 @@ class ControllerNode:
         self._last_ir = time.monotonic()
         if self.paused:
             self._resume()
+        if self.held:
+            return
         if self.lockstep:
             self._ir[msg.seq] = msg
             self._tick_ready()
@@ -170,7 +177,7 @@ class ControllerNode:
         if self.lockstep:
             self._da[msg.seq] = self._da.get(msg.seq, 0.0) + msg.values[0]
             self._tick_ready()
-        elif not self.paused:
+        elif not (self.paused or self.held):
             self._da_sum += msg.values[0]
 
     def _tick_ready(self) -> None:
@@ -188,7 +195,7 @@ class ControllerNode:
         self.ticks += 1
         event = int(self.agents.events[0])
         if event:
-            self.events.append((msg.seq, LETTERS[event]))
+            self.events.append((msg.seq, LETTERS[event], msg.t))
             self._pub["event"].put(m.encode(m.EVENT, msg.seq, msg.t, [event]))
         command = np.clip(np.rint(wheels), -MAX_WHEEL, MAX_WHEEL).astype(int)
         self._pub["wheels"].put(m.encode(m.WHEELS, msg.seq, msg.t, command))

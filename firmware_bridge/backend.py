@@ -36,7 +36,7 @@ class HardwareBackend(Backend):
 
     def __init__(self, ports, ids=None, timeout: float = 1.0, on_close=None, watchdog_s: float | None = 1.0,
                  model: str = "e-puck1", protocol: str = "binary", reconnect: Backoff | None = None,
-                 ir_baseline=None):
+                 ir_baseline=None, clock_scale: float = 1.0):
         if model not in ("e-puck1", "e-puck2"):
             raise ValueError(f"model must be e-puck1 or e-puck2, got {model!r}")
         self.model = model
@@ -55,6 +55,10 @@ class HardwareBackend(Backend):
             self._close_links()
             raise
         self._t0 = time.monotonic()
+        if not clock_scale > 0:
+            raise ValueError(f"clock_scale must be > 0, got {clock_scale!r}")
+        self.clock_scale = float(clock_scale)      # > 1 only for emulated robots on a scaled clock (dry runs)
+        self.emulated_world = None                 # set by open_lab for emulated robots (the camera's truth)
         self._on_close = on_close
         self._closed = self._closing = False
         self._lock = threading.Lock()            # one exchange at a time per backend (watchdog vs caller)
@@ -136,11 +140,11 @@ class HardwareBackend(Backend):
             raise
 
     def time(self) -> float:
-        return time.monotonic() - self._t0
+        return (time.monotonic() - self._t0) * self.clock_scale
 
     def advance(self, dt: float) -> None:
         if dt > 0:
-            time.sleep(dt)
+            time.sleep(dt / self.clock_scale)
 
     def _close_links(self) -> None:
         for link in self._links:

@@ -30,9 +30,9 @@ import tty
 
 import numpy as np
 
-from sim_backend.backend import SimBackend
 
 from . import protocol as p
+from .emulated_world import EmulatedWorld
 
 VERSION_TEXT = {"e-puck1": b"v,Version 1.2.2 August 2008 GCtronic (emulated)\r\nHW version: 1\r\n",
                 "e-puck2": b"v,Version 2.0 e-puck2 (emulated)\r\nHW version: 2\r\n"}
@@ -44,9 +44,12 @@ class Epuck1Emulator:
     def __init__(self, seed: int = 0, lose_first: bool = False, model: str = "e-puck1",
                  lose_replies: float = 0.0, garble: float = 0.0, delay_s: float = 0.0,
                  reconnectable: bool = False, drop_after: int | None = None, calibration_s: float = 0.05,
-                 stuck_wheels: bool = False):
-        self.body = SimBackend(n_arenas=1, robots_per_arena=1, arena_size=(1.0, 1.0), seed=seed)
-        self.body.place(0, (0.5, 0.5, 0.0))
+                 stuck_wheels: bool = False, world: EmulatedWorld | None = None, robot: int = 0):
+        # a robot alone in a 1 m arena, or robot ``robot`` of a world shared with other emulators
+        self.world = world or EmulatedWorld(1, (1.0, 1.0), [(0.5, 0.5, 0.0)], seed=seed)
+        self.robot = robot
+        self.body = self.world.sim
+        self._steps_t = 0.0
         self.speeds = np.zeros(2)
         self.steps = np.zeros(2)                       # the motor step counters (int16 on the wire)
         self.ir_offsets = np.zeros(8, dtype=np.int64)  # set by K
@@ -87,22 +90,22 @@ class Epuck1Emulator:
 
     # ---- body -------------------------------------------------------------------
     def _catch_up(self) -> None:
-        dt = self.body.world.physics_dt
-        while self.body.time() + dt <= time.monotonic() - self._t0:
-            self.body.advance(dt)
-            if not self.stuck_wheels:
-                self.steps += self.speeds * dt
+        t = self.world.catch_up()
+        if not self.stuck_wheels:
+            self.steps += self.speeds * (t - self._steps_t)    # the speed held since the last catch-up
+        self._steps_t = t
 
     def _step_counters(self) -> list[int]:
         wrapped = (np.rint(self.steps).astype(np.int64) + 32768) % 65536 - 32768
         return wrapped.tolist()
 
     def _set_speed(self, left: int, right: int) -> None:
+        self._catch_up()
         self.speeds[:] = np.clip([left, right], -1000, 1000)
-        self.body.set_wheel_speeds(np.zeros((1, 2)) if self.stuck_wheels else self.speeds[None, :])
+        self.world.set_speeds(self.robot, *((0.0, 0.0) if self.stuck_wheels else self.speeds))
 
     def _proximity(self) -> np.ndarray:
-        return np.maximum(self.body.read_proximity()[0] - self.ir_offsets, 0)
+        return np.maximum(self.world.proximity(self.robot) - self.ir_offsets, 0)
 
     def _calibrate(self) -> None:
         self.ir_offsets[:] = 0

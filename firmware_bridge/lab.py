@@ -5,8 +5,14 @@ from .backend import HardwareBackend
 from .config import ConfigError, LabConfig, load_lab
 
 
-def open_lab(lab: LabConfig | str, timeout: float = 1.0, **backend_options) -> HardwareBackend:
-    """All robots must be serial and of one model; each robot's ir_baseline is applied."""
+def open_lab(lab: LabConfig | str, timeout: float = 1.0, clock_scale: float = 1.0,
+             **backend_options) -> HardwareBackend:
+    """All robots must be serial and of one model; each robot's ir_baseline is applied.
+
+    Robots whose port is "emulated" are firmware emulators sharing one simulated world (the
+    lab's arena and start poses) on a clock running ``clock_scale`` times real time; the
+    backend's ``emulated_world`` is that world (for a simulated overhead camera).
+    """
     lab = load_lab(lab) if not isinstance(lab, LabConfig) else lab
     models = {robot.model for robot in lab.robots}
     for robot in lab.robots:
@@ -15,11 +21,15 @@ def open_lab(lab: LabConfig | str, timeout: float = 1.0, **backend_options) -> H
     if len(models) > 1:
         raise ConfigError(f"{lab.path}: robots: one HardwareBackend drives one model, got {sorted(models)}")
     model = models.pop()
-    emulators, ports = [], []
+    emulators, ports, world = [], [], None
+    if any(robot.port == "emulated" for robot in lab.robots):
+        from .emulated_world import EmulatedWorld
+        world = EmulatedWorld(len(lab.robots), lab_arena_size(lab), lab_start_poses(lab) or None,
+                              clock_scale=clock_scale)
     for i, robot in enumerate(lab.robots):
         if robot.port == "emulated":
             from .emulator import Epuck1Emulator
-            emulators.append(Epuck1Emulator(seed=i, model=model))
+            emulators.append(Epuck1Emulator(seed=i, model=model, world=world, robot=i))
             ports.append(emulators[-1].port)
         else:
             ports.append(robot.port)
@@ -28,8 +38,19 @@ def open_lab(lab: LabConfig | str, timeout: float = 1.0, **backend_options) -> H
         for e in emulators:
             e.stop()
     try:
-        return HardwareBackend(ports, ids=[r.id for r in lab.robots], timeout=timeout, on_close=stop_emulators,
-                               model=model, ir_baseline=[r.ir_baseline for r in lab.robots], **backend_options)
+        backend = HardwareBackend(ports, ids=[r.id for r in lab.robots], timeout=timeout, on_close=stop_emulators,
+                                  model=model, ir_baseline=[r.ir_baseline for r in lab.robots],
+                                  clock_scale=clock_scale if world is not None else 1.0, **backend_options)
+        backend.emulated_world = world
+        return backend
     except Exception:
         stop_emulators()
         raise
+
+
+def lab_arena_size(lab: LabConfig) -> tuple:
+    return tuple(lab.arena_size_m)
+
+
+def lab_start_poses(lab: LabConfig) -> list:
+    return [tuple(p) for p in lab.start_poses]

@@ -187,7 +187,7 @@ def test_a_vanished_robot_node_pauses_its_controller_and_a_new_one_resumes_it():
 def test_a_node_killed_during_a_lockstep_run_pauses_the_run_and_it_resumes(victim):
     config = PairConfig(t_learn_s=45.0)
     log = []
-    with BusStack(1, config.arena_size, step_timeout=2.0) as stack:
+    with BusStack.simulated(1, config.arena_size, step_timeout=2.0) as stack:
         def progress(_, ticks=[0]):
             ticks[0] += 1
             if ticks[0] == 200:                     # mid-episode 2 (episodes are 150 ticks)

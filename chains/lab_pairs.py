@@ -1,0 +1,219 @@
+"""Pair and chain experiments in a lab: `python -m chains run pair|chain ... --lab hw_configs/<lab>/lab.toml`.
+
+Every component is a node on the bus, as with real robots: the lab's robots through the
+firmware bridge (robot node ``lab``, wall clock), the overhead tracker (Kalman-filtered poses
+from marker detections), the reward observer on those poses, one controller per robot. With the
+emulated lab (ports "emulated") the robots are firmware emulators on pseudo-terminals sharing one
+simulated world, seen by a simulated overhead camera, on a clock ``clock_scale`` times real time:
+a dry run of the whole hardware path.
+
+Between episodes the robots drive themselves back to their start poses (controller.homing on the
+tracked poses) while their controllers are held; a robot that does not get home in time "needs a
+hand" (LabError). Generations switch by brain set, never by moving robots. Times in the results
+are learning time (homing excluded), as in the simulated experiments.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+import time
+
+import numpy as np
+
+from controller import messages as m
+from controller import state_io
+from controller.bus import BrainServiceError, publisher
+from controller.homing import HOME, home
+from controller.network import dancer_network
+from controller.state import NeuralState
+from controller.topics import alive_key, topic
+
+from . import nodes
+from .bus_stack import BusStack
+from .pair import PAIR_BRAIN, PairConfig, PairRun, agent_layout, finish_runs
+
+HOMING_TIMEOUT_S = 60.0
+POSE_LOST_S = 0.5
+
+
+class LabError(RuntimeError):
+    """The lab cannot go on by itself (a robot needs a hand)."""
+
+
+def lab_stack(lab_path, clock_scale: float = 1.0, stale_s: float = 2.0) -> BusStack:
+    from firmware_bridge.config import load_lab
+
+    lab = load_lab(lab_path)
+    stack = BusStack([
+        ("lab", nodes.lab_main, (str(lab_path),), {"clock_scale": clock_scale}, alive_key("world", "lab")),
+        ("tracker", nodes.tracker_main, (str(lab_path),), {}, alive_key("tracker", lab.name)),
+        ("observer", nodes.observer_main, ("observer",), {}, alive_key("observer", "observer")),
+    ], robot_node="lab", controller_options={"lockstep": False, "stale_s": stale_s})
+    stack.lab, stack.clock_scale = lab, clock_scale
+    stack.run_pairs = run_pairs_lab
+    stack.poses = _Poses(stack.session, stack.prefixes)
+    return stack
+
+
+class _Poses:
+    """The latest tracked pose of every robot; their newest time is the lab clock."""
+
+    def __init__(self, session, prefixes):
+        self._lock = threading.Lock()
+        self._latest = {p: (-math.inf, None) for p in prefixes}
+        self._subs = [session.declare_subscriber(topic(p, "pose"), lambda s, p=p: self._on(p, s.payload.to_bytes()))
+                      for p in prefixes]
+
+    def _on(self, prefix, data):
+        try:
+            msg = m.decode(data, expect=m.POSE)
+        except m.MessageError:
+            return
+        with self._lock:
+            if msg.t > self._latest[prefix][0]:
+                self._latest[prefix] = (msg.t, msg.values)
+
+    def now(self) -> float:
+        with self._lock:
+            return max(t for t, _ in self._latest.values())
+
+    def pose(self, prefix):
+        """The robot's pose, or None when the tracker has not seen it for POSE_LOST_S."""
+        with self._lock:
+            t, pose = self._latest[prefix]
+            newest = max(t for t, _ in self._latest.values())
+        return pose if pose is not None and newest - t <= POSE_LOST_S else None
+
+
+class _BusWheels:
+    """What controller.homing.home drives: the robots' wheels over the bus, on the lab clock."""
+
+    def __init__(self, stack, prefixes):
+        self.robot_ids = tuple(prefixes)
+        self._stack = stack
+        self._pubs = [publisher(stack.session, topic(p, "wheels")) for p in prefixes]
+        self._seq = 0
+
+    def set_wheel_speeds(self, speeds) -> None:
+        self._seq += 1
+        for pub, (left, right) in zip(self._pubs, np.clip(np.rint(speeds), -1000, 1000).astype(int)):
+            pub.put(m.encode(m.WHEELS, self._seq, self.time(), [left, right]))
+
+    def advance(self, dt: float) -> None:
+        time.sleep(dt / self._stack.clock_scale)
+
+    def time(self) -> float:
+        return self._stack.poses.now()
+
+    def close(self) -> None:
+        for pub in self._pubs:
+            pub.undeclare()
+
+
+def _wait_for_poses(stack, prefixes, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while any(stack.poses.pose(p) is None for p in prefixes):
+        if time.monotonic() > deadline:
+            raise LabError(f"the tracker reports no pose of {', '.join(p for p in prefixes if stack.poses.pose(p) is None)}"
+                           f" within {timeout_s} s (camera, markers, tracker node?)")
+        time.sleep(0.01)
+
+
+def _home(stack, wheels, prefixes, starts, log) -> None:
+    for attempt in (1, 2):
+        results = home(wheels, lambda i: stack.poses.pose(prefixes[i]), starts, HOMING_TIMEOUT_S)
+        stuck = {r: res for r, res in results.items() if res.status != HOME}
+        if not stuck:
+            return
+        log(f"homing attempt {attempt}: {', '.join(f'{r} needs a hand ({res.reason})' for r, res in stuck.items())}")
+    raise LabError(f"{', '.join(stuck)} could not drive home to the start pose: it needs a hand")
+
+
+def run_pairs_lab(stack, seeds, experts, config: PairConfig = PairConfig(), brain_params=None, progress=None,
+                  partners=None, initial_state: NeuralState | None = None, label: str = "",
+                  log=print) -> tuple[list[PairRun], NeuralState | None]:
+    """As run_pairs, in the lab of ``stack`` (chains.lab_pairs.lab_stack): its robots run the pairs,
+    as many at a time as it has pairs of robots."""
+    seeds, kinds, agent_seeds = agent_layout(seeds, experts, partners)
+    params = PAIR_BRAIN if brain_params is None else brain_params
+    network = dancer_network()
+    slots = len(stack.prefixes) // 2
+    if slots < 1:
+        raise ValueError("a lab needs at least two robots for a pair")
+    rows = np.cumsum([k == "learner" for k in kinds]) - 1          # brain row of each robot's agent
+    if initial_state is not None and initial_state.n_agents != int(np.sum([k == "learner" for k in kinds])):
+        raise ValueError("initial_state must hold one row per learner")
+    runs = [PairRun(seed=s, expert=k) for s, k in zip(seeds, kinds[::2])]
+    states: dict[int, bytes] = {}
+    starts = list(stack.lab.start_poses)
+    episodes = math.ceil(config.t_learn_s / config.t_reset_s - 1e-9)
+    for first in range(0, len(seeds), slots):
+        batch = list(range(first, min(len(seeds), first + slots)))
+        robots = [2 * k + j for k in batch for j in (0, 1)]
+        prefixes = stack.prefixes[:len(robots)]
+        for prefix, robot in zip(prefixes, robots):
+            try:
+                data = stack.get_brain(prefix)
+                if state_io.from_bytes(data)[0].ticks[0] > 0:
+                    stack.outgoing.append((label, prefix, data))
+            except BrainServiceError:
+                pass
+            stack.control(prefix, {"op": "configure", "kind": kinds[robot], "seed": agent_seeds[robot],
+                                   "learning": config.learning, "brain": params.to_dict(),
+                                   "action": dataclasses.asdict(config.action), "hold": True})
+            if initial_state is not None and kinds[robot] == "learner":
+                stack.set_brain(prefix, state_io.to_bytes(initial_state.select([int(rows[robot])]), network, params))
+        stack.observer({"op": "configure", "pairs": [prefixes[2 * j: 2 * j + 2] for j in range(len(batch))],
+                        "task": dataclasses.asdict(config.task), "tick_s": 0.1, "lockstep": False,
+                        "clock_scale": stack.clock_scale})
+        _run_batch(stack, [runs[k] for k in batch], prefixes, [kinds[r] for r in robots], starts, config,
+                   episodes, progress, log)
+        for prefix, robot in zip(prefixes, robots):
+            if kinds[robot] == "learner":
+                states[robot] = stack.get_brain(prefix)
+    for run in runs:
+        if run.episode_weights:
+            run.final_weights = run.episode_weights[-1].copy()
+    ordered = [state_io.from_bytes(states[r])[0] for r in sorted(states)]
+    return runs, (NeuralState.stack(ordered) if ordered else None)
+
+
+def _run_batch(stack, runs, prefixes, kinds, starts, config, episodes, progress, log) -> None:
+    wheels = _BusWheels(stack, prefixes)
+    try:
+        _wait_for_poses(stack, prefixes)
+        episode_ends = []
+        for e in range(episodes):
+            length = min(config.t_reset_s, config.t_learn_s - e * config.t_reset_s)
+            _home(stack, wheels, prefixes, [starts[i % len(starts)] for i in range(len(prefixes))], log)
+            stack.observer({"op": "reset"})
+            for prefix in prefixes:
+                stack.control(prefix, {"op": "reset_body"})
+                stack.control(prefix, {"op": "events", "clear": True})
+            stack.observer({"op": "outcomes", "clear": True})
+            t0 = stack.poses.now()
+            for prefix in prefixes:
+                stack.control(prefix, {"op": "hold", "hold": False})
+            while stack.poses.now() < t0 + length:
+                time.sleep(0.002)
+            for prefix in prefixes:
+                stack.control(prefix, {"op": "hold", "hold": True})
+            wheels.set_wheel_speeds(np.zeros((len(prefixes), 2)))
+            learn_t = e * config.t_reset_s
+            for i, prefix in enumerate(prefixes):
+                run = runs[i // 2]
+                log_ = run.responses if i % 2 else run.agent0_responses
+                for _, letter, t in stack.control(prefix, {"op": "events", "clear": True})["events"]:
+                    log_.append((round(learn_t + min(length, t + 0.1 - t0), 6), e, letter))
+            for _, k, kind, da, t in stack.observer({"op": "outcomes", "clear": True})["outcomes"]:
+                runs[k].outcomes.append((round(learn_t + min(length, t - t0), 6), e, kind, da))
+            episode_ends.append(round(learn_t + length, 6))
+            for k, run in enumerate(runs):
+                if kinds[2 * k + 1] == "learner":
+                    run.episode_weights.append(state_io.from_bytes(stack.get_brain(prefixes[2 * k + 1]))[0].w[0])
+            if progress is not None:
+                progress(round(length / 0.1) * len(runs))
+        finish_runs(runs, episode_ends, config)
+    finally:
+        wheels.close()

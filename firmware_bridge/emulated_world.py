@@ -1,0 +1,65 @@
+"""One simulated world for several emulated e-pucks, on a (scaled) wall clock.
+
+Emulated robots of one lab must see and bump into each other, so their firmware emulators
+(firmware_bridge.emulator) drive robots of one shared simulator. The world catches up with the
+wall clock whenever an emulator touches it; ``clock_scale`` > 1 runs it that many times faster
+than real time (a dry run of a lab experiment need not take hours). The true poses are there
+for the simulated overhead camera, never for the experiment.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from sim_backend.backend import SimBackend
+
+
+class EmulatedWorld:
+    def __init__(self, n_robots: int, arena_size=(1.0, 1.0), start_poses=None, seed: int = 0,
+                 clock_scale: float = 1.0):
+        if not clock_scale > 0:
+            raise ValueError(f"clock_scale must be > 0, got {clock_scale!r}")
+        self.sim = SimBackend(n_arenas=1, robots_per_arena=n_robots, arena_size=tuple(arena_size), seed=seed)
+        w, h = arena_size
+        poses = start_poses or [((i + 1) * w / (n_robots + 1), h / 2, 0.0) for i in range(n_robots)]
+        for i, pose in enumerate(poses):
+            self.sim.place(i, pose)
+        self.n_robots, self.clock_scale = n_robots, float(clock_scale)
+        self._speeds = np.zeros((n_robots, 2))
+        self._lock = threading.RLock()
+        self._t0 = time.monotonic()
+
+    def now(self) -> float:
+        """The world's clock: scaled wall time since it was made."""
+        return (time.monotonic() - self._t0) * self.clock_scale
+
+    def catch_up(self) -> float:
+        """Advance the physics to the clock; the world time after it."""
+        with self._lock:
+            dt = self.sim.world.physics_dt
+            target = self.now()
+            while self.sim.time() + dt <= target:
+                self.sim.advance(dt)
+            return self.sim.time()
+
+    def set_speeds(self, robot: int, left: float, right: float) -> None:
+        with self._lock:
+            self.catch_up()
+            self._speeds[robot] = (left, right)
+            self.sim.set_wheel_speeds(self._speeds)
+
+    def proximity(self, robot: int) -> np.ndarray:
+        with self._lock:
+            self.catch_up()
+            return self.sim.read_proximity()[robot]
+
+    def poses(self) -> tuple[float, np.ndarray]:
+        """(world time, true poses (n, 3)) after catching up."""
+        with self._lock:
+            return self.catch_up(), self.sim.poses()
+
+    def place(self, robot: int, pose) -> None:
+        with self._lock:
+            self.sim.place(robot, pose)
