@@ -1,15 +1,29 @@
 """Behaviour emergence (thesis §6.1): two naive learners, no expert.
 
-A pair has discovered dancing when either agent's rate of R or of L over its
-responses of the last 2 minutes exceeds a threshold (90%; 80% for the reward
-conditions of Fig. 6.3), checked after every episode.
+Discovery (Fig. 6.2, docs/metrics.md "Emergence"): a pair is "dancing" when the pair's mean "Right"
+or "Left" response rate over the last 2 minutes exceeds a threshold (90%; 80% for the reward
+conditions of Fig. 6.3), checked after every episode. Rates are the thesis's (§4.2.1; Chapter 6
+only renames "success rates" to "response rates"): after each episode, an agent's rate of a
+response is its share of the agent's last 10 responses; the rate "in the last 2 minutes" is the
+mean of those values over the episodes that end in the last 2 minutes; and the pair's rate is the
+mean of its two agents' rates ("the mean response rates of the paired agents", §6.1.3).
+
+Until issue 4 the rule was per agent: either agent's share of R or L among its own responses of the
+last 2 minutes. One agent on a streak then counted as a dancing pair while the pair was still
+crashing, which made discovery look about twice as fast (docs/reproduction.md, "Emergence speed:
+investigation"). That rule is kept as ``rule="any-agent-raw"`` for comparison.
 """
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass
 
 from .chain import tail_rates
 from .pair import PairConfig
+
+ROLLING = 10          # §4.2.1: an agent's rate after an episode is over its last 10 responses
+WINDOW_S = 120.0      # §6.1.3: "mean response rates ... in the last 2 minutes"
+RULES = ("pair", "any-agent-raw")
 
 
 @dataclass
@@ -19,7 +33,56 @@ class Discovery:
     direction: str | None
 
 
-def discovery(run, episode_ends, threshold: float, window_s: float = 120.0) -> tuple:
+def rolling_rates(responses, episode_ends, window: int = ROLLING) -> list[dict]:
+    """§4.2.1: after each episode end, the rate of R, L and N over the agent's last ``window`` responses.
+
+    ``responses``: (t, episode, letter) in time order. Before the first response all rates are 0.
+    """
+    times = [t for t, _, _ in responses]
+    out = []
+    for t_end in episode_ends:
+        k = bisect_right(times, t_end)
+        past = [x for _, _, x in responses[max(0, k - window):k]]
+        n = len(past)
+        out.append({d: (past.count(d) / n if n else 0.0) for d in ("R", "L", "N")})
+    return out
+
+
+def pair_rates(run, episode_ends, window_s: float = WINDOW_S, rolling: int = ROLLING) -> list[tuple]:
+    """(t_end, {R, L, N}) after each episode: the pair's mean response rates over the last ``window_s``.
+
+    Each agent's rolling rates (``rolling_rates``) are averaged over the episode ends in
+    (t_end - window_s, t_end]; the pair's rate is the mean of its two agents' rates.
+    """
+    ends = list(episode_ends)
+    per_agent = [rolling_rates(log, ends, rolling) for log in (run.agent0_responses, run.responses)]
+    out, lo = [], 0
+    for i, t_end in enumerate(ends):
+        while ends[lo] <= t_end - window_s + 1e-9:
+            lo += 1
+        n = len(per_agent) * (i + 1 - lo)
+        out.append((t_end, {d: sum(a[j][d] for a in per_agent for j in range(lo, i + 1)) / n
+                            for d in ("R", "L", "N")}))
+    return out
+
+
+def discovery(run, episode_ends, threshold: float, window_s: float = WINDOW_S, rule: str = "pair") -> tuple:
+    """(time, direction) of the first episode end, at least ``window_s`` in, at which the pair is dancing.
+
+    ``rule="pair"``: the pair's mean R or L rate (``pair_rates``) exceeds ``threshold``.
+    ``rule="any-agent-raw"``: the pre-issue-4 rule, either agent's share of R or L among its own
+    responses in the last ``window_s`` exceeds ``threshold``. (None, None) if never.
+    """
+    if rule == "pair":
+        for t_end, rates in pair_rates(run, episode_ends, window_s):
+            if t_end < window_s - 1e-9:
+                continue
+            for d in ("R", "L"):
+                if rates[d] > threshold + 1e-9:      # strictly above ("higher than 90%"), float-safe
+                    return t_end, d
+        return None, None
+    if rule != "any-agent-raw":
+        raise ValueError(f"rule must be one of {RULES}")
     for t_end in episode_ends:
         if t_end < window_s:
             continue
@@ -33,11 +96,14 @@ def discovery(run, episode_ends, threshold: float, window_s: float = 120.0) -> t
 
 def run_emergence(seeds, config: PairConfig = PairConfig(t_learn_s=3600.0), brain_params=None,
                   threshold: float = 0.9, progress=None, pool=None, chunks: int = 1,
-                  bus: bool = False) -> list[Discovery]:
+                  bus: bool = False, rule: str = "pair", keep_runs: list | None = None) -> list[Discovery]:
+    """Discovery of every pair; ``keep_runs`` (a list) receives the PairRuns, e.g. for rate timelines."""
     from .pair_command import run_condition
 
     seeds = list(seeds)
     runs, _, _ = run_condition(seeds, ["learner"] * len(seeds), config, brain_params, pool, chunks,
                                progress or (lambda k: None), record=[], bus=bus)
     ends = [t for t, _ in runs[0].episode_success]
-    return [Discovery(r.seed, *discovery(r, ends, threshold)) for r in runs]
+    if keep_runs is not None:
+        keep_runs.extend(runs)
+    return [Discovery(r.seed, *discovery(r, ends, threshold, rule=rule)) for r in runs]

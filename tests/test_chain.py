@@ -91,7 +91,7 @@ def test_discovery_rule_by_hand():
     run.agent0_responses = [(t, 0, "R" if t < 100 else "L") for t in range(10, 400, 10)]
     run.responses = [(t, 0, "R" if t % 20 else "L") for t in range(10, 400, 10)]   # 50/50: never
     ends = list(range(15, 400, 15))
-    t, d = discovery(run, ends, 0.9)
+    t, d = discovery(run, ends, 0.9, rule="any-agent-raw")   # the pre-issue-4 per-agent rule
     # window (t - 120, t]: at t = 195 it holds R at 80, 90 and L at 100..190 (10/12 = 0.83);
     # at t = 210 it holds only L (100..210): discovered, L
     assert d == "L" and t == 210

@@ -1,0 +1,72 @@
+"""Discovery rule of the emergence experiment (thesis §6.1.3, Fig. 6.2; docs/metrics.md "Emergence")."""
+import json
+
+import pytest
+
+from chains.cli import main
+from chains.emergence import discovery, pair_rates, rolling_rates
+from chains.pair import PairRun
+
+ENDS = [15.0 * k for k in range(1, 41)]          # 40 episodes of 15 s
+
+
+def one_per_episode(letters):
+    """One response per episode, 5 s before its end."""
+    return [(ENDS[k] - 5.0, k, x) for k, x in enumerate(letters)]
+
+
+def alternating_then(letter, n_alt=10, n=40):
+    return ["LR"[i % 2] if i < n_alt else letter for i in range(n)]
+
+
+def test_rolling_rates_are_over_the_last_10_responses():
+    log = one_per_episode(alternating_then("R"))
+    rates = rolling_rates(log, ENDS)
+    assert rates[0] == {"R": 0.0, "L": 1.0, "N": 0.0}           # one response so far: L
+    assert rates[9]["R"] == pytest.approx(0.5)                  # L R L R ... R
+    assert [round(r["R"], 2) for r in rates[10:19]] == [0.6, 0.6, 0.7, 0.7, 0.8, 0.8, 0.9, 0.9, 1.0]
+    assert rolling_rates([], ENDS[:2]) == [{"R": 0.0, "L": 0.0, "N": 0.0}] * 2
+
+
+def test_pair_rate_is_the_mean_of_both_agents_over_the_last_2_minutes():
+    run = PairRun(seed=0, expert="learner")
+    run.agent0_responses = one_per_episode(["L"] * 40)
+    run.responses = one_per_episode(["R"] * 40)
+    rates = pair_rates(run, ENDS)
+    assert all(x["L"] == pytest.approx(0.5) and x["R"] == pytest.approx(0.5) for _, x in rates)
+    run.responses = one_per_episode(alternating_then("R"))
+    t, x = pair_rates(run, ENDS)[21]                            # episodes 15..22 in (210, 330]
+    assert t == 330.0
+    assert x["R"] == pytest.approx((0.8 + 0.8 + 0.9 + 0.9 + 1 + 1 + 1 + 1) / 8 / 2)
+
+
+def test_one_agent_on_a_streak_is_not_a_dancing_pair():
+    # agent0 always L, agent1 alternates: the pair crashes half its meetings and never dances
+    run = PairRun(seed=0, expert="learner")
+    run.agent0_responses = one_per_episode(["L"] * 40)
+    run.responses = one_per_episode(alternating_then("L", n_alt=40))
+    assert discovery(run, ENDS, 0.9) == (None, None)
+    # the pre-issue-4 per-agent rule counted it as discovered after the first 2 minutes
+    assert discovery(run, ENDS, 0.9, rule="any-agent-raw") == (120.0, "L")
+
+
+def test_both_agents_dancing_is_discovered_after_the_thesis_window():
+    run = PairRun(seed=0, expert="learner")
+    run.agent0_responses = one_per_episode(alternating_then("R"))
+    run.responses = one_per_episode(alternating_then("R"))
+    # mean of the rolling-10 R rate over episodes 14..21 is 0.8875, over 15..22 0.925
+    assert discovery(run, ENDS, 0.9) == (330.0, "R")
+    assert discovery(run, ENDS, 0.8)[0] == 300.0                # 12..19: exactly 0.8 (not above); 13..20: 0.85
+    # the raw share over (t - 120, t]: 8/8 R at 255 s (responses 9..16; the alternation ends on R)
+    assert discovery(run, ENDS, 0.9, rule="any-agent-raw") == (255.0, "R")
+    with pytest.raises(ValueError):
+        discovery(run, ENDS, 0.9, rule="nope")
+
+
+def test_emergence_cli_writes_pair_rates(tmp_path):
+    out = tmp_path / "em"
+    assert main(["run", "emergence", "--runs", "2", "--t-learn", "2m", "--out", str(out), "--no-progress"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert "rates.csv" in s["files"] and "pair" in s["config"]["discovery"]
+    rows = (out / "rates.csv").read_text().splitlines()
+    assert rows[0] == "seed,t_s,pair_R,pair_L,pair_N" and len(rows) == 1 + 2 * 8
