@@ -34,6 +34,7 @@ CANDIDATES = [
     ("DA held one tick, dy per second", {"da_shape": "tick", "dy_time_unit_s": 1.0}),
     ("fixed noise, reference power 1 (0 dBW)", {"noise_reference": "fixed", "noise_reference_power": 1.0}),
     ("fixed noise, reference power 100 (stimulus I=10)", {"noise_reference": "fixed", "noise_reference_power": 100.0}),
+    ("signal noise measured through the initial weights (opt-in)", {"noise_signal_weights": "initial"}),
 ]
 
 

@@ -44,6 +44,7 @@ class Brain:
         self._consts = (
             self._edges[0], self._edges[1], self._noisy, net.input_node, net.right_node, net.left_node,
             p.h, p.tau, p.theta, p.input_current, p.steps_per_tick, p.noise_std, p.noise_measured,
+            p.noise_signal_weights == "initial",
             math.exp(-p.tick_s / p.noise_correlation_s) if p.noise_correlation_s > 0 else 0.0,
             p.dy_time_unit_s / p.h, p.tau_c, p.tau_d, p.w_max, p.da_shape == "impulse", p.inhibitory_plasticity,
             p.theta_out, p.theta_diff, p.rest_iterations,

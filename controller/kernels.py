@@ -77,7 +77,7 @@ def brain_tick(
     y, w, w_init, c, d, rng, noise, behaviour, engaged,
     proximity, da, learning,
     pre, post, noisy_nodes, input_node, right_node, left_node,
-    h, tau, theta, input_current, n_steps, noise_std, noise_measured, noise_keep,
+    h, tau, theta, input_current, n_steps, noise_std, noise_measured, noise_initial_weights, noise_keep,
     dy_scale, tau_c, tau_d, w_max, da_impulse, inhibitory_plasticity,
     theta_out, theta_diff, rest_iterations,
     ticks, events,
@@ -97,7 +97,7 @@ def brain_tick(
         if proximity[a]:
             inp[input_node] = input_current
         if noise_measured:
-            # SNR against the power of the signal each node receives right now
+            # SNR against the power of the signal each node receives at the start of the tick
             for j in range(n):
                 s[j] = sigmoid(y[a, j] + theta)
         for m in range(noisy_nodes.shape[0]):
@@ -107,9 +107,15 @@ def brain_tick(
             noise[a, i] = noise_keep * noise[a, i] + math.sqrt(1.0 - noise_keep * noise_keep) * z
             scale = noise_std
             if noise_measured:
+                # the signal node i receives, through its initial weights (the noise does not grow with
+                # learning; docs/model.md decision 1) or through its current ones
                 acc = inp[i]
-                for j in range(n):
-                    acc += w[a, j, i] * s[j]
+                if noise_initial_weights:
+                    for j in range(n):
+                        acc += w_init[a, j, i] * s[j]
+                else:
+                    for j in range(n):
+                        acc += w[a, j, i] * s[j]
                 scale = noise_std * abs(acc)
             inp[i] += scale * noise[a, i]
         da_held = da[a]

@@ -23,6 +23,10 @@ class BrainParams:
     snr_db: float = 10.0            # float("inf") switches the noise off
     noise_reference: str = "signal"   # "signal": each node's own input power; "fixed": noise_reference_power
     noise_reference_power: float = 1.0
+    # with noise_reference "signal": the node's input is measured through its current weights ("current") or through
+    # its initial ones ("initial": the noise follows the network's activity but not what it has learned; opt-in,
+    # docs/model.md "Making single vat runs more reliable")
+    noise_signal_weights: str = "current"
     noise_correlation_s: float = 0.0  # 0: a fresh draw every tick; > 0: Ornstein-Uhlenbeck with this correlation time
     # Tag & reward (Eqs. 4.3-4.6)
     dy_time_unit_s: float = 0.025    # dy in CA is the rate of change per this many seconds (h = per-step change)
@@ -48,6 +52,9 @@ class BrainParams:
             raise ValueError("BrainParams.steps_per_tick and rest_iterations must be >= 1")
         if self.noise_reference not in ("signal", "fixed"):
             raise ValueError(f"BrainParams.noise_reference must be 'signal' or 'fixed', got {self.noise_reference!r}")
+        if self.noise_signal_weights not in ("initial", "current"):
+            raise ValueError("BrainParams.noise_signal_weights must be 'initial' or 'current', "
+                             f"got {self.noise_signal_weights!r}")
         if self.da_shape not in DA_SHAPES:
             raise ValueError(f"BrainParams.da_shape must be one of {DA_SHAPES}, got {self.da_shape!r}")
 

@@ -45,3 +45,27 @@ def test_same_seed_same_numbers_and_batch_independence():
     assert alone.equals(again)
     assert alone.equals(batch.select(2))       # agent 5 in a batch == agent 5 alone, bit for bit
     assert not alone.equals(batch.select(0))
+
+
+def test_signal_noise_through_initial_weights_ignores_learned_weights():
+    """noise_signal_weights="initial": the SNR's signal is measured through w_init, so a brain whose
+    weights have been changed draws the same noise amplitude as before; "current" measures through w."""
+    import pytest
+    from controller.params import BrainParams
+    with pytest.raises(ValueError, match="noise_signal_weights"):
+        BrainParams(noise_signal_weights="other")
+
+    def run(setting, bump):
+        brain = Brain(seeds=[11], params=BrainParams(noise_signal_weights=setting), learning=False)
+        brain.state.w[0, 0, 1] *= bump       # a "learned" w12; w_init stays at 2
+        ys = []
+        for k in range(50):
+            brain.tick(np.array([k % 10 < 5]))
+            ys.append(brain.state.y[0].copy())
+        return np.array(ys)
+
+    # same weights: both settings are the same arithmetic
+    assert np.array_equal(run("initial", 1.0), run("current", 1.0))
+    # changed w12: node 2's noise is measured through w12 = 2 ("initial") or 6 ("current")
+    a, b = run("initial", 3.0), run("current", 3.0)
+    assert not np.array_equal(a, b)
