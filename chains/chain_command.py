@@ -77,8 +77,8 @@ def load_checkpoint(out: Path):
 
 def archive_outgoing(out: Path, stack) -> None:
     """The agents a bus run replaced on the robots, as read back from their controllers (--bus)."""
-    for label, prefix, data in stack.outgoing:
-        name = f"{label.replace(' ', '_')}_{prefix.removeprefix('epuck/').replace('/', '_')}.npz"
+    for when, prefix, data in stack.outgoing:
+        name = f"{when.replace(' ', '_')}_{prefix.removeprefix('epuck/').replace('/', '_')}.npz"
         state_io.atomic_write_bytes(out / "outgoing" / name, data)
     stack.outgoing.clear()
 

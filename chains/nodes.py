@@ -1,4 +1,4 @@
-"""The bus nodes as processes: `python -m chains node world|robot|controller|observer ...`.
+"""The bus nodes as processes: `python -m chains node world|robots|tracker|controller|observer ...`.
 
 Each ``*_main`` opens its own Zenoh session, serves until SIGTERM/SIGINT, a ``stop`` control
 command, or (with ``parent``) the death of the process that started it, then closes cleanly.
@@ -169,6 +169,11 @@ def main(argv) -> int:
     c.add_argument("--stale", type=float, default=1.0, help="pause after this many s without IR (wall clock)")
     o = sub.add_parser("observer", parents=[common], help="the reward observer (poses in, DA out)")
     o.add_argument("--name", default="observer")
+    r = sub.add_parser("robots", parents=[common], help="a lab's robots through the firmware bridge (wall clock)")
+    r.add_argument("--lab", required=True, help="hw_configs/<lab>/lab.toml")
+    r.add_argument("--clock-scale", type=float, default=1.0, help="emulated robots only: K times real time")
+    t = sub.add_parser("tracker", parents=[common], help="the overhead tracker for a lab's markers")
+    t.add_argument("--lab", required=True, help="hw_configs/<lab>/lab.toml")
     args = parser.parse_args(argv)
     if not args.connect and not args.zenoh_config:
         parser.error("give the router's endpoint with --connect, or a Zenoh config with --zenoh-config")
@@ -179,6 +184,10 @@ def main(argv) -> int:
     elif args.kind == "controller":
         controller_main(args.connect, args.robot, args.arena, lockstep=not args.wall_clock, stale_s=args.stale,
                         **secured)
+    elif args.kind == "robots":
+        lab_main(args.connect, args.lab, args.clock_scale, **secured)
+    elif args.kind == "tracker":
+        tracker_main(args.connect, args.lab, **secured)
     else:
         observer_main(args.connect, args.name, **secured)
     print(json.dumps({"node": args.kind, "stopped": True}))

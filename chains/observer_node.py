@@ -20,7 +20,7 @@ import numpy as np
 
 from controller import messages as m
 from controller.bus import publisher, query_payload
-from controller.inbox import Inbox, guarded
+from controller.inbox import Inbox, drained, guarded
 from controller.topics import alive_key, topic
 
 from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
@@ -160,10 +160,7 @@ class ObserverNode:
             self.observer.reset(cmd.get("pairs"))
             return {"ok": True}
         if op == "outcomes":
-            outcomes = self.outcomes
-            if cmd.get("clear"):
-                self.outcomes = []
-            return {"ok": True, "outcomes": outcomes}
+            return {"ok": True, "outcomes": drained(self, "outcomes", cmd.get("clear", False))}
         if op == "resync":               # after a fault: the clock restarts at a fresh tick; nothing pending
             self.judged = int(cmd["tick0"])
             self._poses.clear()

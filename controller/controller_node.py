@@ -29,7 +29,7 @@ from . import messages as m
 from .agent import Agents
 from .behaviours import ActionParams
 from .bus import answer_brain_query, publisher, query_payload
-from .inbox import Inbox, guarded
+from .inbox import Inbox, drained, guarded
 from .kernels import EVENT_L, EVENT_NULL, EVENT_R
 from .params import BrainParams
 from .topics import alive_key, robot_prefix, topic
@@ -98,10 +98,7 @@ class ControllerNode:
             self._da_sum = 0.0
             return {"ok": True, "held": self.held}
         if op == "events":
-            events = self.events
-            if cmd.get("clear"):
-                self.events = []
-            return {"ok": True, "events": events}
+            return {"ok": True, "events": drained(self, "events", cmd.get("clear", False))}
         if op == "resync":               # after a fault: the clock restarts at a fresh tick; nothing pending
             self.tick0 = int(cmd["tick0"])
             self._ir, self._da = {}, {}

@@ -61,3 +61,11 @@ def guarded(handle, tag: str, key: str, item) -> None:
                 item.reply_err(json.dumps({"ok": False, "error": f"{type(exc).__name__}: {exc}"}))
             except Exception:                     # noqa: BLE001 - already answered or gone
                 pass
+
+
+def drained(owner, name: str, clear: bool) -> list:
+    """``owner.<name>`` (a log), emptied if ``clear``: what a node hands out when asked for its log."""
+    items = getattr(owner, name)
+    if clear:
+        setattr(owner, name, [])
+    return items

@@ -1,11 +1,11 @@
-"""Real e-pucks behind the backend contract (issue 6, begun).
+"""Real e-pucks behind the backend contract, their emulators, and the lab around them.
 
-Built: the e-puck1 advanced-sercom protocol subset (`protocol.py`), the
-serial link with the Bluetooth handshake quirks and HardwareBackend
-(`backend.py`, passes the conformance suite), a pty firmware emulator with a
-simulated body (`emulator.py`), a wheel watchdog, `hw_configs/` loading
-(`config.py`, `lab.py`), the ASCII protocol beside the binary one
-(`drivers.py`), reopening a lost port with backoff (`link.py`), and
-`python -m firmware_bridge probe|calibrate` (`cli.py`, `calibrate.py`).
-See docs/firmware-bridge.md and docs/lab.md for what is built and what is not.
+The e-puck1 advanced-sercom protocol, binary and ASCII (`protocol.py`, `drivers.py`), e-puck2
+sercom v2, the serial link with the Bluetooth quirks and reconnection with backoff (`link.py`),
+HardwareBackend with its wheel watchdog (`backend.py`), e-puck2 over CAN through Aseba
+(`aseba.py`, `can_transport.py`), firmware emulators on a pty and on python-can's virtual bus
+(`emulator.py`, `can_emulator.py`, `emulated_world.py`), lab and robot configs (`config.py`,
+`lab.py`), overhead-pose tracking (`detections.py`, `tracker.py`, `tracker_node.py`,
+`aruco_tracker.py`), and `python -m firmware_bridge probe|calibrate` (`cli.py`, `calibrate.py`).
+docs/firmware-bridge.md, docs/tracking.md, docs/lab.md.
 """

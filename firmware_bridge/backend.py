@@ -151,22 +151,10 @@ class HardwareBackend(Backend):
             link.close()
 
     def close(self) -> None:
-        if self._closed:
-            return
-        self._closing = True                    # the watchdog starts no new attempt
-        try:
-            self.stop()                         # wheels to zero before letting go
-        except LinkError:
-            pass
-        finally:
-            self._closed = True
-            atexit.unregister(self.close)
-            if self._watchdog is not None:
-                self._watchdog.join(timeout=1)
+        def release():
             with self._lock:                    # not under a watchdog attempt still reconnecting
                 self._close_links()
-            if self._on_close is not None:
-                self._on_close()
+        close_robots(self, release)
 
 
 class Epuck2Backend(HardwareBackend):
@@ -174,3 +162,23 @@ class Epuck2Backend(HardwareBackend):
 
     def __init__(self, ports, **kwargs):
         super().__init__(ports, model="e-puck2", **kwargs)
+
+
+def close_robots(backend, release) -> None:
+    """Close a robot backend once: wheels to zero first (a dead link is no reason not to let go),
+    then stop its watchdog, ``release()`` its links and call its ``on_close``."""
+    if backend._closed:
+        return
+    backend._closing = True                     # the watchdog starts no new attempt
+    try:
+        backend.stop()
+    except LinkError:
+        pass
+    finally:
+        backend._closed = True
+        atexit.unregister(backend.close)
+        if backend._watchdog is not None:
+            backend._watchdog.join(timeout=1)
+        release()
+        if backend._on_close is not None:
+            backend._on_close()

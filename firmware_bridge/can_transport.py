@@ -30,7 +30,7 @@ import numpy as np
 from controller.backend import IR_MAX_RAW, MAX_WHEEL_SPEED, N_IR, Backend
 
 from . import aseba
-from .backend import HardwareBackend, LinkError
+from .backend import HardwareBackend, LinkError, close_robots
 
 CAN_BITRATE = 1_000_000
 DEFAULT_NODE_ID = 42          # e-puck2_main-processor aseba_node.c: parameter "id", default 42
@@ -270,17 +270,4 @@ class CanEpuck2Backend(Backend):
             time.sleep(dt)
 
     def close(self) -> None:
-        if self._closed:
-            return
-        try:
-            self.stop()                                # wheels to zero (read back) before letting go
-        except LinkError:
-            pass
-        finally:
-            self._closed = True
-            atexit.unregister(self.close)
-            if self._watchdog is not None:
-                self._watchdog.join(timeout=1)
-            self._link.bus.shutdown()
-            if self._on_close is not None:
-                self._on_close()
+        close_robots(self, self._link.bus.shutdown)    # wheels to zero (read back) before letting go

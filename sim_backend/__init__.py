@@ -1,5 +1,6 @@
-"""Simulated e-pucks in a pymunk world (issue 3: not built yet).
+"""Simulated e-pucks in a pymunk world, behind the backend contract (controller/backend.py).
 
-This package will implement the backend contract (IR proximity in, wheel
-speeds out, a clock) for simulated e-pucks. Nothing here is usable yet.
+`world.py` (physics, tank-pattern drive, arenas tiled so each is bit-identical alone or in a
+batch), `ir.py` (IR ray casting with the Webots response table and noise), `backend.py`
+(SimBackend), `overhead_camera.py` (a simulated overhead camera for the tracker). docs/simulator.md.
 """
