@@ -23,10 +23,10 @@ class BrainParams:
     snr_db: float = 10.0            # float("inf") switches the noise off
     noise_reference: str = "signal"   # "signal": each node's own input power; "fixed": noise_reference_power
     noise_reference_power: float = 1.0
-    # with noise_reference "signal": the node's input is measured through its current weights ("current") or through
-    # its initial ones ("initial": the noise follows the network's activity but not what it has learned; opt-in,
-    # docs/model.md "Making single vat runs more reliable")
-    noise_signal_weights: str = "current"
+    # with noise_reference "signal": the node's input is measured through its initial weights ("initial": the noise
+    # follows the network's activity but not what it has learned) or through its current ones ("current", the
+    # earlier default); docs/model.md, decision 1 and "Why single vat runs fail"
+    noise_signal_weights: str = "initial"
     noise_correlation_s: float = 0.0  # 0: a fresh draw every tick; > 0: Ornstein-Uhlenbeck with this correlation time
     # Tag & reward (Eqs. 4.3-4.6)
     dy_time_unit_s: float = 0.025    # dy in CA is the rate of change per this many seconds (h = per-step change)

@@ -29,7 +29,7 @@ def test_rewarded_response_climbs_to_100_percent(learned):
     last = [response_rates(r.responses, 540, 600)[rewarded] for r in runs]
     assert 0.35 < statistics.fmean(first) < 0.65          # starts near chance
     assert statistics.fmean(last) > 0.9
-    assert sum(x == 1.0 for x in last) >= 0.6 * len(runs)  # measured ~0.78 per run over 200 seeds
+    assert sum(x == 1.0 for x in last) >= 0.75 * len(runs)  # measured ~0.9 per run over 600 seeds (docs/model.md)
 
 
 def test_rewarded_pathway_reaches_w_max_around_8_minutes(learned):
