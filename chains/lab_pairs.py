@@ -35,6 +35,8 @@ from .pair import PAIR_BRAIN, PairConfig, PairRun, agent_layout, finish_runs
 
 HOMING_TIMEOUT_S = 60.0
 POSE_LOST_S = 0.5
+CLEARANCE_M = 0.12        # another robot closer than this to the straight way home is in the way
+DETOUR_M = 0.16           # ... and is passed at this distance (e-puck diameter 7.1 cm)
 
 
 class LabError(RuntimeError):
@@ -120,14 +122,50 @@ def _wait_for_poses(stack, prefixes, timeout_s: float = 30.0) -> None:
         time.sleep(0.01)
 
 
-def _home(stack, wheels, prefixes, starts, log) -> None:
-    for attempt in (1, 2):
-        results = home(wheels, lambda i: stack.poses.pose(prefixes[i]), starts, HOMING_TIMEOUT_S)
-        stuck = {r: res for r, res in results.items() if res.status != HOME}
-        if not stuck:
-            return
-        log(f"homing attempt {attempt}: {', '.join(f'{r} needs a hand ({res.reason})' for r, res in stuck.items())}")
-    raise LabError(f"{', '.join(stuck)} could not drive home to the start pose: it needs a hand")
+def _detour(pose, target, others) -> list:
+    """The way to ``target``: straight, or by a point beside the first other robot on the straight line."""
+    p, t = np.asarray(pose[:2], float), np.asarray(target[:2], float)
+    length = float(np.hypot(*(t - p)))
+    if length < 1e-6:
+        return [target]
+    d = (t - p) / length
+    perp = np.array([-d[1], d[0]])
+    for other in others:
+        o = np.asarray(other[:2], float)
+        along, across = float((o - p) @ d), float((o - p) @ perp)
+        if 0.0 < along < length + CLEARANCE_M and abs(across) < CLEARANCE_M:
+            w = o - np.copysign(DETOUR_M, across if across else 1.0) * perp     # pass it on the other side
+            return [(float(w[0]), float(w[1]), math.atan2(*(t - w)[::-1])), target]
+    return [target]
+
+
+def _home(stack, prefixes, starts, log) -> None:
+    """Every robot back to its start pose, one at a time (the others stand still), around the others;
+    a robot sitting on another's start pose goes first. LabError if one does not get home twice."""
+    poses = {p: stack.poses.pose(p) for p in prefixes}
+    if any(pose is None for pose in poses.values()):
+        raise LabError(f"{', '.join(p for p, v in poses.items() if v is None)}: the tracker has lost it: it needs a hand")
+    target = dict(zip(prefixes, starts))
+    in_the_way = {p: any(np.hypot(*np.subtract(poses[p][:2], target[q][:2])) < CLEARANCE_M
+                         for q in prefixes if q != p) for p in prefixes}
+    for prefix in sorted(prefixes, key=lambda p: not in_the_way[p]):
+        wheels = _BusWheels(stack, [prefix])
+        try:
+            for attempt in (1, 2):
+                others = [stack.poses.pose(q) for q in prefixes if q != prefix]
+                pose = stack.poses.pose(prefix)
+                results = [home(wheels, lambda i: stack.poses.pose(prefix), [waypoint], HOMING_TIMEOUT_S)[prefix]
+                           for waypoint in (_detour(pose, target[prefix], [o for o in others if o is not None])
+                                            if pose is not None else [target[prefix]])]
+                if all(r.status == HOME for r in results):
+                    break
+                failed = next(r for r in results if r.status != HOME)
+                log(f"homing attempt {attempt}: {prefix} needs a hand ({failed.reason}, "
+                    f"{failed.distance_m * 1000:.0f} mm from its target)")
+            else:
+                raise LabError(f"{prefix} could not drive home to its start pose: it needs a hand")
+        finally:
+            wheels.close()
 
 
 def run_pairs_lab(stack, seeds, experts, config: PairConfig = PairConfig(), brain_params=None, progress=None,
@@ -186,7 +224,7 @@ def _run_batch(stack, runs, prefixes, kinds, starts, config, episodes, progress,
         episode_ends = []
         for e in range(episodes):
             length = min(config.t_reset_s, config.t_learn_s - e * config.t_reset_s)
-            _home(stack, wheels, prefixes, [starts[i % len(starts)] for i in range(len(prefixes))], log)
+            _home(stack, prefixes, [starts[i % len(starts)] for i in range(len(prefixes))], log)
             stack.observer({"op": "reset"})
             for prefix in prefixes:
                 stack.control(prefix, {"op": "reset_body"})
