@@ -54,16 +54,17 @@ def lab_stack(lab_path, clock_scale: float = 1.0, stale_s: float = 2.0) -> BusSt
     ], robot_node="lab", controller_options={"lockstep": False, "stale_s": stale_s})
     stack.lab, stack.clock_scale = lab, clock_scale
     stack.run_pairs = run_pairs_lab
-    stack.poses = _Poses(stack.session, stack.prefixes)
+    stack.poses = _Poses(stack.session, stack.prefixes, clock_scale)
     return stack
 
 
 class _Poses:
     """The latest tracked pose of every robot; their newest time is the lab clock."""
 
-    def __init__(self, session, prefixes):
+    def __init__(self, session, prefixes, clock_scale: float = 1.0):
         self._lock = threading.Lock()
-        self._latest = {p: (-math.inf, None) for p in prefixes}
+        self._scale = clock_scale
+        self._latest = {p: (-math.inf, None, -math.inf) for p in prefixes}     # (lab time, pose, wall time)
         self._subs = [session.declare_subscriber(topic(p, "pose"), lambda s, p=p: self._on(p, s.payload.to_bytes()))
                       for p in prefixes]
 
@@ -74,18 +75,17 @@ class _Poses:
             return
         with self._lock:
             if msg.t > self._latest[prefix][0]:
-                self._latest[prefix] = (msg.t, msg.values)
+                self._latest[prefix] = (msg.t, msg.values, time.monotonic())
 
     def now(self) -> float:
         with self._lock:
-            return max(t for t, _ in self._latest.values())
+            return max(t for t, _, _ in self._latest.values())
 
     def pose(self, prefix):
-        """The robot's pose, or None when the tracker has not seen it for POSE_LOST_S."""
+        """The robot's pose, or None when the tracker has not reported it for POSE_LOST_S of lab time."""
         with self._lock:
-            t, pose = self._latest[prefix]
-            newest = max(t for t, _ in self._latest.values())
-        return pose if pose is not None and newest - t <= POSE_LOST_S else None
+            _, pose, wall = self._latest[prefix]
+        return pose if pose is not None and (time.monotonic() - wall) * self._scale <= POSE_LOST_S else None
 
 
 class _BusWheels:
@@ -120,6 +120,16 @@ def _wait_for_poses(stack, prefixes, timeout_s: float = 30.0) -> None:
             raise LabError(f"the tracker reports no pose of {', '.join(p for p in prefixes if stack.poses.pose(p) is None)}"
                            f" within {timeout_s} s (camera, markers, tracker node?)")
         time.sleep(0.01)
+
+
+def _wait_lab_time(stack, prefixes, until: float) -> None:
+    """Until the lab clock (the tracker's newest capture time) reaches ``until``; LabError if the
+    tracker has lost every robot (the clock would stop)."""
+    while stack.poses.now() < until:
+        if all(stack.poses.pose(p) is None for p in prefixes):
+            raise LabError("the tracker reports none of the robots any more (camera, tracker node?): the "
+                           "episode cannot go on")
+        time.sleep(0.002)
 
 
 def _detour(pose, target, others) -> list:
@@ -233,8 +243,7 @@ def _run_batch(stack, runs, prefixes, kinds, starts, config, episodes, progress,
             t0 = stack.poses.now()
             for prefix in prefixes:
                 stack.control(prefix, {"op": "hold", "hold": False})
-            while stack.poses.now() < t0 + length:
-                time.sleep(0.002)
+            _wait_lab_time(stack, prefixes, t0 + length)
             for prefix in prefixes:
                 stack.control(prefix, {"op": "hold", "hold": True})
             wheels.set_wheel_speeds(np.zeros((len(prefixes), 2)))
