@@ -60,15 +60,22 @@ def encode(kind: int, seq: int, t: float, values) -> bytes:
     return HEADER.pack(MAGIC, VERSION, kind, seq & 0xFFFFFFFF, float(t)) + body
 
 
+def unpack_header(data: bytes, header: struct.Struct, magic: bytes, version: int, what: str, error) -> tuple:
+    """The fields of a ``header`` that starts with magic and version (this codec's and the tracker's
+    detection frames'), or ``error`` naming what is wrong."""
+    if len(data) < header.size:
+        raise error(f"{what} of {len(data)} bytes is shorter than the {header.size}-byte header")
+    fields = header.unpack_from(data)
+    if fields[0] != magic:
+        raise error(f"bad magic {fields[0]!r} (expected {magic!r})")
+    if fields[1] != version:
+        raise error(f"{what} version {fields[1]} is not supported (this toolkit speaks {version})")
+    return fields
+
+
 def decode(data: bytes, expect: int | None = None) -> Message:
     data = bytes(data)
-    if len(data) < HEADER.size:
-        raise MessageError(f"message of {len(data)} bytes is shorter than the {HEADER.size}-byte header")
-    magic, version, kind, seq, t = HEADER.unpack_from(data)
-    if magic != MAGIC:
-        raise MessageError(f"bad magic {magic!r} (expected {MAGIC!r})")
-    if version != VERSION:
-        raise MessageError(f"message version {version} is not supported (this toolkit speaks {VERSION})")
+    _, _, kind, seq, t = unpack_header(data, HEADER, MAGIC, VERSION, "message", MessageError)
     if kind not in BODIES:
         raise MessageError(f"unknown message type {kind}")
     if expect is not None and kind != expect:

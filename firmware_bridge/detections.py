@@ -20,6 +20,8 @@ import math
 import struct
 from dataclasses import dataclass
 
+from controller.messages import unpack_header
+
 MAGIC = b"ET"
 VERSION = 1
 HEADER = struct.Struct("<2sBBId")
@@ -71,13 +73,7 @@ def encode_frame(seq: int, t: float, markers) -> bytes:
 
 def decode_frame(data) -> DetectionFrame:
     data = bytes(data)
-    if len(data) < HEADER.size:
-        raise DetectionError(f"detection frame of {len(data)} bytes is shorter than the {HEADER.size}-byte header")
-    magic, version, n, seq, t = HEADER.unpack_from(data)
-    if magic != MAGIC:
-        raise DetectionError(f"bad magic {magic!r} (expected {MAGIC!r})")
-    if version != VERSION:
-        raise DetectionError(f"detection frame version {version} is not supported (this toolkit speaks {VERSION})")
+    _, _, n, seq, t = unpack_header(data, HEADER, MAGIC, VERSION, "detection frame", DetectionError)
     expected = HEADER.size + n * RECORD.size
     if len(data) != expected:
         raise DetectionError(f"detection frame with {n} detections has {len(data)} bytes, expected {expected}")
