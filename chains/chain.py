@@ -19,16 +19,16 @@ from controller.params import BrainParams
 from controller.state import NeuralState
 
 from .metrics import response_rates
-from .pair import PAIR_BRAIN, PairConfig, run_pairs
+from .pair import PAIR_BRAIN, TICK_S, PairConfig, run_pairs, success_series, tick_counts
 
-DANCING = 0.9      # a generation "dances" when its learner gives one direction >= 90% of the time
-BROKEN = 0.6       # a dancing chain breaks down when a learner's rate of that direction falls below 60%
+DANCING = 0.9      # a generation "dances" when its learner's rate of one direction is >= 0.9
+BROKEN = 0.6       # a dancing chain breaks down when a learner's rate of that direction falls below 0.6
 
 
 @dataclass
 class ChainAgent:
     generation: int
-    rates: dict                 # R/L/N over the last final_window_s of its learning role
+    rates: dict                 # R/L/N §4.2.1 rates over the last final_window_s of its learning role
     success: float | None       # rate of the chain's initial direction (None without an expert)
     weight_ratio: float         # w_L / w_R, pathway weights (docs/metrics.md)
     state: NeuralState | None = None
@@ -42,7 +42,7 @@ class Chain:
 
     @property
     def emerged_generation(self):
-        """First generation whose learner gives one direction >= 90% of the time (None if never)."""
+        """First generation whose learner's rate of R or of L is >= 0.9 (None if never)."""
         for a in self.agents:
             if max(a.rates["R"] or 0.0, a.rates["L"] or 0.0) >= DANCING:
                 return a.generation
@@ -50,7 +50,7 @@ class Chain:
 
     @property
     def breakdowns(self) -> int:
-        """Times a chain that had been dancing (>= 90% of a direction) fell below 60% of that direction."""
+        """Times a chain that had been dancing (a rate >= 0.9 of a direction) fell below 0.6 of that direction."""
         count, dancing = 0, None
         for a in self.agents:
             if dancing is not None and (a.rates[dancing] or 0.0) < BROKEN:
@@ -69,8 +69,35 @@ def pathway_weights(w: np.ndarray, network=None) -> tuple[float, float]:
     return float(w[i, 1] * w[1, net.right_node]), float(w[i, 2] * w[2, net.left_node])
 
 
+def episode_ends(config: PairConfig) -> list[float]:
+    """The episode ends of one generation as the pair runs log them: every t_reset, and at t_learn."""
+    n_ticks, reset_every = tick_counts(config)
+    return [round(k * TICK_S, 6) for k in range(1, n_ticks + 1) if k % reset_every == 0 or k == n_ticks]
+
+
+def final_rates(responses, ends, t_end: float, window: float, rolling: int = 10) -> dict:
+    """Thesis §4.2.1 rates of R, L and N of (t, episode, letter) responses (docs/metrics.md, "Chains").
+
+    After each episode end, the rate of a response type is its share of the agent's last ``rolling``
+    responses (``pair.success_series``, the isolated pairs' rolling success; an episode before the
+    agent's first response has none and is skipped); the final rate is the mean of those values over
+    the episode ends in (t_end - window, t_end], as ``pair.finish_runs`` computes the final success.
+    None when no such episode has a value.
+    """
+    tail = [e for e in ends if t_end - window < e <= t_end]
+    out = {}
+    for d in ("R", "L", "N"):
+        values = [s for _, s in success_series(responses, d, tail, rolling) if s is not None]
+        out[d] = float(np.mean(values)) if values else None
+    return out
+
+
 def tail_rates(responses, t_end: float, window: float) -> dict:
-    """R/L/N rates of (t, episode, letter) responses in the last ``window`` seconds up to ``t_end``."""
+    """Raw shares of R/L/N among (t, episode, letter) responses in the last ``window`` seconds up to ``t_end``.
+
+    Not the thesis's rates (those are ``final_rates``); kept for the pre-issue-4 emergence rule
+    (``emergence.discovery(..., rule="any-agent-raw")``) and for comparison.
+    """
     return response_rates([(t, x) for t, _, x in responses], t_end - window, t_end)
 
 
@@ -126,6 +153,7 @@ def advance_chains(chains, teachers, generation: int, config: PairConfig, params
         rows = [st for i in idx for st in (teachers[i], newcomers[i]) if st is not None]
         return ([run_seeds[i] for i in idx], [kinds[i] for i in idx], config, params, NeuralState.stack(rows))
 
+    ends = episode_ends(config)
     parts = np.array_split(np.arange(len(chains)), max(1, min(chunks, len(chains))))
     if stack is not None:
         parts = [np.arange(len(chains))]
@@ -137,7 +165,7 @@ def advance_chains(chains, teachers, generation: int, config: PairConfig, params
     for idx, (responses, learners) in zip(parts, outputs):
         for j, i in enumerate(idx):
             chain, learner = chains[i], learners.select(j)
-            rates = tail_rates(responses[j], config.t_learn_s, config.final_window_s)
+            rates = final_rates(responses[j], ends, config.t_learn_s, config.final_window_s, config.success_window)
             w_r, w_l = pathway_weights(learner.w[0], network)
             chain.agents.append(ChainAgent(generation=generation, rates=rates,
                                            success=rates[chain.initial] if chain.initial else None,

@@ -114,6 +114,8 @@ def run(args, params) -> dict:
                    "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
                    "brain": params.to_dict(), "runs": args.runs, "generations": args.generations,
                    "no_expert": args.no_expert, "initial": args.initial},
+        "rate_definition": "thesis §4.2.1: mean over the episodes ending in the last 2 min of the learning role "
+                           "of the share of each response type among the agent's last 10 responses (docs/metrics.md)",
         "fail_rate_by_generation": fail_rate_by_generation(chains),
         "half_life": metrics.half_life(fail_rate_by_generation(chains)),
         "inheritance": {

@@ -19,8 +19,8 @@ CHAIN_TIMES = ["1m", "3m", "5m", "7m", "10m", "12m", "15m", "20m"]
 REWARD_CONDITIONS = [(1.0, -0.5), (1.0, -1.0), (0.5, -0.5), (0.5, -1.0)]
 THESIS_PAIRS = {"5m": "0.65 (0.17)", "7m": "0.78 (0.18)", "10m": "0.95 (0.10)", "12m": "0.99 (0.05)",
                 "15m": "≈ 1", "20m": "≈ 1"}
-THESIS_CHAINS = {"1m": "nearly all fail from generation 1", "3m": "most fail by generation 3",
-                 "5m": "most fail by generation 3", "12m": "4 of 10 failed by generation 9",
+THESIS_CHAINS = {"1m": "nearly all fail from generation 1", "3m": "most fail by generation 3",   # §5.3, §5.4
+                 "5m": "most fail by generation 3", "10m": "most fail by generation 9", "12m": "4 of 10 failed by generation 9",
                  "15m": "none fail in 10 generations", "20m": "none fail in 10 generations"}
 
 

@@ -5,10 +5,14 @@ import numpy as np
 import pytest
 
 import chains.chain as chain_mod
-from chains.chain import Chain, ChainAgent, pathway_weights, run_chains
+from chains.chain import (Chain, ChainAgent, episode_ends, final_rates, pathway_weights, run_chains,
+                          tail_rates)
 from chains.chain_command import fail_rate_by_generation
 from chains.cli import main
-from chains.pair import PairConfig
+from chains.pair import PairConfig, run_pairs
+
+# 14 responses: L L, then 9 R and an N by t = 12 s, then L L at 50 and 55 s
+LOG = [(float(t), 0, x) for t, x in zip(range(1, 13), "LLRRRRRRRRRN")] + [(50.0, 3, "L"), (55.0, 3, "L")]
 
 
 def agent(g, r, l, n=0.0, success=None):
@@ -30,6 +34,68 @@ def test_fail_rate_is_cumulative_over_expert_chains():
     naive = Chain(3, None, [agent(g, .5, .5) for g in (1, 2, 3)])
     assert fail_rate_by_generation([a, b, c, naive]) == pytest.approx([0.0, 1 / 3, 2 / 3])
     assert fail_rate_by_generation([naive]) == []
+
+
+def test_final_rates_by_hand():
+    # window (30, 60]: the episode ends 45 and 60. After 45 s the last 10 responses are the 3rd..12th:
+    # 9 R, 1 N. After 60 s they are the 5th..14th: 7 R, 1 N, 2 L. Mean of the two episodes:
+    rates = final_rates(LOG, [15, 30, 45, 60], t_end=60, window=30)
+    assert rates == pytest.approx({"R": (0.9 + 0.7) / 2, "L": (0.0 + 0.2) / 2, "N": 0.1})
+    # the raw share of the responses in (30, 60] sees only the two L's
+    assert tail_rates(LOG, 60, 30) == {"R": 0.0, "L": 1.0, "N": 0.0}
+    # a smaller rolling window: after 45 s the last 4 are R R R N; after 60 s R N L L
+    assert final_rates(LOG, [45, 60], 60, 30, rolling=4) == pytest.approx({"R": 0.5, "L": 0.25, "N": 0.25})
+    # the window is (t_end - window, t_end]: 30 s is out, 45 s in
+    assert final_rates(LOG, [30], 60, 30) == {"R": None, "L": None, "N": None}
+
+
+def test_final_rates_skip_episodes_before_the_first_response():
+    # one response, R at 50 s: the episode ending at 45 s has no responses yet and is skipped
+    assert final_rates([(50.0, 3, "R")], [45, 60], 60, 30) == {"R": 1.0, "L": 0.0, "N": 0.0}
+    assert final_rates([], [45, 60], 60, 30) == {"R": None, "L": None, "N": None}
+
+
+def test_episode_ends_are_those_the_pair_runs_log():
+    assert episode_ends(PairConfig(t_learn_s=60.0)) == [15.0, 30.0, 45.0, 60.0]
+    assert episode_ends(PairConfig(t_learn_s=40.0)) == [15.0, 30.0, 40.0]     # a short last episode
+    config = PairConfig(t_learn_s=12 * 60.0)
+    assert len([e for e in episode_ends(config) if e > config.t_learn_s - config.final_window_s]) == 8
+
+
+def test_final_rates_are_the_pairs_final_success_and_the_emergence_rates():
+    from chains.emergence import rolling_rates
+    config = PairConfig(t_learn_s=180.0)
+    runs, _ = run_pairs([3, 4], ["R", "L"], config)
+    for run in runs:
+        ends = [t for t, _ in run.episode_success]
+        assert ends == episode_ends(config)
+        rates = final_rates(run.responses, ends, config.t_learn_s, config.final_window_s)
+        assert rates[run.expert] == pytest.approx(run.final_success)            # §4.2.1, as in run pair
+        assert sum(rates.values()) == pytest.approx(1.0)
+        tail = [e for e in ends if e > config.t_learn_s - config.final_window_s]
+        rolled = rolling_rates(run.responses, tail)                              # as in run emergence
+        assert run.responses[0][0] <= tail[0]
+        assert rates == pytest.approx({d: np.mean([r[d] for r in rolled]) for d in "RLN"})
+
+
+def test_chain_agents_get_the_final_rates_of_their_learning_role(monkeypatch):
+    seen = []
+    real = chain_mod.run_pairs
+
+    def spy(*a, **kw):
+        runs, agents = real(*a, **kw)
+        seen.append(runs)
+        return runs, agents
+
+    monkeypatch.setattr(chain_mod, "run_pairs", spy)
+    config = PairConfig(t_learn_s=150.0)
+    out = run_chains([5, 6], ["R", None], 2, config)
+    for g, runs in enumerate(seen, start=1):
+        for c, run in zip(out, runs):
+            a = c.agents[g - 1]
+            assert a.rates == final_rates(run.responses, episode_ends(config), 150.0, 120.0)
+            assert a.success == (a.rates["R"] if c.initial else None)
+    assert out[0].agents[0].success == pytest.approx(seen[0][0].final_success)   # generation 1 = an isolated pair
 
 
 def test_pathway_weight_ratio():

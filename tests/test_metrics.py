@@ -3,7 +3,8 @@ import math
 
 import pytest
 
-from chains.chain import Chain, ChainAgent
+from chains.chain import Chain, ChainAgent, final_rates, tail_rates
+from chains.chain_command import fail_rate_by_generation
 from chains.metrics import categories, half_life, inheritance_points, r2_identity, society_type
 
 
@@ -52,3 +53,30 @@ def test_society_types_of_table_7_1():
     assert society_type([stable_emerged, broke]) == "A"
     assert society_type([expert_kept]) == "D"
     assert society_type([expert_broke]) == "C"
+
+
+def test_chain_statistics_are_on_the_section_4_2_1_rates():
+    """An R-expert chain whose learner's raw share of the last 2 minutes differs from its §4.2.1 rates.
+
+    t_learn 3 min, episode ends every 15 s; the window (60, 180] holds the ends 75, 90, ..., 180.
+    The learner gives 12 R by 60 s, then L at 70, 100 and 130 s and nothing after. After each episode
+    its last 10 responses are: 75, 90 s: 9 R, 1 L; 105, 120 s: 8 R, 2 L; 135 .. 180 s (4 ends): 7 R, 3 L.
+    Its §4.2.1 rate of R is (2 * 0.9 + 2 * 0.8 + 4 * 0.7) / 8 = 0.775; of L 0.225.
+    Its raw share over (60, 180] is 3 L of 3: R 0, L 1.
+    """
+    log = [(float(t), t // 15, "R") for t in range(5, 61, 5)] + [(float(t), t // 15, "L") for t in (70, 100, 130)]
+    ends = [15.0 * k for k in range(1, 13)]
+    rates = final_rates(log, ends, 180.0, 120.0)
+    assert rates == pytest.approx({"R": 0.775, "L": 0.225, "N": 0.0})
+    raw = tail_rates(log, 180.0, 120.0)
+    assert raw == {"R": 0.0, "L": 1.0, "N": 0.0}
+
+    def one_agent_chain(r):
+        return Chain(0, "R", [ChainAgent(1, r, r["R"], 1.0)])
+
+    # §4.2.1: success 0.775 >= 0.6, so not failed; no direction at 0.9, so not dancing
+    assert fail_rate_by_generation([one_agent_chain(rates)]) == [0.0]
+    assert one_agent_chain(rates).emerged_generation is None
+    # the raw share would have called it failed at generation 1 and dancing L
+    assert fail_rate_by_generation([one_agent_chain(raw)]) == [1.0]
+    assert one_agent_chain(raw).emerged_generation == 1
