@@ -34,7 +34,8 @@ from .bus_stack import BusStack
 from .pair import PAIR_BRAIN, PairConfig, PairRun, agent_layout, finish_runs
 
 HOMING_TIMEOUT_S = 60.0
-POSE_LOST_S = 0.5
+POSE_LOST_S = 0.5         # a robot the tracker has not reported for this long (lab time, and wall time) is lost
+TRACKER_GONE_S = 5.0      # wall seconds without any pose before an episode gives up
 CLEARANCE_M = 0.12        # another robot closer than this to the straight way home is in the way
 DETOUR_M = 0.16           # ... and is passed at this distance (e-puck diameter 7.1 cm)
 
@@ -85,7 +86,8 @@ class _Poses:
         """The robot's pose, or None when the tracker has not reported it for POSE_LOST_S of lab time."""
         with self._lock:
             _, pose, wall = self._latest[prefix]
-        return pose if pose is not None and (time.monotonic() - wall) * self._scale <= POSE_LOST_S else None
+        age_wall = time.monotonic() - wall                 # a scaled clock is no reason to lose a robot to a hiccup
+        return pose if pose is not None and min(age_wall * self._scale, age_wall) <= POSE_LOST_S else None
 
 
 class _BusWheels:
@@ -125,10 +127,15 @@ def _wait_for_poses(stack, prefixes, timeout_s: float = 30.0) -> None:
 def _wait_lab_time(stack, prefixes, until: float) -> None:
     """Until the lab clock (the tracker's newest capture time) reaches ``until``; LabError if the
     tracker has lost every robot (the clock would stop)."""
+    lost_since = None
     while stack.poses.now() < until:
         if all(stack.poses.pose(p) is None for p in prefixes):
-            raise LabError("the tracker reports none of the robots any more (camera, tracker node?): the "
-                           "episode cannot go on")
+            lost_since = lost_since or time.monotonic()
+            if time.monotonic() - lost_since > TRACKER_GONE_S:
+                raise LabError(f"the tracker has reported none of the robots for {TRACKER_GONE_S} s (camera, "
+                               "tracker node?): the episode cannot go on")
+        else:
+            lost_since = None
         time.sleep(0.002)
 
 

@@ -14,6 +14,7 @@ first, which keeps a lockstep run in the in-process order.
 from __future__ import annotations
 
 import json
+import math
 import time
 
 import numpy as np
@@ -79,10 +80,8 @@ class ObserverNode:
             if item is not None:
                 guarded(self.handle, *item)
             if self.observer is not None and not self.lockstep and time.monotonic() >= self._next:
-                self._next += self.tick_s / self.clock_scale
-                if np.isfinite(self._latest).all() and self._latest_t > self._last_judged_t:
-                    self._last_judged_t = self._latest_t      # the poses' own clock (the tracker's capture time)
-                    self._judge(0, self._latest_t, self._latest)
+                self._next = max(self._next + self.tick_s / self.clock_scale, time.monotonic())
+                self._judge_on_grid()
 
     def handle(self, tag: str, key: str, item) -> None:
         if tag == "pose":
@@ -111,6 +110,17 @@ class ObserverNode:
             del self._poses[s]
             self._judge(s, round(s * self.tick_s, 6), np.array([ready[i] for i in range(len(self.robots))]))
         self._serve_deferred()
+
+    def _judge_on_grid(self) -> None:
+        """Wall clock: judge the latest poses at the next multiple of tick_s on the poses' own clock (the
+        tracker's capture time), as the simulator's observer does, so dance windows and repeated rewards
+        see evenly spaced samples whatever the camera's frame times."""
+        if not np.isfinite(self._latest).all():
+            return
+        grid = math.floor(self._latest_t / self.tick_s + 1e-9) * self.tick_s
+        if grid > self._last_judged_t + 1e-9:
+            self._last_judged_t = grid
+            self._judge(0, round(grid, 6), self._latest)
 
     def _judge(self, seq: int, t: float, poses: np.ndarray) -> None:
         judged = self.observer.update(t, poses.reshape(-1, 2, 3))

@@ -112,7 +112,7 @@ class RobotNode:
             if self._pending_step is not None and time.monotonic() > self._pending_step[3]:
                 self._fail_step()
             if self.period is not None and time.monotonic() >= next_sample:
-                next_sample += self.period
+                next_sample = max(next_sample + self.period, time.monotonic())   # late: skip, never burst
                 guarded(lambda *_: self._stream_sample(), "stream", self.name, None)
 
     def _handle(self, tag: str, key: str, item) -> None:
