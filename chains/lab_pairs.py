@@ -52,7 +52,7 @@ def lab_stack(lab_path, clock_scale: float = 1.0, stale_s: float = 2.0) -> BusSt
         ("lab", nodes.lab_main, (str(lab_path),), {"clock_scale": clock_scale}, alive_key("world", "lab")),
         ("tracker", nodes.tracker_main, (str(lab_path),), {}, alive_key("tracker", lab.name)),
         ("observer", nodes.observer_main, ("observer",), {}, alive_key("observer", "observer")),
-    ], robot_node="lab", controller_options={"lockstep": False, "stale_s": stale_s})
+    ], robot_node="lab", controller_options={"lockstep": False, "stale_s": stale_s, "hold": True})
     stack.lab, stack.clock_scale = lab, clock_scale
     stack.run_pairs = run_pairs_lab
     stack.poses = _Poses(stack.session, stack.prefixes, clock_scale)

@@ -125,12 +125,13 @@ def tracker_main(connect, lab_path: str, parent: int | None = None, zenoh_config
 
 
 def controller_main(connect, robot_id: str, arena: str | None = None, lockstep: bool = True,
-                    stale_s: float = 1.0, parent: int | None = None, zenoh_config=None) -> None:
+                    stale_s: float = 1.0, parent: int | None = None, zenoh_config=None, hold: bool = False) -> None:
+    """``hold``: start without driving the robot until the experiment configures and releases it (a lab)."""
     from controller.controller_node import ControllerNode
 
     should_stop = _stopper(parent)
     with _session(connect, zenoh_config=zenoh_config) as session:
-        node = ControllerNode(session, robot_id, arena=arena, lockstep=lockstep, stale_s=stale_s)
+        node = ControllerNode(session, robot_id, arena=arena, lockstep=lockstep, stale_s=stale_s, hold=hold)
         try:
             node.run(should_stop)
         finally:
@@ -167,6 +168,7 @@ def main(argv) -> int:
     c.add_argument("--arena", default=None)
     c.add_argument("--wall-clock", action="store_true", help="answer each IR reading at once (real robots)")
     c.add_argument("--stale", type=float, default=1.0, help="pause after this many s without IR (wall clock)")
+    c.add_argument("--hold", action="store_true", help="do not drive the robot until the experiment releases it")
     o = sub.add_parser("observer", parents=[common], help="the reward observer (poses in, DA out)")
     o.add_argument("--name", default="observer")
     r = sub.add_parser("robots", parents=[common], help="a lab's robots through the firmware bridge (wall clock)")
@@ -183,7 +185,7 @@ def main(argv) -> int:
                    stream_period_s=args.stream, **secured)
     elif args.kind == "controller":
         controller_main(args.connect, args.robot, args.arena, lockstep=not args.wall_clock, stale_s=args.stale,
-                        **secured)
+                        hold=args.hold, **secured)
     elif args.kind == "robots":
         lab_main(args.connect, args.lab, args.clock_scale, **secured)
     elif args.kind == "tracker":

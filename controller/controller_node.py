@@ -49,7 +49,8 @@ def action_params_from_dict(data: dict) -> ActionParams:
 class ControllerNode:
     def __init__(self, session, robot_id: str, arena: str | None = None, lockstep: bool = True,
                  stale_s: float = 1.0, kind: str = "learner", seed: int = 0, learning: bool = True,
-                 brain_params: BrainParams | None = None, action_params: ActionParams | None = None):
+                 brain_params: BrainParams | None = None, action_params: ActionParams | None = None,
+                 hold: bool = False):
         self.prefix = robot_prefix(robot_id, arena)
         self.name = self.prefix[len("epuck/"):]
         self.lockstep, self.stale_s = lockstep, stale_s
@@ -68,7 +69,7 @@ class ControllerNode:
         self._stop = False
         self.configure({"kind": kind, "seed": seed, "learning": learning,
                         "brain": (brain_params or BrainParams()).to_dict(),
-                        "action": dataclasses.asdict(action_params or ActionParams())})
+                        "action": dataclasses.asdict(action_params or ActionParams()), "hold": hold})
         self._token = session.liveliness().declare_token(alive_key("controller", self.name))
 
     # ---- commands ------------------------------------------------------------

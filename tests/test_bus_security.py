@@ -165,6 +165,7 @@ def test_only_the_experiment_user_may_set_a_brain(lab, open_client, controller):
     experiment = open_client("experiment")
     outgoing, *_ = from_bytes(get_brain(experiment, BRAIN))          # the route is up: the experiment can get
     assert outgoing.equals(controller.brain.state)
+    time.sleep(0.3)          # a query first_reply re-sent while the route came up may still be answered now
     before, served = controller.brain.snapshot(), controller.served
     data = donor_state()
     for intruder in ("epuck-7", "epuck-3", "observer"):               # authenticated, but not allowed to query brains

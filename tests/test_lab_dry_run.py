@@ -1,7 +1,8 @@
 """The emulated lab: the whole hardware path (pty firmware emulators, firmware bridge, bus, simulated
 overhead camera, Kalman tracker, observer on tracked poses, homing resets, brain swaps).
 
-Short runs at 5x real time; the 10-run reproduction at 10 minutes is measured outside the suite
+Short runs at 2x real time (the suite runs in parallel with other tests; a loaded machine is
+no place for 5x); the 10-run reproduction at 10 minutes is measured outside the suite
 (docs/reproduction.md, "Lab dry run").
 """
 from __future__ import annotations
@@ -24,7 +25,7 @@ LAB = Path(__file__).parent.parent / "hw_configs" / "emulated_lab" / "lab.toml"
 
 def test_experts_dance_in_the_dry_run_and_every_episode_starts_from_home():
     """Two R experts: the observer, on tracked poses, rewards their dances and sees no crash."""
-    with lab_stack(LAB, clock_scale=5.0) as stack:
+    with lab_stack(LAB, clock_scale=2.0) as stack:
         runs, state = run_pairs_lab(stack, [0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"],
                                     log=lambda _: None)
         statuses = [stack.control(p, {"op": "status"}) for p in stack.prefixes]
@@ -40,7 +41,7 @@ def test_experts_dance_in_the_dry_run_and_every_episode_starts_from_home():
 def test_a_three_generation_chain_in_the_dry_run_switches_generations_by_brain_swap(tmp_path):
     out = tmp_path / "chain"
     assert main(["run", "chain", "--runs", "1", "--generations", "3", "--t-learn", "30s", "--initial", "R",
-                 "--lab", str(LAB), "--clock-scale", "5", "--no-progress", "--out", str(out)]) == 0
+                 "--lab", str(LAB), "--clock-scale", "2", "--no-progress", "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     agents = summary["chains"][0]["agents"]
     assert [a["generation"] for a in agents] == [1, 2, 3]
