@@ -15,11 +15,10 @@ investigation"). That rule is kept as ``rule="any-agent-raw"`` for comparison.
 """
 from __future__ import annotations
 
-from bisect import bisect_right
 from dataclasses import dataclass
 
 from .chain import tail_rates
-from .pair import PairConfig
+from .pair import PairConfig, success_series
 
 ROLLING = 10          # §4.2.1: an agent's rate after an episode is over its last 10 responses
 WINDOW_S = 120.0      # §6.1.3: "mean response rates ... in the last 2 minutes"
@@ -38,14 +37,9 @@ def rolling_rates(responses, episode_ends, window: int = ROLLING) -> list[dict]:
 
     ``responses``: (t, episode, letter) in time order. Before the first response all rates are 0.
     """
-    times = [t for t, _, _ in responses]
-    out = []
-    for t_end in episode_ends:
-        k = bisect_right(times, t_end)
-        past = [x for _, _, x in responses[max(0, k - window):k]]
-        n = len(past)
-        out.append({d: (past.count(d) / n if n else 0.0) for d in ("R", "L", "N")})
-    return out
+    ends = list(episode_ends)
+    series = {d: success_series(responses, d, ends, window) for d in ("R", "L", "N")}
+    return [{d: series[d][i][1] or 0.0 for d in series} for i in range(len(ends))]
 
 
 def pair_rates(run, episode_ends, window_s: float = WINDOW_S, rolling: int = ROLLING) -> list[tuple]:

@@ -9,6 +9,7 @@ All runs step together as one batch (one pymunk space, one brain batch).
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -83,9 +84,10 @@ def success_series(responses, expert, episode_ends, window: int):
     if expert is None:
         return [(t_end, None) for t_end in episode_ends]
     out = []
-    letters = [(t, x) for t, _, x in responses]
+    times = [t for t, _, _ in responses]                 # responses are logged in time order
     for t_end in episode_ends:
-        past = [x for t, x in letters if t <= t_end][-window:]
+        k = bisect_right(times, t_end)
+        past = [x for _, _, x in responses[max(0, k - window):k]]
         out.append((t_end, (sum(x == expert for x in past) / len(past)) if past else None))
     return out
 
