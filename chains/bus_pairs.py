@@ -64,13 +64,7 @@ def run_pairs_bus(stack, seeds, experts, config: PairConfig = PairConfig(), brai
     from controller.network import dancer_network
     network = dancer_network()
 
-    for prefix in prefixes:
-        try:
-            data = stack.get_brain(prefix)
-        except BrainServiceError:            # a rule-based expert: no neural state
-            continue
-        if _state(data).ticks[0] > 0:
-            stack.outgoing.append((label, prefix, data))
+    stack.archive_outgoing(prefixes, label)
     last_states = {p: state_io.to_bytes(initial_state.select([row]), network, params)
                    for row, p in enumerate(brains)} if initial_state is not None else {}
     if initial_state is not None and initial_state.n_agents != len(brains):
@@ -79,9 +73,7 @@ def run_pairs_bus(stack, seeds, experts, config: PairConfig = PairConfig(), brai
     expert_pose, learner_pose = start_poses(config)
 
     def configure_agent(prefix, kind, seed, tick0):
-        stack.control(prefix, {"op": "configure", "kind": kind, "seed": seed, "learning": config.learning,
-                               "brain": params.to_dict(), "action": dataclasses.asdict(config.action),
-                               "tick0": tick0})
+        stack.configure_agent(prefix, kind, seed, config, params, tick0=tick0)
         if prefix in last_states:
             stack.set_brain(prefix, last_states[prefix])
 

@@ -164,6 +164,27 @@ class BusStack:
                        retry=False)
         return split_records(data, m.POSE)
 
+    def configure_agent(self, prefix: str, kind: str, seed: int, config, params, **extra) -> None:
+        """A new agent on a robot's controller: kind, seed, learning, brain and action parameters."""
+        import dataclasses
+
+        self.control(prefix, {"op": "configure", "kind": kind, "seed": int(seed), "learning": config.learning,
+                              "brain": params.to_dict(), "action": dataclasses.asdict(config.action), **extra})
+
+    def archive_outgoing(self, prefixes, label: str) -> None:
+        """Read back the agents that have lived on these robots (not experts, not untouched ones) into
+        ``outgoing`` before new agents replace them."""
+        from controller import state_io
+        from controller.bus import BrainServiceError
+
+        for prefix in prefixes:
+            try:
+                data = self.get_brain(prefix)
+            except BrainServiceError:            # a rule-based expert: no neural state
+                continue
+            if state_io.from_bytes(data, "brain get")[0].ticks[0] > 0:
+                self.outgoing.append((label, prefix, data))
+
     def get_brain(self, prefix: str) -> bytes:
         return get_brain(self.session, topic(prefix, "brain"), self.timeout)
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from controller import messages as m
 from controller import state_io
-from controller.bus import BrainServiceError, publisher
+from controller.bus import publisher
 from controller.homing import HOME, home
 from controller.network import dancer_network
 from controller.state import NeuralState
@@ -207,16 +207,9 @@ def run_pairs_lab(stack, seeds, experts, config: PairConfig = PairConfig(), brai
         batch = list(range(first, min(len(seeds), first + slots)))
         robots = [2 * k + j for k in batch for j in (0, 1)]
         prefixes = stack.prefixes[:len(robots)]
+        stack.archive_outgoing(prefixes, label)
         for prefix, robot in zip(prefixes, robots):
-            try:
-                data = stack.get_brain(prefix)
-                if state_io.from_bytes(data)[0].ticks[0] > 0:
-                    stack.outgoing.append((label, prefix, data))
-            except BrainServiceError:
-                pass
-            stack.control(prefix, {"op": "configure", "kind": kinds[robot], "seed": agent_seeds[robot],
-                                   "learning": config.learning, "brain": params.to_dict(),
-                                   "action": dataclasses.asdict(config.action), "hold": True})
+            stack.configure_agent(prefix, kinds[robot], agent_seeds[robot], config, params, hold=True)
             if initial_state is not None and kinds[robot] == "learner":
                 stack.set_brain(prefix, state_io.to_bytes(initial_state.select([int(rows[robot])]), network, params))
         stack.observer({"op": "configure", "pairs": [prefixes[2 * j: 2 * j + 2] for j in range(len(batch))],
