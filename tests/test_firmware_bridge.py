@@ -72,13 +72,14 @@ def test_a_silent_robot_is_a_link_error(tmp_path):
 
 
 def test_the_watchdog_stops_a_robot_that_hears_nothing(emulator):
-    b = HardwareBackend([emulator.port], watchdog_s=0.3, timeout=1.0)
+    # 1 s, not less: on a loaded CI machine a set-then-read can itself take a few hundred ms
+    b = HardwareBackend([emulator.port], watchdog_s=1.0, timeout=1.0)
     try:
         b.set_wheel_speeds([[300, 300]])
         b.read_proximity()
         assert emulator.speeds.tolist() == [300.0, 300.0]
         import time
-        time.sleep(1.0)                                   # no wheel command for over three watchdog times
+        time.sleep(2.5)                                   # no wheel command for over two watchdog times
         b.read_proximity()
         assert emulator.speeds.tolist() == [0.0, 0.0]
         b.set_wheel_speeds([[200, 200]])                   # a new command drives again
