@@ -215,7 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     emergence.add_argument("--seed", type=non_negative_int, default=0)
     emergence.add_argument("--out", required=True, help="output directory")
     emergence.add_argument("--threshold", type=float, default=0.9,
-                           help="discovered when an agent's R or L rate over 2 min exceeds this (Fig. 6.3: 0.8)")
+                           help="discovered when the pair's mean R or L rate over 2 min exceeds this (Fig. 6.3: 0.8)")
     emergence.add_argument("--t-reset", type=seconds, default=15.0)
     emergence.add_argument("--da-reward", type=float, default=1.0)
     emergence.add_argument("--da-punish", type=float, default=-0.5)

@@ -70,3 +70,13 @@ def test_emergence_cli_writes_pair_rates(tmp_path):
     assert "rates.csv" in s["files"] and "pair" in s["config"]["discovery"]
     rows = (out / "rates.csv").read_text().splitlines()
     assert rows[0] == "seed,t_s,pair_R,pair_L,pair_N" and len(rows) == 1 + 2 * 8
+
+
+def test_median_discovery_time_counts_undiscovered_pairs_as_latest():
+    from chains.emergence_command import _median_time
+
+    assert _median_time([60.0, 120.0, 180.0], 3) == 120.0
+    assert _median_time([60.0, 120.0, 180.0], 4) == 150.0     # the fourth pair never: later than any
+    assert _median_time([60.0, 120.0], 3) == 120.0
+    assert _median_time([60.0, 120.0], 4) is None             # half never discovered: no median
+    assert _median_time([], 0) is None
