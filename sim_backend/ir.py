@@ -1,6 +1,6 @@
 """Simulated e-puck IR proximity sensors: geometry, ray casting, raw counts.
 
-Model (Webots e-puck, see ``/work/shared/reference/epuck.md`` section 1.5):
+Model (Webots e-puck, see the shared reference ``epuck.md`` section 1.5):
 
 * Geometry. Eight sensors, ps0 front-right clockwise to ps7 front-left, at
   the positions and headings of the Webots ``E-puck.proto`` (robot frame:
