@@ -8,6 +8,7 @@ SIGTERM first, then SIGKILL for anything still alive; a node also exits when its
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -15,7 +16,8 @@ import socket
 import time
 
 from controller import messages as m
-from controller.bus import get_brain, request, request_json, set_brain
+from controller import state_io
+from controller.bus import BrainServiceError, get_brain, request, request_json, set_brain
 from controller.remote import STEP, BusBackend, BusError, node_key, split_records
 from controller.topics import alive_key, topic
 
@@ -166,17 +168,12 @@ class BusStack:
 
     def configure_agent(self, prefix: str, kind: str, seed: int, config, params, **extra) -> None:
         """A new agent on a robot's controller: kind, seed, learning, brain and action parameters."""
-        import dataclasses
-
         self.control(prefix, {"op": "configure", "kind": kind, "seed": int(seed), "learning": config.learning,
                               "brain": params.to_dict(), "action": dataclasses.asdict(config.action), **extra})
 
     def archive_outgoing(self, prefixes, label: str) -> None:
         """Read back the agents that have lived on these robots (not experts, not untouched ones) into
         ``outgoing`` before new agents replace them."""
-        from controller import state_io
-        from controller.bus import BrainServiceError
-
         for prefix in prefixes:
             try:
                 data = self.get_brain(prefix)
