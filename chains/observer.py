@@ -40,6 +40,7 @@ class TaskParams:
     dance_heading_deg: float = 30.0   # min net heading change of EACH robot, in the same sense, over the window
     min_speed: float = 0.02           # each robot's mean speed over the window (m/s), so spinning on the spot is no dance
     repeat_dance_s: float | None = None  # reward a continuing dance again every this many s; None: once per interaction
+    repeat_crash_s: float | None = None  # punish a contact that goes on again every this many s; None: once per crash
     da_reward: float = 1.0            # DA to both robots on a dance
     da_punish: float = -0.5           # DA to both robots on a crash
 
@@ -62,8 +63,9 @@ class TaskParams:
         check(self.crash_distance < self.meet_distance < self.leave_distance,
               f"need crash_distance < meet_distance < leave_distance, got "
               f"{self.crash_distance} / {self.meet_distance} / {self.leave_distance}")
-        check(self.repeat_dance_s is None or self.repeat_dance_s > 0,
-              f"repeat_dance_s must be None or > 0, got {self.repeat_dance_s!r}")
+        for name in ("repeat_dance_s", "repeat_crash_s"):
+            check(getattr(self, name) is None or getattr(self, name) > 0,
+                  f"{name} must be None or > 0, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -183,11 +185,21 @@ def _dance_directions(t, windows, bearing_min, heading_min, min_speed, out):
 
 
 @njit(cache=True)
+def _touching(ring_dist, k, head, hold_n, crash_d):
+    """Every one of the last hold_n centre distances of pair k is below crash_d."""
+    size = ring_dist.shape[1]
+    for j in range(hold_n):
+        if not ring_dist[k, (head - j) % size] < crash_d:
+            return False
+    return True
+
+
+@njit(cache=True)
 def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed, last_dance_t, last_reward_t,
            p, window_n, hold_n, tick_s, outcome, direction, da, interacting):
     """One observer update for every pair: store the newest poses at ring slot ``head``, then judge."""
-    meet, leave, crash_d, window_s, repeat, da_reward, da_punish, b_min, h_min, v_min = (
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9])
+    meet, leave, crash_d, window_s, repeat, da_reward, da_punish, b_min, h_min, v_min, repeat_crash = (
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
     size = ring_t.shape[0]
     order = np.empty(window_n, dtype=np.int64)
     for j in range(window_n):
@@ -205,7 +217,13 @@ def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed,
         n_in[k] = min(n_in[k] + 1, size) if now_in else 0
         interacting[k] = now_in
         outcome[k], direction[k], da[k] = OUTCOME_NONE, 0, 0.0
-        if not now_in or crashed[k]:
+        if not now_in:
+            continue
+        if crashed[k]:                                         # after a crash only the contact is judged
+            if (repeat_crash > 0 and t - last_reward_t[k] >= repeat_crash - tick_s / 2
+                    and _touching(ring_dist, k, head, hold_n, crash_d)):
+                outcome[k], da[k] = OUTCOME_CRASH, da_punish
+                last_reward_t[k] = t
             continue
         if n_in[k] >= window_n:
             for j in range(window_n):
@@ -217,13 +235,10 @@ def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed,
                     outcome[k], direction[k], da[k] = OUTCOME_DANCE, sense, da_reward
                     danced[k] = True
                     last_reward_t[k] = t
-        if n_in[k] >= hold_n and t - last_dance_t[k] > window_s:
-            touching = True
-            for j in range(hold_n):
-                touching = touching and ring_dist[k, (head - j) % size] < crash_d
-            if touching:                                        # contact held, not while dancing
-                outcome[k], da[k] = OUTCOME_CRASH, da_punish
-                crashed[k] = True
+        if n_in[k] >= hold_n and t - last_dance_t[k] > window_s and _touching(ring_dist, k, head, hold_n, crash_d):
+            outcome[k], da[k] = OUTCOME_CRASH, da_punish       # contact held, not while dancing
+            crashed[k] = True
+            last_reward_t[k] = t
 
 
 def dance_direction(t, window, params: TaskParams) -> np.ndarray:
@@ -281,7 +296,8 @@ class RewardObserver:
         self._consts = np.array([params.meet_distance, params.leave_distance, params.crash_distance,
                                  params.dance_window_s, params.repeat_dance_s or -1.0, params.da_reward,
                                  params.da_punish, math.radians(params.dance_bearing_deg),
-                                 math.radians(params.dance_heading_deg), params.min_speed])
+                                 math.radians(params.dance_heading_deg), params.min_speed,
+                                 params.repeat_crash_s or -1.0])
 
     @property
     def interacting(self) -> np.ndarray:
