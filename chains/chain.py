@@ -4,8 +4,11 @@ Generation g pairs a teacher with a new, naive learner for t_learn; then the
 teacher leaves and the learner becomes the next generation's teacher.
 Learning never stops: teachers keep learning while they teach. Agent 0 is a
 rule-based expert (R or L) or, without an expert, a naive learner; every
-agent lives 2 * t_learn except the first and the last. C chains run side by
-side as C arenas of one simulated world, one generation at a time.
+agent lives 2 * t_learn except the first and the last. A chain of N
+generations is counted as the thesis counts it (§5.1: agents A0..A_{N-1}, so a
+10-generation chain has 9 learners): generation g is learner A_g, g = 1..N-1.
+C chains run side by side as C arenas of one simulated world, one generation at
+a time.
 """
 from __future__ import annotations
 
@@ -175,12 +178,15 @@ def advance_chains(chains, teachers, generation: int, config: PairConfig, params
 
 def run_chains(seeds, initials, generations: int, config: PairConfig = PairConfig(),
                brain_params: BrainParams | None = None, progress=None) -> list[Chain]:
-    """``initials[i]`` is "R"/"L" (agent 0 an expert) or None (agent 0 a naive learner)."""
-    if generations < 1:
-        raise ValueError("a chain needs at least one generation")
+    """``initials[i]`` is "R"/"L" (agent 0 an expert) or None (agent 0 a naive learner).
+
+    ``generations`` is the thesis's N (§5.1: agents A0..A_{N-1}): N - 1 learners, generations 1..N-1.
+    """
+    if generations < 2:
+        raise ValueError("a chain needs at least 2 generations (A0 and one learner)")
     params = PAIR_BRAIN if brain_params is None else brain_params
     chains, teachers = new_chains(seeds, initials)
-    for g in range(1, generations + 1):
+    for g in range(1, generations):
         advance_chains(chains, teachers, g, config, params)
         if progress is not None:
             progress(round(config.t_learn_s / 0.1) * len(chains))

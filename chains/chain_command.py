@@ -99,10 +99,10 @@ def run(args, params) -> dict:
     with executor(args.workers, getattr(args, "dask", None)) as (pool, chunks), \
             bus_stack(getattr(args, "bus", False), args.runs, config, getattr(args, "lab", None),
                       getattr(args, "clock_scale", 1.0)) as stack, \
-            progress_bar(per_generation * args.generations, f"{args.experiment} x{args.runs}",
+            progress_bar(per_generation * (args.generations - 1), f"{args.experiment} x{args.runs}",
                          enabled=not args.no_progress) as update:
         update(per_generation * done)
-        for g in range(done + 1, args.generations + 1):
+        for g in range(done + 1, args.generations):      # thesis §5.1: N generations = A0 + N - 1 learners
             advance_chains(chains, teachers, g, config, params, pool, chunks, stack=stack)
             if stack is not None:
                 archive_outgoing(out, stack)

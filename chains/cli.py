@@ -138,6 +138,13 @@ def positive_int(text: str) -> int:
     return value
 
 
+def generation_count(text: str) -> int:
+    value = int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError("must be >= 2: a chain of N generations is A0 and N - 1 learners")
+    return value
+
+
 def non_negative_int(text: str) -> int:
     value = int(text)
     if value < 0:
@@ -189,7 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
         chain = exp.add_parser(name, help=help_text)
         chain.add_argument("--runs", type=positive_int, default=10 if name == "chain" else 4,
                            help="independent chains")
-        chain.add_argument("--generations", type=positive_int, default=generations, help="generations per chain")
+        chain.add_argument("--generations", type=generation_count, default=generations,
+                           help="generations per chain, counted as the thesis does: agents A0..A(N-1), "
+                                "so N - 1 learners (default %(default)s)")
         chain.add_argument("--t-learn", type=seconds, default=t_learn, help="learning time per generation")
         chain.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first chain; chain i uses seed+i")
         chain.add_argument("--out", required=True, help="output directory")

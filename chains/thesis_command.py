@@ -84,7 +84,7 @@ def report_markdown(out: Path, summary: dict) -> str:
         lines.append(f"| no learning (12m) | {base['mean_final_success']:.2f} ({base['std_final_success']:.2f}) "
                      "| slightly under 0.5 |")
     lines += ["", "![](pairs/success_vs_t_learn.png)", "", "## Transmission chains (Fig. 5.4)", "",
-              "| t_learn | ours: cumulative fail rate, generations 1..10 | thesis |", "|---|---|---|"]
+              "| t_learn | ours: cumulative fail rate, generations 1..9 (10 generations: A0 and 9 learners) | thesis |", "|---|---|---|"]
     for t in CHAIN_TIMES:
         s = _load(out / f"chain_{t}" / "summary.json")
         if s:

@@ -43,8 +43,8 @@ def test_the_acceptance_pair_command_gives_the_same_responses_and_weights_over_t
     assert any(x is not None for r in local for x in r["responses"])      # the run did something
 
 
-def test_a_three_generation_chain_over_the_bus_switches_agents_by_brain_swap(tmp_path):
-    args = ["run", "chain", "--runs", "2", "--generations", "3", "--t-learn", "1m", "--seed", "5", "--no-progress"]
+def test_a_three_learner_chain_over_the_bus_switches_agents_by_brain_swap(tmp_path):
+    args = ["run", "chain", "--runs", "2", "--generations", "4", "--t-learn", "1m", "--seed", "5", "--no-progress"]
     assert main(args + ["--out", str(tmp_path / "local")]) == 0
     assert main(args + ["--bus", "--out", str(tmp_path / "bus")]) == 0
     assert _summary(tmp_path / "local")["chains"] == _summary(tmp_path / "bus")["chains"]

@@ -89,7 +89,7 @@ def test_chain_agents_get_the_final_rates_of_their_learning_role(monkeypatch):
 
     monkeypatch.setattr(chain_mod, "run_pairs", spy)
     config = PairConfig(t_learn_s=150.0)
-    out = run_chains([5, 6], ["R", None], 2, config)
+    out = run_chains([5, 6], ["R", None], 3, config)
     for g, runs in enumerate(seen, start=1):
         for c, run in zip(out, runs):
             a = c.agents[g - 1]
@@ -114,7 +114,7 @@ def test_each_learner_becomes_the_next_teacher_and_newcomers_are_naive(monkeypat
         return runs, agents
 
     monkeypatch.setattr(chain_mod, "run_pairs", spy)
-    out = run_chains([5, 6], ["R", None], 3, PairConfig(t_learn_s=30.0))
+    out = run_chains([5, 6], ["R", None], 4, PairConfig(t_learn_s=30.0))   # A0 + 3 learners
     assert [k for k, *_ in calls] == [["R", "learner"], ["learner", "learner"], ["learner", "learner"]]
     for g in range(1, 3):
         prev_final, prev_rows = calls[g - 1][2], calls[g - 1][3]
@@ -134,7 +134,7 @@ def test_each_learner_becomes_the_next_teacher_and_newcomers_are_naive(monkeypat
 
 
 def test_chain_cli_outputs_and_workers_agree(tmp_path):
-    args = ["run", "chain", "--runs", "2", "--generations", "2", "--t-learn", "1m", "--no-progress"]
+    args = ["run", "chain", "--runs", "2", "--generations", "3", "--t-learn", "1m", "--no-progress"]
     assert main(args + ["--out", str(tmp_path / "a")]) == 0
     assert main(args + ["--workers", "2", "--out", str(tmp_path / "b")]) == 0
     a = json.loads((tmp_path / "a" / "summary.json").read_text())

@@ -30,5 +30,5 @@ def test_experiment_on_dask_equals_local(tmp_path, cluster, args, field):
 def test_unreachable_scheduler_is_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("EPUCK_DASK_CONNECT_TIMEOUT", "2s")
     with pytest.raises(SystemExit, match="cannot reach the Dask scheduler"):
-        main(["run", "chain", "--runs", "2", "--generations", "1", "--t-learn", "30s", "--no-progress",
+        main(["run", "chain", "--runs", "2", "--generations", "2", "--t-learn", "30s", "--no-progress",
               "--dask", "tcp://127.0.0.1:9", "--out", str(tmp_path)])

@@ -38,9 +38,9 @@ def test_experts_dance_in_the_dry_run_and_every_episode_starts_from_home():
         assert 270 <= s["ticks"] <= 330 and s["dropped"] == 0, s
 
 
-def test_a_three_generation_chain_in_the_dry_run_switches_generations_by_brain_swap(tmp_path):
+def test_a_three_learner_chain_in_the_dry_run_switches_generations_by_brain_swap(tmp_path):
     out = tmp_path / "chain"
-    assert main(["run", "chain", "--runs", "1", "--generations", "3", "--t-learn", "30s", "--initial", "R",
+    assert main(["run", "chain", "--runs", "1", "--generations", "4", "--t-learn", "30s", "--initial", "R",
                  "--lab", str(LAB), "--clock-scale", "2", "--no-progress", "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     agents = summary["chains"][0]["agents"]

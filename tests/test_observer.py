@@ -192,6 +192,18 @@ def test_head_on_contact_is_one_crash():
     assert t_touch <= ev[0][0] <= t_touch + 0.15
 
 
+def test_repeat_crash_punishes_every_tick_of_contact_and_only_contact():
+    seq = head_on()                                   # stalled in contact, then backing off at 4.5 s
+    contact = centre_distance(seq) < TaskParams().crash_distance
+    ev = events(*run(seq, params=TaskParams(repeat_crash_s=0.1)))
+    assert all(e[1:] == (OUTCOME_CRASH, 0, -0.5) for e in ev)
+    punished = np.round(np.array([e[0] for e in ev]) / TICK).astype(int)
+    hold = round(TaskParams().crash_hold_s / TICK) + 1
+    held = [k for k in range(hold - 1, len(seq)) if contact[k - hold + 1:k + 1].all()]
+    assert punished.tolist() == held and len(held) > 10          # each tick the contact has been held
+    assert len(events(*run(seq))) == 1                           # the default: once
+
+
 @pytest.mark.parametrize("first", [LEFT, RIGHT])       # L-R and R-L (Fig. 3.1 c, d)
 def test_opposite_dances_collide_obliquely_and_crash(first):
     seq = oblique_crash(first)

@@ -12,7 +12,7 @@ import pytest
 from chains.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-ARGS = ["run", "chain", "--runs", "2", "--generations", "5", "--t-learn", "2m", "--seed", "7", "--no-progress"]
+ARGS = ["run", "chain", "--runs", "2", "--generations", "6", "--t-learn", "2m", "--seed", "7", "--no-progress"]
 
 
 def checkpoint_generation(out: Path):
@@ -64,8 +64,8 @@ def test_resume_refuses_a_directory_without_a_run(tmp_path):
 
 
 def test_a_different_run_into_the_same_directory_is_refused(tmp_path):
-    args = ["run", "chain", "--runs", "1", "--generations", "1", "--t-learn", "30s", "--no-progress"]
+    args = ["run", "chain", "--runs", "1", "--generations", "2", "--t-learn", "30s", "--no-progress"]
     assert main(args + ["--out", str(tmp_path)]) == 0
     with pytest.raises(SystemExit, match="holds a different run"):
-        main(["run", "chain", "--runs", "2", "--generations", "1", "--t-learn", "30s", "--no-progress",
+        main(["run", "chain", "--runs", "2", "--generations", "2", "--t-learn", "30s", "--no-progress",
               "--out", str(tmp_path)])

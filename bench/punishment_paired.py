@@ -1,0 +1,74 @@
+"""Fig. 6.3, paired: does stronger punishment slow emergence, pair by pair?
+
+    python bench/punishment_paired.py --pairs 100 --seed 2000 --workers 2
+
+Every reward condition runs the same seeds, so pair k of one condition and pair k of another start
+from the same world, the same agents and the same noise keys. For two conditions that differ only in
+DA_p, each seed gives one comparison: discovered later (at 80%, the Fig. 6.3 rule) under the
+stronger punishment, earlier, or at the same episode end (a pair that never discovers counts as
+later than any that does). Printed: medians per condition and, for each punishment step, the
+counts later / earlier / tied with a two-sided sign-test p value.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import statistics
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from chains.emergence import discovery  # noqa: E402
+from chains.pair import PAIR_TASK, PairConfig, run_pairs  # noqa: E402
+
+CONDITIONS = [(1.0, 0.0), (1.0, -0.5), (1.0, -1.0), (1.0, -2.0), (0.5, -0.5), (0.5, -1.0)]
+STEPS = [((1.0, 0.0), (1.0, -0.5)), ((1.0, -0.5), (1.0, -1.0)), ((1.0, -1.0), (1.0, -2.0)),
+         ((1.0, 0.0), (1.0, -2.0)), ((0.5, -0.5), (0.5, -1.0))]
+
+
+def discovery_times(condition, seeds) -> list[float]:
+    reward, punish = condition
+    config = PairConfig(t_learn_s=3600.0, task=dataclasses.replace(PAIR_TASK, da_reward=reward, da_punish=punish))
+    runs, _ = run_pairs(seeds, ["learner"] * len(seeds), config)
+    ends = [t for t, _ in runs[0].episode_success]
+    return [math.inf if t is None else t for t, _ in (discovery(r, ends, 0.8) for r in runs)]
+
+
+def sign_test(later: int, earlier: int) -> float:
+    """Two-sided exact binomial p for `later` of `later + earlier` under p = 1/2 (ties dropped)."""
+    n, k = later + earlier, min(later, earlier)
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
+    return min(1.0, 2 * tail)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--pairs", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=2000)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    seeds = list(range(args.seed, args.seed + args.pairs))
+    with ProcessPoolExecutor(args.workers, mp_context=get_context("spawn")) as pool:
+        times = dict(zip(CONDITIONS, pool.map(discovery_times, CONDITIONS, [seeds] * len(CONDITIONS))))
+    print("| DA_r, DA_p | discovered | median (min) |\n|---|---|---|")
+    for c, t in times.items():
+        med = statistics.median(t)
+        print(f"| {c[0]:g}, {c[1]:g} | {sum(math.isfinite(x) for x in t)}/{len(t)} | "
+              f"{'> 60' if math.isinf(med) else f'{med / 60:.1f}'} |")
+    print("\n| weaker → stronger punishment | later | earlier | same episode | sign test p |\n|---|---|---|---|---|")
+    for weak, strong in STEPS:
+        pairs = list(zip(times[weak], times[strong]))
+        later = sum(b > a for a, b in pairs)
+        earlier = sum(b < a for a, b in pairs)
+        print(f"| ({weak[0]:g}, {weak[1]:g}) → ({strong[0]:g}, {strong[1]:g}) | {later} | {earlier} | "
+              f"{len(pairs) - later - earlier} | {sign_test(later, earlier):.3g} |")
+
+
+if __name__ == "__main__":
+    main()
