@@ -51,18 +51,33 @@ class Chain:
                 return a.generation
         return None
 
-    @property
-    def breakdowns(self) -> int:
-        """Times a chain that had been dancing (a rate >= 0.9 of a direction) fell below 0.6 of that direction."""
-        count, dancing = 0, None
+    def dancing_history(self) -> list[tuple[int, str | None]]:
+        """(generation, direction) each time the chain starts dancing (a learner's rate of a direction
+        >= 0.9) and (generation, None) each time a dancing chain breaks down (that direction's rate
+        < 0.6); a breakdown and a new start can fall in the same generation."""
+        history, dancing = [], None
         for a in self.agents:
             if dancing is not None and (a.rates[dancing] or 0.0) < BROKEN:
-                count, dancing = count + 1, None
+                history.append((a.generation, None))
+                dancing = None
             if dancing is None:
                 for d in ("R", "L"):
                     if (a.rates[d] or 0.0) >= DANCING:
+                        history.append((a.generation, d))
                         dancing = d
-        return count
+                        break
+        return history
+
+    @property
+    def breakdowns(self) -> int:
+        """Times a chain that had been dancing (a rate >= 0.9 of a direction) fell below 0.6 of that direction."""
+        return sum(d is None for _, d in self.dancing_history())
+
+    @property
+    def swaps(self) -> int:
+        """Behaviour swaps (thesis Fig. 6.4b): times the chain, after a breakdown, danced again in the other direction."""
+        starts = [d for _, d in self.dancing_history() if d is not None]
+        return sum(a != b for a, b in zip(starts, starts[1:]))
 
 
 def pathway_weights(w: np.ndarray, network=None) -> tuple[float, float]:

@@ -127,7 +127,7 @@ def run(args, params) -> dict:
         "society_type": metrics.society_type(chains),
         "chains": [{
             "seed": c.seed, "initial": c.initial, "emerged_generation": c.emerged_generation,
-            "breakdowns": c.breakdowns,
+            "breakdowns": c.breakdowns, "swaps": c.swaps,
             "agents": [{"generation": a.generation, "rates": a.rates, "success": a.success,
                         "weight_ratio": a.weight_ratio} for a in c.agents],
         } for c in chains],

@@ -120,16 +120,17 @@ def report_markdown(out: Path, summary: dict) -> str:
                          f"{_minutes(med)} (of those found) | {_minutes(s['last_s'])} | {s['directions']['R']} / "
                          f"{s['directions']['L']} | slower with lower reward, stronger punishment |")
     lines += ["", "## Long chains without experts (§6.2)", "",
-              "| t_learn | chain | dancing first emerged (generation) | breakdowns | thesis |", "|---|---|---|---|---|"]
+              "| t_learn | chain | dancing first emerged (generation) | breakdowns | behaviour swaps | thesis |",
+              "|---|---|---|---|---|---|"]
     for t in ("12m", "15m"):
         s = _load(out / f"long_chain_{t}" / "summary.json")
         for c in (s or {}).get("chains", []):
-            lines.append(f"| {t} | {c['seed']} | {c['emerged_generation']} | {c['breakdowns']} | "
-                         "emerges at generations 2–5; 15m more stable than 12m |")
+            lines.append(f"| {t} | {c['seed']} | {c['emerged_generation']} | {c['breakdowns']} | {c['swaps']} | "
+                         "emerges at generations 2–5; 15m more stable than 12m, swaps at 12m |")
         if s:
             cats = s["inheritance"]["l_rate_categories"]
             lines.append(f"| {t} | inheritance (Fig. 6.6) | " + ", ".join(f"{k} {v}" for k, v in cats.items())
-                         + f" | society {s['society_type']} | stable > matching; recoveries ≥ drops |")
+                         + f" | society {s['society_type']} | | stable > matching; recoveries ≥ drops |")
     lines += ["", "Figures: `pairs/success_vs_t_learn.png`, `chain_*/chains.png`, `emergence*/emergence.png`, "
               "`long_chain_*/chains.png`.", ""]
     return "\n".join(lines)

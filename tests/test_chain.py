@@ -25,6 +25,17 @@ def test_emergence_and_breakdowns_by_hand():
                                             agent(7, .4, .6)])
     assert c.emerged_generation == 3        # first >= 90% of one direction
     assert c.breakdowns == 2                # L dancing broke at g4 (0.5 < 0.6); R dancing broke at g7 (0.4)
+    assert c.dancing_history() == [(3, "L"), (4, None), (5, "R"), (7, None)]
+    assert c.swaps == 1                     # danced L, broke down, then R
+
+
+def test_a_breakdown_and_a_new_start_in_one_generation_and_no_swap_when_the_direction_returns():
+    c = Chain(seed=0, initial=None, agents=[agent(1, .95, .05), agent(2, .05, .95), agent(3, .5, .5),
+                                            agent(4, .02, .98), agent(5, .97, .03)])
+    assert c.dancing_history() == [(1, "R"), (2, None), (2, "L"), (3, None), (4, "L"), (5, None), (5, "R")]
+    assert c.breakdowns == 3 and c.swaps == 2           # R -> L, (L again: no swap), L -> R
+    d = Chain(seed=1, initial=None, agents=[agent(1, .95, .05), agent(2, .5, .5), agent(3, .92, .08)])
+    assert d.breakdowns == 1 and d.swaps == 0
 
 
 def test_fail_rate_is_cumulative_over_expert_chains():
@@ -141,7 +152,7 @@ def test_chain_cli_outputs_and_workers_agree(tmp_path):
     b = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert a["chains"] == b["chains"]
     c = a["chains"][0]
-    assert set(c) == {"seed", "initial", "emerged_generation", "breakdowns", "agents"}
+    assert set(c) == {"seed", "initial", "emerged_generation", "breakdowns", "swaps", "agents"}
     assert set(c["agents"][0]) == {"generation", "rates", "success", "weight_ratio"}
     assert (tmp_path / "a" / "chains.png").stat().st_size > 5000
     assert len((tmp_path / "a" / "agents.csv").read_text().splitlines()) == 1 + 2 * 2
