@@ -68,10 +68,13 @@ class TrackerNode:
         self._status = {}                   # robot -> (status, wall time published)
         self._clock = None                  # (newest capture time, wall time it arrived)
         octet = zenoh.Encoding.APPLICATION_OCTET_STREAM
-        self._pose = {r: session.declare_publisher(robot_key(arena, r, "pose"), encoding=octet, express=True)
-                      for r in self._seq}
-        self._tracking = {r: session.declare_publisher(robot_key(arena, r, "tracking"), encoding="application/json")
-                          for r in self._seq}
+        # poses feed the reward observer and status changes are rare: block rather than drop under a burst
+        # of load (as the lockstep publishers of controller.bus do); both are small, so blocking is brief
+        block = zenoh.CongestionControl.BLOCK
+        self._pose = {r: session.declare_publisher(robot_key(arena, r, "pose"), encoding=octet, express=True,
+                                                   congestion_control=block) for r in self._seq}
+        self._tracking = {r: session.declare_publisher(robot_key(arena, r, "tracking"), encoding="application/json",
+                                                       congestion_control=block) for r in self._seq}
         self._sub = session.declare_subscriber(detections_key(arena), self._on_sample)
 
     def _on_sample(self, sample) -> None:
