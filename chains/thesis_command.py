@@ -6,7 +6,6 @@ statistics beside the thesis's value. ``--scale 0.1`` runs a tenth of the runs, 
 from __future__ import annotations
 
 import json
-import statistics
 import time
 from pathlib import Path
 
@@ -71,6 +70,11 @@ def _minutes(s):
     return "–" if s is None else f"{s / 60:.0f} min"
 
 
+def _median(summary: dict) -> str:
+    """The median discovery time over all pairs; None in a summary means half or more never discovered."""
+    return "not reached" if summary["median_s"] is None else _minutes(summary["median_s"])
+
+
 def report_markdown(out: Path, summary: dict) -> str:
     lines = ["# Thesis programme: our figures beside the thesis's", "",
              f"Scale {summary['scale']:g} of the thesis's sizes; wall time {summary['total_wall_s']:.0f} s.", ""]
@@ -109,15 +113,13 @@ def report_markdown(out: Path, summary: dict) -> str:
     em = _load(out / "emergence" / "summary.json")
     if em:
         lines.append(f"| 60 naive pairs, 1 h | {em['discovered']}/{len(em['pairs'])} | {_minutes(em['first_s'])} | "
-                     f"{_minutes(em['median_s'])} | {_minutes(em['last_s'])} | {em['directions']['R']} / "
+                     f"{_median(em)} | {_minutes(em['last_s'])} | {em['directions']['R']} / "
                      f"{em['directions']['L']} | 60/60; 8, 22, 47 min; 27 / 33 |")
     for r, p in REWARD_CONDITIONS:
         s = _load(out / f"emergence_da{r:g}_{p:g}" / "summary.json")
         if s:
-            times = [x["discovered_s"] for x in s["pairs"] if x["discovered_s"] is not None]
-            med = statistics.median(times) if times else None
             lines.append(f"| DA_r {r:g}, DA_p {p:g} (80%) | {s['discovered']}/{len(s['pairs'])} | {_minutes(s['first_s'])} | "
-                         f"{_minutes(med)} (of those found) | {_minutes(s['last_s'])} | {s['directions']['R']} / "
+                         f"{_median(s)} | {_minutes(s['last_s'])} | {s['directions']['R']} / "
                          f"{s['directions']['L']} | slower with lower reward, stronger punishment |")
     lines += ["", "## Long chains without experts (§6.2)", "",
               "| t_learn | chain | dancing first emerged (generation) | breakdowns | behaviour swaps | thesis |",
@@ -125,7 +127,7 @@ def report_markdown(out: Path, summary: dict) -> str:
     for t in ("12m", "15m"):
         s = _load(out / f"long_chain_{t}" / "summary.json")
         for c in (s or {}).get("chains", []):
-            lines.append(f"| {t} | {c['seed']} | {c['emerged_generation']} | {c['breakdowns']} | {c['swaps']} | "
+            lines.append(f"| {t} | {c['seed']} | {c['emerged_generation']} | {c['breakdowns']} | {c.get('swaps', '–')} | "
                          "emerges at generations 2–5; 15m more stable than 12m, swaps at 12m |")
         if s:
             cats = s["inheritance"]["l_rate_categories"]
