@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -30,8 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from calibrate_pair import parse_spec, success_at  # noqa: E402
-from chains.emergence import discovery  # noqa: E402
-from chains.emergence_command import _median_time  # noqa: E402
+from chains.emergence import median_discovery_time, run_emergence  # noqa: E402
 from chains.pair import PAIR_BRAIN, PAIR_TASK, PairConfig, run_pairs  # noqa: E402
 from controller.behaviours import ActionParams  # noqa: E402
 
@@ -49,17 +47,12 @@ def build(overrides: dict):
 
 
 def emergence(seeds, task, brain, action, threshold: float, t_learn_s: float = 3600.0):
-    config = PairConfig(t_learn_s=t_learn_s, task=task, action=action)
-    runs, _ = run_pairs(seeds, ["learner"] * len(seeds), config, brain)
-    ends = [t for t, _ in runs[0].episode_success]
-    found = [discovery(r, ends, threshold) for r in runs]
-    times = [t for t, _ in found]
-    return {"n": len(runs), "found": sum(t is not None for t in times),
-            "first": min((t for t in times if t is not None), default=None),
-            "median": _median_time([t for t in times if t is not None], len(times)),
-            "last": max((t for t in times if t is not None), default=None),
-            "R": sum(d == "R" for _, d in found), "L": sum(d == "L" for _, d in found),
-            "share20": sum(t is not None and t <= 1200 for t in times) / len(runs)}
+    found = run_emergence(seeds, PairConfig(t_learn_s=t_learn_s, task=task, action=action), brain, threshold)
+    times = [d.discovered_s for d in found if d.discovered_s is not None]
+    return {"n": len(found), "found": len(times), "first": min(times, default=None),
+            "median": median_discovery_time(times, len(found)), "last": max(times, default=None),
+            "R": sum(d.direction == "R" for d in found), "L": sum(d.direction == "L" for d in found),
+            "share20": sum(t <= 1200 for t in times) / len(found)}
 
 
 def evaluate(overrides: dict, n_pairs: int, n_emergence: int, n_conditions: int, seed0: int,

@@ -22,8 +22,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from chains.emergence import discovery  # noqa: E402
-from chains.pair import PAIR_TASK, PairConfig, run_pairs  # noqa: E402
+from chains.emergence import run_emergence  # noqa: E402
+from chains.pair import PAIR_TASK, PairConfig  # noqa: E402
 
 CONDITIONS = [(1.0, 0.0), (1.0, -0.5), (1.0, -1.0), (1.0, -2.0), (0.5, -0.5), (0.5, -1.0)]
 STEPS = [((1.0, 0.0), (1.0, -0.5)), ((1.0, -0.5), (1.0, -1.0)), ((1.0, -1.0), (1.0, -2.0)),
@@ -33,9 +33,7 @@ STEPS = [((1.0, 0.0), (1.0, -0.5)), ((1.0, -0.5), (1.0, -1.0)), ((1.0, -1.0), (1
 def discovery_times(condition, seeds) -> list[float]:
     reward, punish = condition
     config = PairConfig(t_learn_s=3600.0, task=dataclasses.replace(PAIR_TASK, da_reward=reward, da_punish=punish))
-    runs, _ = run_pairs(seeds, ["learner"] * len(seeds), config)
-    ends = [t for t, _ in runs[0].episode_success]
-    return [math.inf if t is None else t for t, _ in (discovery(r, ends, 0.8) for r in runs)]
+    return [math.inf if d.discovered_s is None else d.discovered_s for d in run_emergence(seeds, config, threshold=0.8)]
 
 
 def sign_test(later: int, earlier: int) -> float:

@@ -15,6 +15,8 @@ investigation"). That rule is kept as ``rule="any-agent-raw"`` for comparison.
 """
 from __future__ import annotations
 
+import math
+import statistics
 from dataclasses import dataclass
 
 from .chain import tail_rates
@@ -86,6 +88,13 @@ def discovery(run, episode_ends, threshold: float, window_s: float = WINDOW_S, r
                 if (rates[d] or 0.0) > threshold:
                     return t_end, d
     return None, None
+
+
+def median_discovery_time(times, n_pairs: int):
+    """Median discovery time over all ``n_pairs`` pairs (``times``: those that discovered), a pair
+    that never discovered counting as later than any; None when half of them or more never did."""
+    median = statistics.median(list(times) + [math.inf] * (n_pairs - len(times))) if n_pairs else math.inf
+    return None if math.isinf(median) else median
 
 
 def run_emergence(seeds, config: PairConfig = PairConfig(t_learn_s=3600.0), brain_params=None,

@@ -2,8 +2,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
-import statistics
 from pathlib import Path
 
 import matplotlib
@@ -13,19 +11,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import results  # noqa: E402
-from .emergence import pair_rates, run_emergence  # noqa: E402
+from .emergence import median_discovery_time, pair_rates, run_emergence  # noqa: E402
 from .executors import executor  # noqa: E402
 from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig  # noqa: E402
 from .progress import progress_bar  # noqa: E402
 
 BASE_BRAIN = PAIR_BRAIN
-
-
-def _median_time(times, n_pairs: int):
-    """Median discovery time over all pairs, a pair that never discovered counting as later than
-    any; None when half of them or more never did."""
-    median = statistics.median(list(times) + [math.inf] * (n_pairs - len(times))) if n_pairs else math.inf
-    return None if math.isinf(median) else median
 
 
 def run(args, params) -> dict:
@@ -48,7 +39,7 @@ def run(args, params) -> dict:
                    "discovery": "pair's mean R or L rate over the last 2 min > threshold (docs/metrics.md)"},
         "discovered": len(times),
         "first_s": times[0] if times else None,
-        "median_s": _median_time(times, len(found)),
+        "median_s": median_discovery_time(times, len(found)),
         "last_s": times[-1] if len(times) == len(found) else None,
         "directions": {d: sum(x.direction == d for x in found) for d in ("R", "L")},
         "pairs": [dataclasses.asdict(d) for d in found],

@@ -195,7 +195,7 @@ def _touching(ring_dist, k, head, hold_n, crash_d):
 
 
 @njit(cache=True)
-def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed, last_dance_t, last_reward_t,
+def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed, last_dance_t, last_da_t,
            p, window_n, hold_n, tick_s, outcome, direction, da, interacting):
     """One observer update for every pair: store the newest poses at ring slot ``head``, then judge."""
     meet, leave, crash_d, window_s, repeat, da_reward, da_punish, b_min, h_min, v_min, repeat_crash = (
@@ -212,7 +212,7 @@ def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed,
         was_in = n_in[k] > 0
         if was_in and d > leave:                              # the interaction ends
             danced[k] = crashed[k] = False
-            last_dance_t[k] = last_reward_t[k] = -math.inf
+            last_dance_t[k] = last_da_t[k] = -math.inf
         now_in = (was_in and d <= leave) or (not was_in and d < meet)
         n_in[k] = min(n_in[k] + 1, size) if now_in else 0
         interacting[k] = now_in
@@ -220,10 +220,10 @@ def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed,
         if not now_in:
             continue
         if crashed[k]:                                         # after a crash only the contact is judged
-            if (repeat_crash > 0 and t - last_reward_t[k] >= repeat_crash - tick_s / 2
+            if (repeat_crash > 0 and t - last_da_t[k] >= repeat_crash - tick_s / 2
                     and _touching(ring_dist, k, head, hold_n, crash_d)):
                 outcome[k], da[k] = OUTCOME_CRASH, da_punish
-                last_reward_t[k] = t
+                last_da_t[k] = t
             continue
         if n_in[k] >= window_n:
             for j in range(window_n):
@@ -231,14 +231,14 @@ def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed,
             sense = _dance_sense(t_window, window, b_min, h_min, v_min)
             if sense != 0:
                 last_dance_t[k] = t
-                if not danced[k] or (repeat > 0 and t - last_reward_t[k] >= repeat - tick_s / 2):
+                if not danced[k] or (repeat > 0 and t - last_da_t[k] >= repeat - tick_s / 2):
                     outcome[k], direction[k], da[k] = OUTCOME_DANCE, sense, da_reward
                     danced[k] = True
-                    last_reward_t[k] = t
+                    last_da_t[k] = t
         if n_in[k] >= hold_n and t - last_dance_t[k] > window_s and _touching(ring_dist, k, head, hold_n, crash_d):
             outcome[k], da[k] = OUTCOME_CRASH, da_punish       # contact held, not while dancing
             crashed[k] = True
-            last_reward_t[k] = t
+            last_da_t[k] = t
 
 
 def dance_direction(t, window, params: TaskParams) -> np.ndarray:
@@ -292,7 +292,7 @@ class RewardObserver:
         self._danced = np.zeros(n, dtype=bool)             # a dance was rewarded in this interaction
         self._crashed = np.zeros(n, dtype=bool)            # a crash was punished in this interaction
         self._last_dance_t = np.full(n, -math.inf)         # last time the dance rules held
-        self._last_reward_t = np.full(n, -math.inf)        # last time a dance was rewarded
+        self._last_da_t = np.full(n, -math.inf)            # last time a dance or crash was given DA
         self._consts = np.array([params.meet_distance, params.leave_distance, params.crash_distance,
                                  params.dance_window_s, params.repeat_dance_s or -1.0, params.da_reward,
                                  params.da_punish, math.radians(params.dance_bearing_deg),
@@ -310,7 +310,7 @@ class RewardObserver:
             mask[np.asarray(pairs)] = True
         self._n_in[mask] = 0
         self._danced[mask] = self._crashed[mask] = False
-        self._last_dance_t[mask] = self._last_reward_t[mask] = -math.inf
+        self._last_dance_t[mask] = self._last_da_t[mask] = -math.inf
 
     def update(self, t: float, poses) -> Outcomes:
         """Judge every pair at time t (s) from poses (n_pairs, 2, 3): x, y (m), heading (rad, any wrapping)."""
@@ -333,6 +333,6 @@ class RewardObserver:
         da = np.zeros(self.n_pairs)
         now_in = np.zeros(self.n_pairs, dtype=bool)
         _judge(t, poses, self._head, self._t, self._poses, self._dist, self._n_in, self._danced, self._crashed,
-               self._last_dance_t, self._last_reward_t, self._consts, self.window_n, self.hold_n, self.tick_s,
+               self._last_dance_t, self._last_da_t, self._consts, self.window_n, self.hold_n, self.tick_s,
                outcome, direction, da, now_in)
         return Outcomes(outcome, direction, da, now_in)

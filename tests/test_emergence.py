@@ -73,7 +73,7 @@ def test_emergence_cli_writes_pair_rates(tmp_path):
 
 
 def test_median_discovery_time_counts_undiscovered_pairs_as_latest():
-    from chains.emergence_command import _median_time
+    from chains.emergence import median_discovery_time as _median_time
 
     assert _median_time([60.0, 120.0, 180.0], 3) == 120.0
     assert _median_time([60.0, 120.0, 180.0], 4) == 150.0     # the fourth pair never: later than any
