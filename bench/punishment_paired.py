@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from chains.emergence import run_emergence  # noqa: E402
 from chains.pair import PAIR_TASK, PairConfig  # noqa: E402
+from chains.stats import sign_test  # noqa: E402
 
 CONDITIONS = [(1.0, 0.0), (1.0, -0.5), (1.0, -1.0), (1.0, -2.0), (0.5, -0.5), (0.5, -1.0)]
 STEPS = [((1.0, 0.0), (1.0, -0.5)), ((1.0, -0.5), (1.0, -1.0)), ((1.0, -1.0), (1.0, -2.0)),
@@ -34,15 +35,6 @@ def discovery_times(condition, seeds) -> list[float]:
     reward, punish = condition
     config = PairConfig(t_learn_s=3600.0, task=dataclasses.replace(PAIR_TASK, da_reward=reward, da_punish=punish))
     return [math.inf if d.discovered_s is None else d.discovered_s for d in run_emergence(seeds, config, threshold=0.8)]
-
-
-def sign_test(later: int, earlier: int) -> float:
-    """Two-sided exact binomial p for `later` of `later + earlier` under p = 1/2 (ties dropped)."""
-    n, k = later + earlier, min(later, earlier)
-    if n == 0:
-        return 1.0
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
-    return min(1.0, 2 * tail)
 
 
 def main() -> None:

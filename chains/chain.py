@@ -80,6 +80,14 @@ class Chain:
         return sum(a != b for a, b in zip(starts, starts[1:]))
 
 
+def chains_from_records(records) -> list[Chain]:
+    """Chains (without neural states) from the ``chains`` list of a checkpoint or a summary.json."""
+    return [Chain(seed=c["seed"], initial=c["initial"],
+                  agents=[ChainAgent(a["generation"], a["rates"], a["success"], a["weight_ratio"])
+                          for a in c["agents"]])
+            for c in records]
+
+
 def pathway_weights(w: np.ndarray, network=None) -> tuple[float, float]:
     """(w_R, w_L): product of the weights along input -> hidden -> output for each behaviour."""
     net = network or dancer_network()

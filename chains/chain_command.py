@@ -14,7 +14,7 @@ from controller.network import dancer_network  # noqa: E402
 from controller.state import NeuralState  # noqa: E402
 
 from . import metrics, results  # noqa: E402
-from .chain import Chain, ChainAgent, advance_chains, new_chains  # noqa: E402
+from .chain import advance_chains, chains_from_records, new_chains  # noqa: E402
 from .durations import label  # noqa: E402
 from .bus_pairs import bus_stack  # noqa: E402
 from .executors import executor  # noqa: E402
@@ -23,22 +23,10 @@ from .progress import progress_bar  # noqa: E402
 
 BASE_BRAIN = PAIR_BRAIN
 RESUMABLE = True      # checkpoints after every generation; `python -m chains resume DIR` continues
-FAILED_BELOW = 0.6     # a chain has failed by generation g when a learner of 1..g had success < 0.6 (Fig. 5.4)
 
 
 def initials_for(args, n: int) -> list:
     return [None] * n if args.no_expert else results.directions(args.initial, n)
-
-
-def fail_rate_by_generation(chains) -> list:
-    """Cumulative share of expert-started chains that failed by each generation (None without experts)."""
-    started = [c for c in chains if c.initial]
-    if not started:
-        return []
-    n_gen = len(started[0].agents)
-    failed_at = [next((a.generation for a in c.agents if a.success is not None and a.success < FAILED_BELOW), None)
-                 for c in started]
-    return [sum(f is not None and f <= g for f in failed_at) / len(started) for g in range(1, n_gen + 1)]
 
 
 CHECKPOINT = "checkpoint.json"
@@ -62,16 +50,12 @@ def load_checkpoint(out: Path):
     import json
     record = json.loads((out / CHECKPOINT).read_text())
     states, *_ = state_io.load(out / CHECKPOINT_STATES)
-    chains, row = [], 0
-    for c in record["chains"]:
-        chain = Chain(seed=c["seed"], initial=c["initial"])
-        for a in c["agents"]:
-            chain.agents.append(ChainAgent(a["generation"], a["rates"], a["success"], a["weight_ratio"],
-                                           states.select(row)))
-            row += 1
-        chains.append(chain)
-    if row != states.n_agents:
+    chains = chains_from_records(record["chains"])
+    rows = [a for c in chains for a in c.agents]
+    if len(rows) != states.n_agents:
         raise SystemExit(f"error: {out / CHECKPOINT} and {out / CHECKPOINT_STATES} disagree; delete both to restart")
+    for row, agent in enumerate(rows):
+        agent.state = states.select(row)
     return record["generation"], chains
 
 
@@ -116,8 +100,8 @@ def run(args, params) -> dict:
                    "no_expert": args.no_expert, "initial": args.initial},
         "rate_definition": "thesis §4.2.1: mean over the episodes ending in the last 2 min of the learning role "
                            "of the share of each response type among the agent's last 10 responses (docs/metrics.md)",
-        "fail_rate_by_generation": fail_rate_by_generation(chains),
-        "half_life": metrics.half_life(fail_rate_by_generation(chains)),
+        "fail_rate_by_generation": metrics.fail_rate_by_generation(chains),
+        "half_life": metrics.half_life(metrics.fail_rate_by_generation(chains)),
         "inheritance": {
             "success_r2": metrics.r2_identity(metrics.inheritance_points(chains, lambda a: a.success)),
             "weight_ratio_r2_log10": metrics.r2_identity(
@@ -158,7 +142,7 @@ def chain_figure(chains, path: Path, t_learn: float) -> None:
                   color={"R": "tab:red", "L": "tab:green"}.get(c.initial, "0.4"))
         ax_w.semilogy(g, [a.weight_ratio for a in c.agents], marker=".", alpha=0.7,
                       color={"R": "tab:red", "L": "tab:green"}.get(c.initial, "0.4"))
-    ax_s.axhline(FAILED_BELOW, color="k", ls=":", lw=0.8)
+    ax_s.axhline(metrics.FAILED_BELOW, color="k", ls=":", lw=0.8)
     ax_s.set_ylabel("rate of the initial direction")
     ax_s.set_ylim(-0.02, 1.02)
     ax_s.set_title(f"{len(chains)} chain(s), t_learn {label(t_learn)} (red: R expert, green: L, grey: none; "

@@ -257,6 +257,10 @@ def build_parser() -> argparse.ArgumentParser:
     resume.add_argument("dir", help="the --out directory of the interrupted run")
     resume.add_argument("--no-progress", action="store_true")
 
+    pool = sub.add_parser("pool", help="several `run thesis` programmes (other seeds) side by side and pooled")
+    pool.add_argument("dirs", nargs="+", metavar="DIR", help="`run thesis --out` directories")
+    pool.add_argument("--out", metavar="FILE", help="write the markdown here (default: print it)")
+
     bench = sub.add_parser("bench", help="speed of the pair simulation (see docs/performance.md)")
     bench.add_argument("--json", action="store_true", help="one JSON line")
     bench.add_argument("--repeats", type=positive_int, default=3)
@@ -278,6 +282,10 @@ def main(argv=None) -> int:
         from . import bench
 
         return bench.main(args)
+    if args.command == "pool":
+        from .pool_command import main as pool_main
+
+        return pool_main(args)
     if args.command == "resume":
         return resume(args)
     if args.command == "brain":

@@ -8,6 +8,7 @@ import numpy as np
 CORNER = 0.9          # a rate >= 0.9 (or <= 0.1) sits in a corner of an inheritance plot
 MATCH = 0.1           # probability matching: |learner - teacher| <= 0.1, away from the corners
 STABLE_RUN = 3        # a stable chain: at least 3 consecutive learners dancing the same direction
+FAILED_BELOW = 0.6    # a chain has failed by generation g when a learner of 1..g had success < 0.6 (Fig. 5.4)
 
 
 def response_rates(responses, t_from: float, t_to: float) -> dict:
@@ -23,6 +24,17 @@ def half_life(fail_rates) -> int | None:
         if rate >= 0.5:
             return g
     return None
+
+
+def fail_rate_by_generation(chains) -> list:
+    """Cumulative share of expert-started chains that failed by each generation (None without experts)."""
+    started = [c for c in chains if c.initial]
+    if not started:
+        return []
+    n_gen = len(started[0].agents)
+    failed_at = [next((a.generation for a in c.agents if a.success is not None and a.success < FAILED_BELOW), None)
+                 for c in started]
+    return [sum(f is not None and f <= g for f in failed_at) / len(started) for g in range(1, n_gen + 1)]
 
 
 def inheritance_points(chains, measure) -> list[tuple[float, float]]:

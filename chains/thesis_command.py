@@ -21,6 +21,9 @@ THESIS_PAIRS = {"5m": "0.65 (0.17)", "7m": "0.78 (0.18)", "10m": "0.95 (0.10)", 
 THESIS_CHAINS = {"1m": "nearly all fail from generation 1", "3m": "most fail by generation 3",   # §5.3, §5.4
                  "5m": "most fail by generation 3", "10m": "most fail by generation 9", "12m": "4 of 10 failed by generation 9",
                  "15m": "none fail in 10 generations", "20m": "none fail in 10 generations"}
+THESIS_TABLE_51 = {"SR": [-1.2269, -0.9449, -0.8894, -0.3604, 0.1025, -0.2467, -0.7068, 1.0000],   # per CHAIN_TIMES
+                   "WR": [-1.2068, -1.6615, -0.5618, 0.2502, 0.2221, 0.6204, 0.6995, 0.9459]}
+THESIS_SOCIETY = {"1m": "E", "3m": "E", "5m": "E", "10m": "A", "12m": "A", "15m": "B", "20m": "B"}   # Table 7.1
 
 
 def plan(scale: float) -> list[tuple[str, list[str]]]:
@@ -94,20 +97,17 @@ def report_markdown(out: Path, summary: dict) -> str:
         if s:
             rates = " ".join(f"{x:.1f}" for x in s["fail_rate_by_generation"])
             lines.append(f"| {t} | {rates} | {THESIS_CHAINS.get(t, '–')} |")
-    table51 = {"SR": [-1.2269, -0.9449, -0.8894, -0.3604, 0.1025, -0.2467, -0.7068, 1.0000],
-               "WR": [-1.2068, -1.6615, -0.5618, 0.2502, 0.2221, 0.6204, 0.6995, 0.9459]}
     lines += ["", "## Half-life, inheritance R² (Fig. 5.5, Table 5.1) and society type (Table 7.1)", "",
               "| t_learn | half-life ours | R² SR ours / thesis | R² WR (log10) ours / thesis | society ours / thesis |",
               "|---|---|---|---|---|"]
-    thesis_society = {"1m": "E", "3m": "E", "5m": "E", "10m": "A", "12m": "A", "15m": "B", "20m": "B"}
     fmt = lambda v: "–" if v is None else f"{v:.2f}"  # noqa: E731
     for i, t in enumerate(CHAIN_TIMES):
         s = _load(out / f"chain_{t}" / "summary.json")
         if s:
             inh = s["inheritance"]
-            lines.append(f"| {t} | {s['half_life'] or '–'} | {fmt(inh['success_r2'])} / {table51['SR'][i]:.2f} | "
-                         f"{fmt(inh['weight_ratio_r2_log10'])} / {table51['WR'][i]:.2f} | {s['society_type']} / "
-                         f"{thesis_society.get(t, '–')} |")
+            lines.append(f"| {t} | {s['half_life'] or '–'} | {fmt(inh['success_r2'])} / {THESIS_TABLE_51['SR'][i]:.2f} | "
+                         f"{fmt(inh['weight_ratio_r2_log10'])} / {THESIS_TABLE_51['WR'][i]:.2f} | {s['society_type']} / "
+                         f"{THESIS_SOCIETY.get(t, '–')} |")
     lines += ["", "## Emergence (Figs. 6.2, 6.3)", "", "| experiment | discovered | first | median | last | R / L | thesis |",
               "|---|---|---|---|---|---|---|"]
     em = _load(out / "emergence" / "summary.json")

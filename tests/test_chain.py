@@ -7,7 +7,7 @@ import pytest
 import chains.chain as chain_mod
 from chains.chain import (Chain, ChainAgent, episode_ends, final_rates, pathway_weights, run_chains,
                           tail_rates)
-from chains.chain_command import fail_rate_by_generation
+from chains.metrics import fail_rate_by_generation
 from chains.cli import main
 from chains.pair import PairConfig, run_pairs
 

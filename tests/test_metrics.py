@@ -4,7 +4,7 @@ import math
 import pytest
 
 from chains.chain import Chain, ChainAgent, final_rates, tail_rates
-from chains.chain_command import fail_rate_by_generation
+from chains.metrics import fail_rate_by_generation
 from chains.metrics import categories, half_life, inheritance_points, r2_identity, society_type
 
 

@@ -1,0 +1,75 @@
+"""`python -m chains pool`: several thesis programmes side by side and pooled, from hand-made summaries;
+and the exact tests it uses (chains/stats.py) against values worked out by hand or with scipy."""
+import json
+
+import pytest
+
+from chains.cli import main
+from chains.pool_command import PoolError, pool_markdown
+from chains.stats import binomial_p, sign_test, wilson_interval
+
+
+def test_exact_tests():
+    assert sign_test(9, 1) == pytest.approx(22 / 1024)           # 2 * (1 + 10) / 2^10
+    assert sign_test(5, 5) == 1.0 and sign_test(0, 0) == 1.0
+    assert binomial_p(4, 10, 0.25) == pytest.approx(0.2804384, rel=1e-6)   # scipy.stats.binomtest(4, 10, 0.25)
+    assert binomial_p(0, 10, 0.05) == pytest.approx(1.0)          # 0 is the likeliest count at p = 0.05
+    assert binomial_p(10, 10, 0.5) == pytest.approx(2 / 1024)
+    lo, hi = wilson_interval(5, 20)                                # scipy: 0.111862, 0.468701
+    assert lo == pytest.approx(0.111862, abs=1e-5) and hi == pytest.approx(0.468701, abs=1e-5)
+    with pytest.raises(ValueError):
+        binomial_p(11, 10, 0.5)
+
+
+def write(path, data):
+    path.mkdir(parents=True)
+    (path / "summary.json").write_text(json.dumps(data))
+
+
+def agent(g, success, ratio, l_rate=0.0):
+    return {"generation": g, "rates": {"R": 1 - l_rate, "L": l_rate, "N": 0.0}, "success": success, "weight_ratio": ratio}
+
+
+def programme(root, seed, failing, times):
+    """A `run thesis` directory holding a 12-minute chain set, pairs at 5 min and a Fig. 6.3 condition."""
+    chains = [{"seed": seed + i, "initial": "R", "emerged_generation": 1, "breakdowns": 0, "swaps": 0,
+               "agents": [agent(1, 1.0, 0.1), agent(2, 0.5 if i < failing else 1.0, 0.1)]} for i in range(4)]
+    write(root / "chain_12m", {"seed": seed, "chains": chains})
+    write(root / "pairs" / "t_learn_5m", {"seed": seed, "runs": [{"final_success": x} for x in (0.5, 1.0)]})
+    write(root / "emergence_da1_-0.5", {"seed": seed,
+                                        "pairs": [{"seed": seed + i, "discovered_s": t, "direction": "R"}
+                                                  for i, t in enumerate(times)]})
+    write(root / "emergence_da1_-1", {"seed": seed,
+                                      "pairs": [{"seed": seed + i, "discovered_s": None if t is None else t + 60,
+                                                 "direction": "R"} for i, t in enumerate(times)]})
+    return root
+
+
+def test_pool_counts_chains_pairs_and_paired_conditions_over_all_seed_sets(tmp_path):
+    a = programme(tmp_path / "a", 0, failing=1, times=[300.0, 600.0])
+    b = programme(tmp_path / "b", 100, failing=2, times=[900.0, None])
+    md = pool_markdown([a, b])
+    assert "Seed sets (`run thesis --seed`): 0, 100." in md
+    assert "| 5m | 0.75 / 0.75 | 0.75 (0.25), 4 | 0.65 (0.17) |" in md
+    # 1 of 4 and 2 of 4 failed at generation 2 -> pooled 3 of 8; p of the thesis's 4 of 10 under p = 3/8
+    p = binomial_p(4, 10, 3 / 8)
+    assert f"| 12m | 1 of 4 / 2 of 4 | 0.00 / 0.38 / 0.38 (3 of 8) | 0.14–0.69 | 4 of 10 failed by generation 9 | {p:.2g} |" in md
+    # every pair later under -1 (by one minute; the undiscovered one stays undiscovered: a tie)
+    assert "| (1, -0.5) → (1, -1) | 3 | 0 | 1 | 0.25 | stronger punishment slows |" in md
+    assert p == pytest.approx(1.0)          # 4 of 10 is the likeliest count at p = 3/8
+    # discovered at 5, 10, 15 min and never: median 12.5, quartiles 8.75 and (inclusive, the never as latest) not reached
+    assert "| 1, -0.5 | 7.5 / not reached | 3/4 | 5.0 | 8.8 to not reached | 12.5 | 15.0 | 0.75 |" in md
+
+
+def test_pool_refuses_a_directory_without_summaries(tmp_path):
+    with pytest.raises(PoolError, match="no sub-experiment summary.json"):
+        pool_markdown([tmp_path])
+    with pytest.raises(SystemExit, match="error: .*no sub-experiment"):
+        main(["pool", str(tmp_path)])
+
+
+def test_pool_writes_its_report_atomically(tmp_path, capsys):
+    a = programme(tmp_path / "a", 0, failing=0, times=[300.0, 600.0])
+    out = tmp_path / "pooled.md"
+    assert main(["pool", str(a), "--out", str(out)]) == 0
+    assert out.read_text().startswith("# Thesis programme pooled over 1 seed sets")
