@@ -35,6 +35,11 @@ class PoolError(Exception):
     pass
 
 
+def _header(*columns: str) -> list[str]:
+    """A markdown table's header row and separator."""
+    return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+
+
 def load_programme(path: Path) -> dict:
     """Every sub-experiment summary of one `run thesis` directory, by sub-folder name."""
     path = Path(path)
@@ -65,7 +70,7 @@ def _minutes(s) -> str:
 
 def pair_rows(programmes) -> list[str]:
     rows = ["## Isolated pairs (Figs. 4.12, 4.13): mean final success", "",
-            "| t_learn | per seed set | pooled mean (sd), runs | thesis |", "|---|---|---|---|"]
+            *_header("t_learn", "per seed set", "pooled mean (sd), runs", "thesis")]
     for t in PAIR_TIMES:
         per_set = [[r["final_success"] for r in p[f"pairs/t_learn_{t}"]["runs"] if r["final_success"] is not None]
                    if f"pairs/t_learn_{t}" in p else [] for p in programmes]
@@ -84,8 +89,8 @@ def _chains(programmes, name):
 
 def chain_rows(programmes) -> list[str]:
     rows = ["## Transmission chains (Fig. 5.4): share of chains failed by generation g", "",
-            "| t_learn | failed by generation 9, per seed set | pooled by generation 1 / 3 / 9 | pooled by 9, 95% interval "
-            "| thesis | p: 10 chains of ours giving the thesis's count |", "|---|---|---|---|---|---|"]
+            *_header("t_learn", "failed by generation 9, per seed set", "pooled by generation 1 / 3 / 9",
+                     "pooled by 9, 95% interval", "thesis", "p: 10 chains of ours giving the thesis's count")]
     for t in CHAIN_TIMES:
         per_set = _chains(programmes, f"chain_{t}")
         pooled = [c for s in per_set for c in s if c.initial]
@@ -106,8 +111,9 @@ def chain_rows(programmes) -> list[str]:
 
 def inheritance_rows(programmes) -> list[str]:
     rows = ["## Inheritance (Table 5.1): R² of the identity line, footnote 4", "",
-            "| t_learn | success rate: per seed set | pooled | thesis | weight ratio (log10): per seed set | pooled | thesis "
-            "| weight ratio above success rate (sets) |", "|---|---|---|---|---|---|---|---|"]
+            *_header("t_learn", "success rate: per seed set", "pooled", "thesis",
+                     "weight ratio (log10): per seed set", "pooled", "thesis",
+                     "weight ratio above success rate (sets)")]
 
     def r2(chains, measure, log=False):
         return metrics.r2_identity(metrics.inheritance_points(chains, measure), log=log)
@@ -153,15 +159,16 @@ def emergence_rows(programmes) -> list[str]:
         l = sum(s["directions"]["L"] for s in sets)
         share22 = sum(t is not None and t <= 22 * 60 for t in pooled) / len(pooled)
         th = THESIS_EMERGENCE
-        rows += ["| naive pairs, 1 h, 90% | per seed set: first / median / last | pooled: discovered | first | quartiles "
-                 "| median | last | share by 22 min | R / L (p of balance) | thesis |", "|---|---|---|---|---|---|---|---|---|---|",
+        rows += [*_header("naive pairs, 1 h, 90%", "per seed set: first / median / last", "pooled: discovered",
+                          "first", "quartiles", "median", "last", "share by 22 min", "R / L (p of balance)",
+                          "thesis"),
                  f"| Fig. 6.2 | {' ; '.join(' / '.join(_minutes(_discovery_stats(_times(s))[k]) for k in ('first', 'median', 'last')) for s in sets)} | "
                  f"{st['found']}/{st['n']} | {_minutes(st['first'])} | {_minutes(st['q1'])} to {_minutes(st['q3'])} | "
                  f"{_minutes(st['median'])} | {_minutes(st['last'])} | {share22:.2f} | {r} / {l} ({binomial_p(r, r + l, 0.5):.2g}) | "
                  f"60/60; first {th['first_min']}, median {th['median_min']}, all by {th['last_min']}; "
                  f"just over half by 22; {th['R']} / {th['L']} |", ""]
-    rows += ["| DA_r, DA_p (80%) | median per seed set | pooled: discovered in 1 h | first | quartiles | median | last "
-             "| share by 20 min |", "|---|---|---|---|---|---|---|---|"]
+    rows += [*_header("DA_r, DA_p (80%)", "median per seed set", "pooled: discovered in 1 h", "first", "quartiles",
+                      "median", "last", "share by 20 min")]
     conditions = {}
     for reward, punish in REWARD_CONDITIONS:
         name = f"emergence_da{reward:g}_{punish:g}"
@@ -177,7 +184,7 @@ def emergence_rows(programmes) -> list[str]:
                     f"{_minutes(st['last'])} | {sum(t is not None and t <= 1200 for t in pooled) / len(pooled):.2f} |")
     rows += ["", "Paired over the same seeds (each condition runs the same pairs; a pair that never discovers counts "
              "as later than any that does; two-sided sign test):", "",
-             "| from → to | later | earlier | same episode | p | thesis |", "|---|---|---|---|---|---|"]
+             *_header("from → to", "later", "earlier", "same episode", "p", "thesis")]
     steps = [((1.0, -0.5), (1.0, -1.0), "stronger punishment slows"), ((0.5, -0.5), (0.5, -1.0), "stronger punishment slows"),
              ((1.0, -0.5), (0.5, -0.5), "lower reward slows"), ((1.0, -1.0), (0.5, -1.0), "lower reward slows")]
     inf = float("inf")
@@ -195,8 +202,9 @@ def emergence_rows(programmes) -> list[str]:
 
 def long_chain_rows(programmes) -> list[str]:
     rows = ["## Long chains without experts (§6.2)", "",
-            "| t_learn | chains | dancing first emerged: generations | at 2–5 | at 1 | never | breakdowns per chain "
-            "| chains with a behaviour swap | inheritance categories (Fig. 6.6) | thesis |", "|---|---|---|---|---|---|---|---|---|---|"]
+            *_header("t_learn", "chains", "dancing first emerged: generations", "at 2–5", "at 1", "never",
+                     "breakdowns per chain", "chains with a behaviour swap", "inheritance categories (Fig. 6.6)",
+                     "thesis")]
     for t in ("12m", "15m"):
         name = f"long_chain_{t}"
         records = [c for p in programmes if name in p for c in p[name]["chains"]]
