@@ -37,17 +37,28 @@ THESIS_PAIRS = {5: 0.65, 7: 0.78, 10: 0.95, 12: 0.99}
 CONDITIONS = [(1.0, -0.5), (1.0, -1.0), (0.5, -0.5), (0.5, -1.0)]
 
 
-def build(overrides: dict):
-    groups = {"task": {}, "brain": {}, "action": {}}
+def groups_of(overrides: dict) -> dict:
+    groups = {"task": {}, "brain": {}, "action": {}, "pair": {}}
     for key, value in overrides.items():
         group, name = key.split(".", 1)
         groups[group][name] = value
+    return groups
+
+
+def build(overrides: dict):
+    groups = groups_of(overrides)
     return (dataclasses.replace(PAIR_TASK, **groups["task"]), PAIR_BRAIN.replace(**groups["brain"]),
             dataclasses.replace(ActionParams(), **groups["action"]))
 
 
-def emergence(seeds, task, brain, action, threshold: float, t_learn_s: float = 3600.0):
-    found = run_emergence(seeds, PairConfig(t_learn_s=t_learn_s, task=task, action=action), brain, threshold)
+def pair_config(overrides: dict, **fields) -> PairConfig:
+    """The pair experiment's configuration with the "pair.*" overrides (e.g. pair.crash_stall_s=1)."""
+    task, _, action = build(overrides)
+    return PairConfig(task=task, action=action, **{**groups_of(overrides)["pair"], **fields})
+
+
+def emergence(seeds, config: PairConfig, brain, threshold: float):
+    found = run_emergence(seeds, config, brain, threshold)
     times = [d.discovered_s for d in found if d.discovered_s is not None]
     return {"n": len(found), "found": len(times), "first": min(times, default=None),
             "median": median_discovery_time(times, len(found)), "last": max(times, default=None),
@@ -57,19 +68,21 @@ def emergence(seeds, task, brain, action, threshold: float, t_learn_s: float = 3
 
 def evaluate(overrides: dict, n_pairs: int, n_emergence: int, n_conditions: int, seed0: int,
              emergence_seed0: int, conditions_seed0: int) -> dict:
-    task, brain, action = build(overrides)
+    _, brain, _ = build(overrides)
     t0 = time.perf_counter()
     seeds = list(range(seed0, seed0 + n_pairs))
     experts = ["R" if s % 2 == 0 else "L" for s in seeds]
-    runs, _ = run_pairs(seeds, experts, PairConfig(t_learn_s=12 * 60, task=task, action=action), brain)
+    runs, _ = run_pairs(seeds, experts, pair_config(overrides, t_learn_s=12 * 60), brain)
     out = {"pairs": {m: (float(np.mean([success_at(r, m * 60) for r in runs])),
                          float(np.std([success_at(r, m * 60) for r in runs]))) for m in THESIS_PAIRS}}
-    out["crash_da"] = float(np.mean([sum(da for _, _, k, da in r.outcomes if k == "crash") for r in runs]))
-    out["emergence"] = emergence(range(emergence_seed0, emergence_seed0 + n_emergence), task, brain, action, 0.9)
+    out["crash_da"] = float(np.mean([sum(da for _, _, k, da in r.outcomes if k in ("crash", "stall")) for r in runs]))
+    hour = pair_config(overrides, t_learn_s=3600.0)
+    out["emergence"] = emergence(range(emergence_seed0, emergence_seed0 + n_emergence), hour, brain, 0.9)
     out["conditions"] = []
     for r, p in CONDITIONS[:4] if n_conditions else []:
-        cond = dataclasses.replace(task, da_reward=r, da_punish=p)
-        out["conditions"].append(emergence(range(conditions_seed0, conditions_seed0 + n_conditions), cond, brain, action, 0.8)["median"])
+        cond = dataclasses.replace(hour, task=dataclasses.replace(hour.task, da_reward=r, da_punish=p))
+        found = emergence(range(conditions_seed0, conditions_seed0 + n_conditions), cond, brain, 0.8)
+        out["conditions"].append(found)
     out["wall"] = time.perf_counter() - t0
     return out
 
@@ -83,7 +96,7 @@ def row(label: str, r: dict) -> str:
     cells = [label] + [f"{r['pairs'][m][0]:.2f} ({r['pairs'][m][1]:.2f})" for m in THESIS_PAIRS]
     cells += [f"{minutes(e['first'])} / {minutes(e['median'])} / {minutes(e['last'])}",
               f"{e['found']}/{e['n']}, {e['R']}/{e['L']}", f"{e['share20']:.2f}",
-              " / ".join(minutes(t) for t in r["conditions"]) or "-", f"{r['crash_da']:.1f}", f"{r['wall']:.0f}"]
+              " / ".join(f"{minutes(c['median'])} ({c['found']}/{c['n']})" for c in r["conditions"]) or "-", f"{r['crash_da']:.1f}", f"{r['wall']:.0f}"]
     return "| " + " | ".join(cells) + " |"
 
 
@@ -99,7 +112,7 @@ def main() -> None:
     args = parser.parse_args()
     print("| setting | " + " | ".join(f"pairs {m} min" for m in THESIS_PAIRS)
           + " | emergence first / median / last (min) | found, R/L | by 20 min"
-          + " | Fig. 6.3 medians (1,-.5) (1,-1) (.5,-.5) (.5,-1) | crash DA per 12-min pair | wall s |")
+          + " | Fig. 6.3 medians (found) (1,-.5) (1,-1) (.5,-.5) (.5,-1) | crash DA per 12-min pair | wall s |")
     print("|---" * 11 + "|")
     print("| thesis | " + " | ".join(f"{v:.2f}" for v in THESIS_PAIRS.values())
           + " | 8 / 22 / 47 | 60/60, 27/33 | ~0.3 | slower with lower reward, stronger punishment | - | - |",

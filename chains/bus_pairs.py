@@ -17,8 +17,8 @@ from controller.bus import BrainServiceError
 from controller.remote import BusError
 from controller.state import NeuralState
 
-from .pair import (PAIR_BRAIN, TICK_S, PairConfig, PairRun, agent_layout, finish_runs, start_poses,
-                   tick_counts)
+from .pair import (PAIR_BRAIN, TICK_S, PairConfig, PairRun, agent_layout, finish_runs, in_process_only,
+                   start_poses, tick_counts)
 
 
 def _state(data: bytes) -> NeuralState:
@@ -53,6 +53,7 @@ def run_pairs_bus(stack, seeds, experts, config: PairConfig = PairConfig(), brai
     vanishes mid-run the run pauses until it is back (chains.bus_stack restarts the nodes it
     started) and resumes with the robots at their start poses; see docs/bus.md, "Faults".
     """
+    in_process_only(config)
     seeds, kinds, agent_seeds = agent_layout(seeds, experts, partners)
     n = len(seeds)
     if 2 * n != len(stack.prefixes):

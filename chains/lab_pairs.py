@@ -31,7 +31,7 @@ from controller.topics import alive_key, topic
 
 from . import nodes
 from .bus_stack import BusStack
-from .pair import PAIR_BRAIN, PairConfig, PairRun, agent_layout, finish_runs
+from .pair import PAIR_BRAIN, PairConfig, PairRun, agent_layout, finish_runs, in_process_only
 
 HOMING_TIMEOUT_S = 60.0
 POSE_LOST_S = 0.5         # a robot the tracker has not reported for this long (lab time, and wall time) is lost
@@ -190,6 +190,7 @@ def run_pairs_lab(stack, seeds, experts, config: PairConfig = PairConfig(), brai
                   log=print) -> tuple[list[PairRun], NeuralState | None]:
     """As run_pairs, in the lab of ``stack`` (chains.lab_pairs.lab_stack): its robots run the pairs,
     as many at a time as it has pairs of robots."""
+    in_process_only(config)
     seeds, kinds, agent_seeds = agent_layout(seeds, experts, partners)
     params = PAIR_BRAIN if brain_params is None else brain_params
     network = dancer_network()

@@ -44,6 +44,10 @@ class PairConfig:
     final_window_s: float = 120.0        # final success = mean success over the last 2 minutes
     task: TaskParams = PAIR_TASK
     action: ActionParams = field(default_factory=ActionParams)
+    # A probe, off in every experiment (docs/reproduction.md, "Crashes that last"): after a judged crash
+    # the pair stalls (wheels at zero) until the episode's reset, as Stage stalls colliding robots, and
+    # the crash is punished again every tick for the first crash_stall_s of the stall.
+    crash_stall_s: float = 0.0
 
 
 @dataclass
@@ -52,11 +56,17 @@ class PairRun:
     expert: str
     responses: list = field(default_factory=list)   # (t_s, episode, letter) of every learner response
     agent0_responses: list = field(default_factory=list)   # the same for agent0 (expert or teacher)
-    outcomes: list = field(default_factory=list)    # (t_s, episode, "dance" | "crash", da)
+    outcomes: list = field(default_factory=list)    # (t_s, episode, "dance" | "crash" | "stall", da)
     episode_success: list = field(default_factory=list)   # (t_end_s, success or None) after each episode
     episode_weights: list = field(default_factory=list)   # weights at each episode end
     final_success: float | None = None
     final_weights: np.ndarray | None = None
+
+
+def in_process_only(config: PairConfig) -> None:
+    """The crash-stall probe lives in run_pairs' loop; the bus and lab paths do not implement it."""
+    if config.crash_stall_s:
+        raise ValueError("crash_stall_s is a probe of the in-process simulation; --bus and --lab runs do not support it")
 
 
 def make_world(seeds, config: PairConfig) -> SimBackend:
@@ -164,7 +174,13 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     recordings = {(r, e): EpisodeRecording(r, e) for r, e in record}
     runs_recorded = {r for r, _ in record}
 
+    stalled = np.zeros(n, dtype=bool)
+    stall_ticks = np.zeros(n, dtype=np.int64)
+    punish_ticks = round(config.crash_stall_s / TICK_S)
+
     def reset_all():
+        stalled[:] = False
+        stall_ticks[:] = 0
         for k in range(n):
             world.place(2 * k, expert_pose)
             world.place(2 * k + 1, learner_pose)
@@ -178,6 +194,8 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
         episode = tick // reset_every
         raw = world.read_proximity()
         wheels = agents.tick(raw, da_robots)
+        if punish_ticks:
+            wheels = np.where(np.repeat(stalled, 2)[:, None], 0.0, wheels)
         world.set_wheel_speeds(wheels)
         world.advance(TICK_S)
         t = round((tick + 1) * TICK_S, 6)
@@ -186,7 +204,15 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
             log = runs[i // 2].responses if i % 2 else runs[i // 2].agent0_responses
             log.append((t, episode, LETTER[int(events[i])]))
         judged = observer.update(t, world.poses().reshape(n, 2, 3))
-        da_robots = np.repeat(judged.da, 2)
+        da = judged.da
+        if punish_ticks:
+            held = stalled & (judged.outcome != OUTCOME_CRASH) & (stall_ticks < punish_ticks)
+            da = np.where(held, config.task.da_punish, da)
+            stall_ticks[stalled] += 1
+            stalled |= judged.outcome == OUTCOME_CRASH
+            for k in np.flatnonzero(held):
+                runs[k].outcomes.append((t, episode, "stall", float(da[k])))
+        da_robots = np.repeat(da, 2)
         if runs_recorded:
             poses = world.poses()
             for k in runs_recorded:
