@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from calibrate_pair import parse_spec, success_at  # noqa: E402
-from chains.emergence import median_discovery_time, run_emergence  # noqa: E402
+from chains.emergence import RULES, median_discovery_time, run_emergence  # noqa: E402
 from chains.pair import PAIR_BRAIN, PAIR_TASK, PairConfig, run_pairs  # noqa: E402
 from controller.behaviours import ActionParams  # noqa: E402
 
@@ -57,8 +57,8 @@ def pair_config(overrides: dict, **fields) -> PairConfig:
     return PairConfig(task=task, action=action, **{**groups_of(overrides)["pair"], **fields})
 
 
-def emergence(seeds, config: PairConfig, brain, threshold: float):
-    found = run_emergence(seeds, config, brain, threshold)
+def emergence(seeds, config: PairConfig, brain, threshold: float, rule: str = "pair"):
+    found = run_emergence(seeds, config, brain, threshold, rule=rule)
     times = [d.discovered_s for d in found if d.discovered_s is not None]
     return {"n": len(found), "found": len(times), "first": min(times, default=None),
             "median": median_discovery_time(times, len(found)), "last": max(times, default=None),
@@ -67,7 +67,7 @@ def emergence(seeds, config: PairConfig, brain, threshold: float):
 
 
 def evaluate(overrides: dict, n_pairs: int, n_emergence: int, n_conditions: int, seed0: int,
-             emergence_seed0: int, conditions_seed0: int) -> dict:
+             emergence_seed0: int, conditions_seed0: int, conditions_rule: str = "pair") -> dict:
     _, brain, _ = build(overrides)
     t0 = time.perf_counter()
     seeds = list(range(seed0, seed0 + n_pairs))
@@ -81,7 +81,7 @@ def evaluate(overrides: dict, n_pairs: int, n_emergence: int, n_conditions: int,
     out["conditions"] = []
     for r, p in CONDITIONS[:4] if n_conditions else []:
         cond = dataclasses.replace(hour, task=dataclasses.replace(hour.task, da_reward=r, da_punish=p))
-        found = emergence(range(conditions_seed0, conditions_seed0 + n_conditions), cond, brain, 0.8)
+        found = emergence(range(conditions_seed0, conditions_seed0 + n_conditions), cond, brain, 0.8, conditions_rule)
         out["conditions"].append(found)
     out["wall"] = time.perf_counter() - t0
     return out
@@ -109,6 +109,8 @@ def main() -> None:
     parser.add_argument("--seed0", type=int, default=0, help="first isolated-pair seed")
     parser.add_argument("--emergence-seed0", type=int, default=1000, help="first naive-pair seed")
     parser.add_argument("--conditions-seed0", type=int, default=2000, help="first seed of each reward condition")
+    parser.add_argument("--conditions-rule", choices=RULES, default="pair",
+                        help="discovery rule of the Fig. 6.3 conditions (chains.emergence.discovery; default pair)")
     args = parser.parse_args()
     print("| setting | " + " | ".join(f"pairs {m} min" for m in THESIS_PAIRS)
           + " | emergence first / median / last (min) | found, R/L | by 20 min"
@@ -120,7 +122,7 @@ def main() -> None:
     for spec in args.spec or [""]:
         print(row(spec or "(pair constants)", evaluate(parse_spec(spec), args.pairs, args.emergence,
                                                        args.conditions, args.seed0, args.emergence_seed0,
-                                                       args.conditions_seed0)), flush=True)
+                                                       args.conditions_seed0, args.conditions_rule)), flush=True)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ from .pair import PairConfig, success_series
 
 ROLLING = 10          # §4.2.1: an agent's rate after an episode is over its last 10 responses
 WINDOW_S = 120.0      # §6.1.3: "mean response rates ... in the last 2 minutes"
-RULES = ("pair", "any-agent-raw")
+RULES = ("pair", "any-agent", "any-agent-raw")
 
 
 @dataclass
@@ -44,38 +44,48 @@ def rolling_rates(responses, episode_ends, window: int = ROLLING) -> list[dict]:
     return [{d: series[d][i][1] or 0.0 for d in series} for i in range(len(ends))]
 
 
-def pair_rates(run, episode_ends, window_s: float = WINDOW_S, rolling: int = ROLLING) -> list[tuple]:
-    """(t_end, {R, L, N}) after each episode: the pair's mean response rates over the last ``window_s``.
-
-    Each agent's rolling rates (``rolling_rates``) are averaged over the episode ends in
-    (t_end - window_s, t_end]; the pair's rate is the mean of its two agents' rates.
-    """
+def agent_rates(run, episode_ends, window_s: float = WINDOW_S, rolling: int = ROLLING) -> list[list[dict]]:
+    """Per agent (agent0, agent1), after each episode: its rolling rates (``rolling_rates``) averaged
+    over the episode ends in (t_end - window_s, t_end]."""
     ends = list(episode_ends)
-    per_agent = [rolling_rates(log, ends, rolling) for log in (run.agent0_responses, run.responses)]
-    out, lo = [], 0
-    for i, t_end in enumerate(ends):
-        while ends[lo] <= t_end - window_s + 1e-9:
-            lo += 1
-        n = len(per_agent) * (i + 1 - lo)
-        out.append((t_end, {d: sum(a[j][d] for a in per_agent for j in range(lo, i + 1)) / n
-                            for d in ("R", "L", "N")}))
+    out = []
+    for log in (run.agent0_responses, run.responses):
+        rolled, rates, lo = rolling_rates(log, ends, rolling), [], 0
+        for i, t_end in enumerate(ends):
+            while ends[lo] <= t_end - window_s + 1e-9:
+                lo += 1
+            rates.append({d: sum(rolled[j][d] for j in range(lo, i + 1)) / (i + 1 - lo) for d in ("R", "L", "N")})
+        out.append(rates)
     return out
+
+
+def pair_rates(run, episode_ends, window_s: float = WINDOW_S, rolling: int = ROLLING) -> list[tuple]:
+    """(t_end, {R, L, N}) after each episode: the pair's mean response rates over the last ``window_s``,
+    the mean of its two agents' ``agent_rates``."""
+    ends = list(episode_ends)
+    a, b = agent_rates(run, ends, window_s, rolling)
+    return [(t, {d: (x[d] + y[d]) / 2 for d in ("R", "L", "N")}) for t, x, y in zip(ends, a, b)]
 
 
 def discovery(run, episode_ends, threshold: float, window_s: float = WINDOW_S, rule: str = "pair") -> tuple:
     """(time, direction) of the first episode end, at least ``window_s`` in, at which the pair is dancing.
 
     ``rule="pair"``: the pair's mean R or L rate (``pair_rates``) exceeds ``threshold``.
+    ``rule="any-agent"``: either agent's own R or L rate (``agent_rates``) exceeds it (a reading of
+    Fig. 6.3's "maximum response rate" kept for comparison; docs/reproduction.md).
     ``rule="any-agent-raw"``: the pre-issue-4 rule, either agent's share of R or L among its own
     responses in the last ``window_s`` exceeds ``threshold``. (None, None) if never.
     """
-    if rule == "pair":
-        for t_end, rates in pair_rates(run, episode_ends, window_s):
+    if rule in ("pair", "any-agent"):
+        ends = list(episode_ends)
+        series = [[r for _, r in pair_rates(run, ends, window_s)]] if rule == "pair" else agent_rates(run, ends, window_s)
+        for i, t_end in enumerate(ends):
             if t_end < window_s - 1e-9:
                 continue
-            for d in ("R", "L"):
-                if rates[d] > threshold + 1e-9:      # strictly above ("higher than 90%"), float-safe
-                    return t_end, d
+            for rates in series:
+                for d in ("R", "L"):
+                    if rates[i][d] > threshold + 1e-9:      # strictly above ("higher than 90%"), float-safe
+                        return t_end, d
         return None, None
     if rule != "any-agent-raw":
         raise ValueError(f"rule must be one of {RULES}")

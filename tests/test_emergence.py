@@ -48,6 +48,17 @@ def test_one_agent_on_a_streak_is_not_a_dancing_pair():
     assert discovery(run, ENDS, 0.9) == (None, None)
     # the pre-issue-4 per-agent rule counted it as discovered after the first 2 minutes
     assert discovery(run, ENDS, 0.9, rule="any-agent-raw") == (120.0, "L")
+    # so does the per-agent reading of the §4.2.1 rates: agent0's L rate is 1.0 from the start
+    assert discovery(run, ENDS, 0.9, rule="any-agent") == (120.0, "L")
+
+
+def test_any_agent_rule_takes_the_agent_that_gets_there_first():
+    run = PairRun(seed=0, expert="learner")
+    run.agent0_responses = one_per_episode(alternating_then("R", n_alt=20))
+    run.responses = one_per_episode(alternating_then("R"))
+    # agent1 alone: window 15..22 first above 0.9 (0.925), as in the pair test below; agent0 is later
+    assert discovery(run, ENDS, 0.9, rule="any-agent") == (330.0, "R")
+    assert discovery(run, ENDS, 0.9)[0] > 330.0                 # the pair's mean waits for agent0
 
 
 def test_both_agents_dancing_is_discovered_after_the_thesis_window():
