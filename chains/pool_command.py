@@ -40,6 +40,11 @@ def _header(*columns: str) -> list[str]:
     return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
 
 
+def _section(title: str, *columns: str) -> list[str]:
+    """A section heading and the header of its table."""
+    return [f"## {title}", "", *_header(*columns)]
+
+
 def load_programme(path: Path) -> dict:
     """Every sub-experiment summary of one `run thesis` directory, by sub-folder name."""
     path = Path(path)
@@ -69,8 +74,8 @@ def _minutes(s) -> str:
 
 
 def pair_rows(programmes) -> list[str]:
-    rows = ["## Isolated pairs (Figs. 4.12, 4.13): mean final success", "",
-            *_header("t_learn", "per seed set", "pooled mean (sd), runs", "thesis")]
+    rows = _section("Isolated pairs (Figs. 4.12, 4.13): mean final success",
+                    "t_learn", "per seed set", "pooled mean (sd), runs", "thesis")
     for t in PAIR_TIMES:
         per_set = [[r["final_success"] for r in p[f"pairs/t_learn_{t}"]["runs"] if r["final_success"] is not None]
                    if f"pairs/t_learn_{t}" in p else [] for p in programmes]
@@ -88,9 +93,9 @@ def _chains(programmes, name):
 
 
 def chain_rows(programmes) -> list[str]:
-    rows = ["## Transmission chains (Fig. 5.4): share of chains failed by generation g", "",
-            *_header("t_learn", "failed by generation 9, per seed set", "pooled by generation 1 / 3 / 9",
-                     "pooled by 9, 95% interval", "thesis", "p: 10 chains of ours giving the thesis's count")]
+    rows = _section("Transmission chains (Fig. 5.4): share of chains failed by generation g",
+                    "t_learn", "failed by generation 9, per seed set", "pooled by generation 1 / 3 / 9",
+                    "pooled by 9, 95% interval", "thesis", "p: 10 chains of ours giving the thesis's count")
     for t in CHAIN_TIMES:
         per_set = _chains(programmes, f"chain_{t}")
         pooled = [c for s in per_set for c in s if c.initial]
@@ -110,10 +115,9 @@ def chain_rows(programmes) -> list[str]:
 
 
 def inheritance_rows(programmes) -> list[str]:
-    rows = ["## Inheritance (Table 5.1): R² of the identity line, footnote 4", "",
-            *_header("t_learn", "success rate: per seed set", "pooled", "thesis",
-                     "weight ratio (log10): per seed set", "pooled", "thesis",
-                     "weight ratio above success rate (sets)")]
+    rows = _section("Inheritance (Table 5.1): R² of the identity line, footnote 4",
+                    "t_learn", "success rate: per seed set", "pooled", "thesis",
+                    "weight ratio (log10): per seed set", "pooled", "thesis", "weight ratio above success rate (sets)")
 
     def r2(chains, measure, log=False):
         return metrics.r2_identity(metrics.inheritance_points(chains, measure), log=log)
@@ -201,10 +205,10 @@ def emergence_rows(programmes) -> list[str]:
 
 
 def long_chain_rows(programmes) -> list[str]:
-    rows = ["## Long chains without experts (§6.2)", "",
-            *_header("t_learn", "chains", "dancing first emerged: generations", "at 2–5", "at 1", "never",
-                     "breakdowns per chain", "chains with a behaviour swap", "inheritance categories (Fig. 6.6)",
-                     "thesis")]
+    rows = _section("Long chains without experts (§6.2)",
+                    "t_learn", "chains", "dancing first emerged: generations", "at 2–5", "at 1", "never",
+                    "breakdowns per chain", "chains with a behaviour swap", "inheritance categories (Fig. 6.6)",
+                    "thesis")
     for t in ("12m", "15m"):
         name = f"long_chain_{t}"
         records = [c for p in programmes if name in p for c in p[name]["chains"]]
