@@ -145,8 +145,8 @@ def chain_figure(chains, path: Path, t_learn: float) -> None:
     ax_s.axhline(metrics.FAILED_BELOW, color="k", ls=":", lw=0.8)
     ax_s.set_ylabel("rate of the initial direction")
     ax_s.set_ylim(-0.02, 1.02)
-    ax_s.set_title(f"{len(chains)} chain(s), t_learn {label(t_learn)} (red: R expert, green: L, grey: none; "
-                   "grey lines show the rate of R)")
+    ax_s.set_title(f"{len(chains)} chain(s), t_learn {label(t_learn)}\n(red: R expert, green: L expert; "
+                   "grey: no expert, the rate of R)", fontsize=10)
     ax_w.set_ylabel("w_L / w_R")
     ax_w.set_xlabel("generation")
     fig.tight_layout()

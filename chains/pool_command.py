@@ -6,11 +6,11 @@ chance. Pooling K programmes run with different ``--seed`` values gives each sta
 sample and, where the thesis gives a count, the probability that a sample of the thesis's size drawn
 from our model would give a count as far from ours as the thesis's (an exact binomial test).
 
-Reads only the programmes' summary.json files; writes markdown (``--out FILE``, else stdout).
+Reads only the programmes' summary.json files; writes markdown (``--out FILE``, with the pooled
+programme figures beside it, chains.programme_figures; else the markdown to stdout).
 """
 from __future__ import annotations
 
-import json
 import math
 import statistics
 from pathlib import Path
@@ -21,19 +21,11 @@ from . import metrics
 from .chain import chains_from_records
 from .durations import label
 from .emergence import median_discovery_time
+from .programme_figures import draw_programmes
+from .programmes import PoolError, chain_sets, discovery_times, load_programme
 from .stats import binomial_p, sign_test, wilson_interval
-from .thesis_command import (CHAIN_TIMES, PAIR_TIMES, REWARD_CONDITIONS, THESIS_CHAINS, THESIS_PAIRS,
-                             THESIS_TABLE_51)
-
-# Counts the thesis states outright (§5.3, Fig. 5.4): (failed chains, chains) by generation 9.
-THESIS_FAILED_BY_9 = {"12m": (4, 10), "15m": (0, 10), "20m": (0, 10)}
-THESIS_EMERGENCE = {"first_min": 8, "median_min": 22, "last_min": 47, "R": 27, "L": 33}
-LONG_CHAIN_EARLY = (2, 5)          # §6.2: dancing first emerges at generations 2-5 in all 8 chains
-
-
-class PoolError(Exception):
-    pass
-
+from .thesis_values import (CHAIN_TIMES, LONG_CHAIN_EARLY, PAIR_TIMES, REWARD_CONDITIONS, THESIS_CHAINS,
+                            THESIS_EMERGENCE, THESIS_FAILED_BY_9, THESIS_PAIRS, THESIS_TABLE_51)
 
 def _header(*columns: str) -> list[str]:
     """A markdown table's header row and separator."""
@@ -43,21 +35,6 @@ def _header(*columns: str) -> list[str]:
 def _section(title: str, *columns: str) -> list[str]:
     """A section heading and the header of its table."""
     return [f"## {title}", "", *_header(*columns)]
-
-
-def load_programme(path: Path) -> dict:
-    """Every sub-experiment summary of one `run thesis` directory, by sub-folder name."""
-    path = Path(path)
-    files = sorted(path.glob("*/summary.json")) + sorted(path.glob("*/*/summary.json")) if path.is_dir() else []
-    found = {}
-    for f in files:
-        try:
-            found[f.parent.relative_to(path).as_posix()] = json.loads(f.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise PoolError(f"{f}: not a readable summary ({e})") from None
-    if not found:
-        raise PoolError(f"{path}: no sub-experiment summary.json found (is this a `run thesis --out` directory?)")
-    return found
 
 
 def _seed(programme: dict) -> str:
@@ -88,16 +65,12 @@ def pair_rows(programmes) -> list[str]:
     return rows
 
 
-def _chains(programmes, name):
-    return [chains_from_records(p[name]["chains"]) if name in p else [] for p in programmes]
-
-
 def chain_rows(programmes) -> list[str]:
     rows = _section("Transmission chains (Fig. 5.4): share of chains failed by generation g",
                     "t_learn", "failed by generation 9, per seed set", "pooled by generation 1 / 3 / 9",
                     "pooled by 9, 95% interval", "thesis", "p: 10 chains of ours giving the thesis's count")
     for t in CHAIN_TIMES:
-        per_set = _chains(programmes, f"chain_{t}")
+        per_set = chain_sets(programmes, f"chain_{t}")
         pooled = [c for s in per_set for c in s if c.initial]
         if not pooled:
             continue
@@ -125,7 +98,7 @@ def inheritance_rows(programmes) -> list[str]:
     success = lambda a: a.success  # noqa: E731
     ratio = lambda a: a.weight_ratio  # noqa: E731
     for i, t in enumerate(CHAIN_TIMES):
-        per_set = [s for s in _chains(programmes, f"chain_{t}") if s]
+        per_set = [s for s in chain_sets(programmes, f"chain_{t}") if s]
         if not per_set:
             continue
         pooled = [c for s in per_set for c in s]
@@ -136,10 +109,6 @@ def inheritance_rows(programmes) -> list[str]:
                     f"{THESIS_TABLE_51['SR'][i]:.2f} | {' / '.join(map(_fmt, wr))} | {_fmt(r2(pooled, ratio, log=True))} | "
                     f"{THESIS_TABLE_51['WR'][i]:.2f} | {above} of {len(per_set)} |")
     return rows
-
-
-def _times(summary) -> list[float | None]:
-    return [p["discovered_s"] for p in summary["pairs"]]
 
 
 def _discovery_stats(times) -> dict:
@@ -157,7 +126,7 @@ def emergence_rows(programmes) -> list[str]:
     rows = ["## Emergence (Figs. 6.2, 6.3): minutes to discover dancing", ""]
     sets = [p["emergence"] for p in programmes if "emergence" in p]
     if sets:
-        pooled = [t for s in sets for t in _times(s)]
+        pooled = [t for s in sets for t in discovery_times(s)]
         st = _discovery_stats(pooled)
         r = sum(s["directions"]["R"] for s in sets)
         l = sum(s["directions"]["L"] for s in sets)
@@ -166,7 +135,7 @@ def emergence_rows(programmes) -> list[str]:
         rows += [*_header("naive pairs, 1 h, 90%", "per seed set: first / median / last", "pooled: discovered",
                           "first", "quartiles", "median", "last", "share by 22 min", "R / L (p of balance)",
                           "thesis"),
-                 f"| Fig. 6.2 | {' ; '.join(' / '.join(_minutes(_discovery_stats(_times(s))[k]) for k in ('first', 'median', 'last')) for s in sets)} | "
+                 f"| Fig. 6.2 | {' ; '.join(' / '.join(_minutes(_discovery_stats(discovery_times(s))[k]) for k in ('first', 'median', 'last')) for s in sets)} | "
                  f"{st['found']}/{st['n']} | {_minutes(st['first'])} | {_minutes(st['q1'])} to {_minutes(st['q3'])} | "
                  f"{_minutes(st['median'])} | {_minutes(st['last'])} | {share22:.2f} | {r} / {l} ({binomial_p(r, r + l, 0.5):.2g}) | "
                  f"60/60; first {th['first_min']}, median {th['median_min']}, all by {th['last_min']}; "
@@ -181,9 +150,9 @@ def emergence_rows(programmes) -> list[str]:
             continue
         conditions[(reward, punish)] = [{(k, pair["seed"]): pair["discovered_s"] for pair in s["pairs"]}
                                         for k, s in enumerate(sets)]
-        pooled = [t for s in sets for t in _times(s)]
+        pooled = [t for s in sets for t in discovery_times(s)]
         st = _discovery_stats(pooled)
-        rows.append(f"| {reward:g}, {punish:g} | {' / '.join(_minutes(_discovery_stats(_times(s))['median']) for s in sets)} | {st['found']}/{st['n']} | "
+        rows.append(f"| {reward:g}, {punish:g} | {' / '.join(_minutes(_discovery_stats(discovery_times(s))['median']) for s in sets)} | {st['found']}/{st['n']} | "
                     f"{_minutes(st['first'])} | {_minutes(st['q1'])} to {_minutes(st['q3'])} | {_minutes(st['median'])} | "
                     f"{_minutes(st['last'])} | {sum(t is not None and t <= 1200 for t in pooled) / len(pooled):.2f} |")
     rows += ["", "Paired over the same seeds (each condition runs the same pairs; a pair that never discovers counts "
@@ -227,24 +196,28 @@ def long_chain_rows(programmes) -> list[str]:
     return rows
 
 
-def pool_markdown(paths) -> str:
-    programmes = [load_programme(p) for p in paths]
+def pool_markdown(programmes, figures=()) -> str:
+    """The pooled report of ``programmes`` (chains.programmes.load_programme), linking ``figures``."""
     seeds = [_seed(p) for p in programmes]
     lines = [f"# Thesis programme pooled over {len(programmes)} seed sets", "",
              "Seed sets (`run thesis --seed`): " + ", ".join(seeds) + ". Per-seed-set values are listed in that order.", ""]
     for block in (pair_rows, chain_rows, inheritance_rows, emergence_rows, long_chain_rows):
         lines += block(programmes) + [""]
+    if figures:
+        lines += ["## Figures (pooled)", ""] + [f"![]({f})" for f in figures] + [""]
     return "\n".join(lines)
 
 
 def main(args) -> int:
     try:
-        text = pool_markdown([Path(p) for p in args.dirs])
+        programmes = [load_programme(Path(p)) for p in args.dirs]
     except PoolError as e:
         raise SystemExit(f"error: {e}") from None
-    if args.out:
-        atomic_write_bytes(Path(args.out), text.encode())
-        print(f"wrote {args.out}")
-    else:
-        print(text)
+    if not args.out:
+        print(pool_markdown(programmes))
+        return 0
+    out = Path(args.out)
+    figures = draw_programmes(programmes, out.parent, prefix=f"{out.stem}_")
+    atomic_write_bytes(out, pool_markdown(programmes, figures).encode())
+    print(f"wrote {out} and {len(figures)} figures beside it")
     return 0

@@ -11,19 +11,12 @@ from pathlib import Path
 
 from . import results
 from .durations import label
+from .programme_figures import draw_programmes
+from .programmes import load_programme
+from .thesis_values import (CHAIN_TIMES, PAIR_TIMES, REWARD_CONDITIONS, THESIS_CHAINS, THESIS_PAIRS, THESIS_SOCIETY,
+                            THESIS_TABLE_51)
 
 RESUMABLE = True      # `python -m chains resume DIR` re-enters it: finished sub-experiments are kept, an interrupted chain resumes
-PAIR_TIMES = ["1m", "3m", "5m", "7m", "10m", "12m", "15m", "20m"]
-CHAIN_TIMES = ["1m", "3m", "5m", "7m", "10m", "12m", "15m", "20m"]
-REWARD_CONDITIONS = [(1.0, -0.5), (1.0, -1.0), (0.5, -0.5), (0.5, -1.0)]
-THESIS_PAIRS = {"5m": "0.65 (0.17)", "7m": "0.78 (0.18)", "10m": "0.95 (0.10)", "12m": "0.99 (0.05)",
-                "15m": "≈ 1", "20m": "≈ 1"}
-THESIS_CHAINS = {"1m": "nearly all fail from generation 1", "3m": "most fail by generation 3",   # §5.3, §5.4
-                 "5m": "most fail by generation 3", "10m": "most fail by generation 9", "12m": "4 of 10 failed by generation 9",
-                 "15m": "none fail in 10 generations", "20m": "none fail in 10 generations"}
-THESIS_TABLE_51 = {"SR": [-1.2269, -0.9449, -0.8894, -0.3604, 0.1025, -0.2467, -0.7068, 1.0000],   # per CHAIN_TIMES
-                   "WR": [-1.2068, -1.6615, -0.5618, 0.2502, 0.2221, 0.6204, 0.6995, 0.9459]}
-THESIS_SOCIETY = {"1m": "E", "3m": "E", "5m": "E", "10m": "A", "12m": "A", "15m": "B", "20m": "B"}   # Table 7.1
 
 
 def plan(scale: float) -> list[tuple[str, list[str]]]:
@@ -47,11 +40,12 @@ def run(args, params) -> dict:
     out = Path(args.out)
     extra = ["--seed", str(args.seed), "--no-progress"] + (["--workers", str(args.workers)] if args.workers > 1 else []) \
         + (["--dask", args.dask] if args.dask else []) + [x for s in args.set for x in ("--set", s)]
+    earlier = _load(out / "summary.json") or {}
     timings = {}
     for name, argv in plan(args.scale):
         sub = out / name
         if (sub / "summary.json").exists():          # done in an earlier, interrupted run of this command
-            timings[name] = None
+            timings[name] = earlier.get("wall_s", {}).get(name)
             continue
         start = time.perf_counter()
         print(f"[thesis] {name}: python -m chains run {' '.join(argv)}", flush=True)
@@ -60,6 +54,7 @@ def run(args, params) -> dict:
     summary = {"experiment": "thesis", "command": results.command_line(), "scale": args.scale,
                "versions": results.versions(), "wall_s": timings,
                "total_wall_s": sum(t for t in timings.values() if t is not None)}
+    summary["figures"] = draw_programmes([load_programme(out)], out)
     results.write_json(out / "summary.json", summary)
     (out / "report.md").write_text(report_markdown(out, summary))
     return summary
@@ -133,8 +128,11 @@ def report_markdown(out: Path, summary: dict) -> str:
             cats = s["inheritance"]["l_rate_categories"]
             lines.append(f"| {t} | inheritance (Fig. 6.6) | " + ", ".join(f"{k} {v}" for k, v in cats.items())
                          + f" | society {s['society_type']} | | stable > matching; recoveries ≥ drops |")
-    lines += ["", "Figures: `pairs/success_vs_t_learn.png`, `chain_*/chains.png`, `emergence*/emergence.png`, "
-              "`long_chain_*/chains.png`.", ""]
+    figures = summary.get("figures", [])
+    if figures:
+        lines += ["", "## Figures across the programme", ""] + [f"![]({f})" for f in figures]
+    lines += ["", "Figures of each experiment: `pairs/success_vs_t_learn.png`, `chain_*/chains.png` and "
+              "`chain_*/inheritance.png`, `emergence*/emergence.png`, `long_chain_*/chains.png`.", ""]
     return "\n".join(lines)
 
 

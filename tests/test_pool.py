@@ -6,6 +6,7 @@ import pytest
 
 from chains.cli import main
 from chains.pool_command import PoolError, pool_markdown
+from chains.programmes import load_programme
 from chains.stats import binomial_p, sign_test, wilson_interval
 
 
@@ -48,7 +49,7 @@ def programme(root, seed, failing, times):
 def test_pool_counts_chains_pairs_and_paired_conditions_over_all_seed_sets(tmp_path):
     a = programme(tmp_path / "a", 0, failing=1, times=[300.0, 600.0])
     b = programme(tmp_path / "b", 100, failing=2, times=[900.0, None])
-    md = pool_markdown([a, b])
+    md = pool_markdown([load_programme(a), load_programme(b)])
     assert "Seed sets (`run thesis --seed`): 0, 100." in md
     assert "| 5m | 0.75 / 0.75 | 0.75 (0.25), 4 | 0.65 (0.17) |" in md
     # 1 of 4 and 2 of 4 failed at generation 2 -> pooled 3 of 8; p of the thesis's 4 of 10 under p = 3/8
@@ -63,13 +64,21 @@ def test_pool_counts_chains_pairs_and_paired_conditions_over_all_seed_sets(tmp_p
 
 def test_pool_refuses_a_directory_without_summaries(tmp_path):
     with pytest.raises(PoolError, match="no sub-experiment summary.json"):
-        pool_markdown([tmp_path])
+        load_programme(tmp_path)
     with pytest.raises(SystemExit, match="error: .*no sub-experiment"):
         main(["pool", str(tmp_path)])
 
 
-def test_pool_writes_its_report_atomically(tmp_path, capsys):
+def test_pool_writes_its_report_and_the_pooled_figures(tmp_path):
     a = programme(tmp_path / "a", 0, failing=0, times=[300.0, 600.0])
-    out = tmp_path / "pooled.md"
-    assert main(["pool", str(a), "--out", str(out)]) == 0
-    assert out.read_text().startswith("# Thesis programme pooled over 1 seed sets")
+    b = programme(tmp_path / "b", 100, failing=2, times=[900.0, None])
+    out = tmp_path / "report" / "pooled.md"
+    out.parent.mkdir()
+    assert main(["pool", str(a), str(b), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert text.startswith("# Thesis programme pooled over 2 seed sets")
+    # the chains and the reward conditions are there, the naive-pair Fig. 6.2 is not
+    for name in ("pooled_fig5_4_fail_rate.png", "pooled_fig5_5_half_life.png", "pooled_table5_1_r2.png",
+                 "pooled_fig6_3_reward_conditions.png"):
+        assert (out.parent / name).stat().st_size > 10_000 and f"![]({name})" in text
+    assert not (out.parent / "pooled_fig6_2_emergence.png").exists()

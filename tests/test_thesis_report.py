@@ -29,3 +29,30 @@ def test_report_shows_medians_over_all_pairs_and_the_long_chains_swaps(tmp_path)
     assert "| 12m | 7 | 2 | 3 | 1 | emerges at generations 2–5" in md
     assert "| 12m | inheritance (Fig. 6.6) | stable 5, drops 1 | society A | |" in md
     assert "generations 1..9 (10 generations: A0 and 9 learners)" in md
+
+
+def test_run_thesis_end_to_end_on_a_tiny_plan(tmp_path, monkeypatch):
+    """The programme runner itself, on a plan of the thesis's shape with tiny sizes: every sub-experiment's
+    summary, the report and the programme figures (Figs. 5.4, 5.5, 6.2, 6.3, Table 5.1)."""
+    from chains import thesis_command
+    from chains.cli import main
+
+    def tiny(scale):
+        return [("pairs", ["pair", "--runs", "2", "--t-learn", "1m,2m", "--no-render"]),
+                ("chain_1m", ["chain", "--runs", "2", "--generations", "3", "--t-learn", "1m"]),
+                ("chain_2m", ["chain", "--runs", "2", "--generations", "3", "--t-learn", "2m"]),
+                ("emergence", ["emergence", "--runs", "2", "--t-learn", "3m"]),
+                ("emergence_da1_-0.5", ["emergence", "--runs", "2", "--t-learn", "3m", "--threshold", "0.8"]),
+                ("long_chain_12m", ["long-chain", "--runs", "2", "--generations", "3", "--t-learn", "1m"])]
+
+    monkeypatch.setattr(thesis_command, "plan", tiny)
+    monkeypatch.setattr(thesis_command, "CHAIN_TIMES", ["1m", "2m"])
+    out = tmp_path / "thesis"
+    assert main(["run", "thesis", "--out", str(out), "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["wall_s"]) == {name for name, _ in tiny(1)}
+    report = (out / "report.md").read_text()
+    for name in ("fig5_4_fail_rate.png", "fig5_5_half_life.png", "table5_1_r2.png", "fig6_2_emergence.png",
+                 "fig6_3_reward_conditions.png"):
+        assert name in summary["figures"] and (out / name).stat().st_size > 10_000 and f"![]({name})" in report
+    assert "| 1m | " in report and "| 12m | " in report       # a chain row and a long-chain row
