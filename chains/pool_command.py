@@ -22,7 +22,7 @@ from .chain import chains_from_records
 from .durations import label
 from .emergence import median_discovery_time
 from .programme_figures import draw_programmes
-from .programmes import PoolError, chain_sets, discovery_times, load_programme
+from .programmes import ProgrammeError, chain_sets, discovery_times, load_programme
 from .stats import binomial_p, sign_test, wilson_interval
 from .thesis_values import (CHAIN_TIMES, LONG_CHAIN_EARLY, PAIR_TIMES, REWARD_CONDITIONS, THESIS_CHAINS,
                             THESIS_EMERGENCE, THESIS_FAILED_BY_9, THESIS_PAIRS, THESIS_TABLE_51)
@@ -211,7 +211,7 @@ def pool_markdown(programmes, figures=()) -> str:
 def main(args) -> int:
     try:
         programmes = [load_programme(Path(p)) for p in args.dirs]
-    except PoolError as e:
+    except ProgrammeError as e:
         raise SystemExit(f"error: {e}") from None
     if not args.out:
         print(pool_markdown(programmes))

@@ -7,8 +7,8 @@ from pathlib import Path
 from .chain import chains_from_records
 
 
-class PoolError(Exception):
-    pass
+class ProgrammeError(Exception):
+    """A directory that is not a readable `run thesis` programme."""
 
 
 def load_programme(path: Path) -> dict:
@@ -20,9 +20,9 @@ def load_programme(path: Path) -> dict:
         try:
             found[f.parent.relative_to(path).as_posix()] = json.loads(f.read_text())
         except (OSError, json.JSONDecodeError) as e:
-            raise PoolError(f"{f}: not a readable summary ({e})") from None
+            raise ProgrammeError(f"{f}: not a readable summary ({e})") from None
     if not found:
-        raise PoolError(f"{path}: no sub-experiment summary.json found (is this a `run thesis --out` directory?)")
+        raise ProgrammeError(f"{path}: no sub-experiment summary.json found (is this a `run thesis --out` directory?)")
     return found
 
 

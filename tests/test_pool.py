@@ -5,8 +5,8 @@ import json
 import pytest
 
 from chains.cli import main
-from chains.pool_command import PoolError, pool_markdown
-from chains.programmes import load_programme
+from chains.pool_command import pool_markdown
+from chains.programmes import ProgrammeError, load_programme
 from chains.stats import binomial_p, sign_test, wilson_interval
 
 
@@ -63,7 +63,7 @@ def test_pool_counts_chains_pairs_and_paired_conditions_over_all_seed_sets(tmp_p
 
 
 def test_pool_refuses_a_directory_without_summaries(tmp_path):
-    with pytest.raises(PoolError, match="no sub-experiment summary.json"):
+    with pytest.raises(ProgrammeError, match="no sub-experiment summary.json"):
         load_programme(tmp_path)
     with pytest.raises(SystemExit, match="error: .*no sub-experiment"):
         main(["pool", str(tmp_path)])
