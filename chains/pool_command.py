@@ -19,13 +19,12 @@ from controller.state_io import atomic_write_bytes
 
 from . import metrics
 from .chain import chains_from_records
-from .durations import label
 from .emergence import median_discovery_time
 from .programme_figures import draw_programmes
-from .programmes import ProgrammeError, chain_sets, discovery_times, load_programme
+from .programmes import ProgrammeError, chain_sets, discovery_times, load_programme, pooled_discovery_times
 from .stats import binomial_p, sign_test, wilson_interval
 from .thesis_values import (CHAIN_TIMES, LONG_CHAIN_EARLY, PAIR_TIMES, REWARD_CONDITIONS, THESIS_CHAINS,
-                            THESIS_EMERGENCE, THESIS_FAILED_BY_9, THESIS_PAIRS, THESIS_TABLE_51)
+                            THESIS_EMERGENCE, THESIS_FAILED_BY_9, THESIS_PAIRS, THESIS_TABLE_51, condition_folder)
 
 def _header(*columns: str) -> list[str]:
     """A markdown table's header row and separator."""
@@ -126,7 +125,7 @@ def emergence_rows(programmes) -> list[str]:
     rows = ["## Emergence (Figs. 6.2, 6.3): minutes to discover dancing", ""]
     sets = [p["emergence"] for p in programmes if "emergence" in p]
     if sets:
-        pooled = [t for s in sets for t in discovery_times(s)]
+        pooled = pooled_discovery_times(programmes, "emergence")
         st = _discovery_stats(pooled)
         r = sum(s["directions"]["R"] for s in sets)
         l = sum(s["directions"]["L"] for s in sets)
@@ -144,13 +143,14 @@ def emergence_rows(programmes) -> list[str]:
                       "median", "last", "share by 20 min")]
     conditions = {}
     for reward, punish in REWARD_CONDITIONS:
-        name = f"emergence_da{reward:g}_{punish:g}"
+        name = condition_folder(reward, punish)
         sets = [p[name] for p in programmes if name in p]
         if not sets:
             continue
-        conditions[(reward, punish)] = [{(k, pair["seed"]): pair["discovered_s"] for pair in s["pairs"]}
-                                        for k, s in enumerate(sets)]
-        pooled = [t for s in sets for t in discovery_times(s)]
+        # pair k of every condition of one programme shares its seed: key by (programme, seed)
+        conditions[(reward, punish)] = {(i, pair["seed"]): pair["discovered_s"]
+                                        for i, prog in enumerate(programmes) if name in prog for pair in prog[name]["pairs"]}
+        pooled = pooled_discovery_times(programmes, name)
         st = _discovery_stats(pooled)
         rows.append(f"| {reward:g}, {punish:g} | {' / '.join(_minutes(_discovery_stats(discovery_times(s))['median']) for s in sets)} | {st['found']}/{st['n']} | "
                     f"{_minutes(st['first'])} | {_minutes(st['q1'])} to {_minutes(st['q3'])} | {_minutes(st['median'])} | "
@@ -164,7 +164,7 @@ def emergence_rows(programmes) -> list[str]:
     for a, b, thesis in steps:
         if a not in conditions or b not in conditions:
             continue
-        joined = [(sa[key], sb[key]) for sa, sb in zip(conditions[a], conditions[b]) for key in sa if key in sb]
+        joined = [(conditions[a][key], conditions[b][key]) for key in conditions[a] if key in conditions[b]]
         pairs = [(inf if x is None else x, inf if y is None else y) for x, y in joined]
         later = sum(y > x for x, y in pairs)
         earlier = sum(y < x for x, y in pairs)

@@ -15,8 +15,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import metrics  # noqa: E402
-from .programmes import chain_sets, discovery_times  # noqa: E402
-from .thesis_values import CHAIN_TIMES, REWARD_CONDITIONS, THESIS_EMERGENCE, THESIS_TABLE_51  # noqa: E402
+from .programmes import chain_sets, pooled_discovery_times  # noqa: E402
+from .thesis_values import (CHAIN_TIMES, REWARD_CONDITIONS, THESIS_EMERGENCE, THESIS_TABLE_51,  # noqa: E402
+                            condition_folder)
 
 FILES = {"fail_rate": "fig5_4_fail_rate.png", "half_life": "fig5_5_half_life.png",
          "emergence": "fig6_2_emergence.png", "conditions": "fig6_3_reward_conditions.png",
@@ -131,14 +132,13 @@ def draw_programmes(programmes, out: Path, prefix: str = "", what: str = "") -> 
             ours["SR"].append(metrics.r2_identity(metrics.inheritance_points(chains, lambda a: a.success)))
             ours["WR"].append(metrics.r2_identity(metrics.inheritance_points(chains, lambda a: a.weight_ratio), log=True))
         r2_figure(CHAIN_TIMES, ours, THESIS_TABLE_51, name("r2"), f"Table 5.1: inheritance R²{suffix}")
-    emergence = [t for p in programmes if "emergence" in p for t in discovery_times(p["emergence"])]
+    emergence = pooled_discovery_times(programmes, "emergence")
     if emergence:
         discovery_figure({"naive pairs, 90%": emergence}, 3600.0, name("emergence"),
                          f"Fig. 6.2: emergence of dancing{suffix}")
     conditions = {}
     for r, p in REWARD_CONDITIONS:
-        times = [t for prog in programmes if f"emergence_da{r:g}_{p:g}" in prog
-                 for t in discovery_times(prog[f"emergence_da{r:g}_{p:g}"])]
+        times = pooled_discovery_times(programmes, condition_folder(r, p))
         if times:
             conditions[f"DA_r {r:g}, DA_p {p:g}"] = times
     if conditions:

@@ -31,6 +31,11 @@ def chain_sets(programmes, name):
     return [chains_from_records(p[name]["chains"]) if name in p else [] for p in programmes]
 
 
+def pooled_discovery_times(programmes, name) -> list[float | None]:
+    """Every pair's discovery time of emergence sub-experiment ``name``, over all programmes that have it."""
+    return [t for p in programmes if name in p for t in discovery_times(p[name])]
+
+
 def discovery_times(summary) -> list[float | None]:
     """Each pair's discovery time in seconds (None: never) from an emergence summary."""
     return [p["discovered_s"] for p in summary["pairs"]]

@@ -14,7 +14,7 @@ from .durations import label
 from .programme_figures import draw_programmes
 from .programmes import load_programme
 from .thesis_values import (CHAIN_TIMES, PAIR_TIMES, REWARD_CONDITIONS, THESIS_CHAINS, THESIS_PAIRS, THESIS_SOCIETY,
-                            THESIS_TABLE_51)
+                            THESIS_TABLE_51, condition_folder)
 
 RESUMABLE = True      # `python -m chains resume DIR` re-enters it: finished sub-experiments are kept, an interrupted chain resumes
 
@@ -26,7 +26,7 @@ def plan(scale: float) -> list[tuple[str, list[str]]]:
     steps += [(f"chain_{t}", ["chain", "--runs", str(n(10)), "--generations", "10", "--t-learn", t])
               for t in CHAIN_TIMES]
     steps.append(("emergence", ["emergence", "--runs", str(n(60)), "--t-learn", "60m"]))
-    steps += [(f"emergence_da{r:g}_{p:g}", ["emergence", "--runs", str(n(20)), "--t-learn", "60m", "--threshold", "0.8",
+    steps += [(condition_folder(r, p), ["emergence", "--runs", str(n(20)), "--t-learn", "60m", "--threshold", "0.8",
                                             "--da-reward", str(r), "--da-punish", str(p)])
               for r, p in REWARD_CONDITIONS]
     steps += [(f"long_chain_{t}", ["long-chain", "--runs", str(n(4)), "--generations", "50", "--t-learn", t])
@@ -111,7 +111,7 @@ def report_markdown(out: Path, summary: dict) -> str:
                      f"{_median(em)} | {_minutes(em['last_s'])} | {em['directions']['R']} / "
                      f"{em['directions']['L']} | 60/60; 8, 22, 47 min; 27 / 33 |")
     for r, p in REWARD_CONDITIONS:
-        s = _load(out / f"emergence_da{r:g}_{p:g}" / "summary.json")
+        s = _load(out / condition_folder(r, p) / "summary.json")
         if s:
             lines.append(f"| DA_r {r:g}, DA_p {p:g} (80%) | {s['discovered']}/{len(s['pairs'])} | {_minutes(s['first_s'])} | "
                          f"{_median(s)} | {_minutes(s['last_s'])} | {s['directions']['R']} / "

@@ -4,6 +4,12 @@ PAIR_TIMES = ["1m", "3m", "5m", "7m", "10m", "12m", "15m", "20m"]
 CHAIN_TIMES = ["1m", "3m", "5m", "7m", "10m", "12m", "15m", "20m"]
 REWARD_CONDITIONS = [(1.0, -0.5), (1.0, -1.0), (0.5, -0.5), (0.5, -1.0)]     # Fig. 6.3 (DA_r, DA_p)
 
+
+def condition_folder(da_reward: float, da_punish: float) -> str:
+    """The sub-folder of a programme holding the Fig. 6.3 condition (DA_r, DA_p)."""
+    return f"emergence_da{da_reward:g}_{da_punish:g}"
+
+
 THESIS_PAIRS = {"5m": "0.65 (0.17)", "7m": "0.78 (0.18)", "10m": "0.95 (0.10)", "12m": "0.99 (0.05)",
                 "15m": "≈ 1", "20m": "≈ 1"}
 THESIS_CHAINS = {"1m": "nearly all fail from generation 1", "3m": "most fail by generation 3",   # §5.3, §5.4
