@@ -1,9 +1,12 @@
 """A pymunk world of many independent arenas, each with walls and e-pucks.
 
-Arenas are tiled far apart in ONE pymunk Space (faster than separate Spaces;
-no shape of one arena is ever near another's). Each arena is the rectangle
+Arenas are tiled far apart, ARENAS_PER_SPACE of them to a pymunk Space (no
+shape of one arena is ever near another's). Blocks keep the cost per arena
+flat: one Space's step grows faster than its number of shapes (8x the arenas
+in one Space cost 32x the time; docs/performance.md, "World scaling"), while
+a few dozen arenas share a Space's fixed costs. Each arena is the rectangle
 [0, W] x [0, H] in its own frame; poses are reported in that frame, and an
-arena's numbers do not depend on how many arenas share the space.
+arena's numbers do not depend on how many arenas share its space or world.
 
 Drive: the Chipmunk "tank" pattern. Each robot is a dynamic disc dragged by a
 kinematic control body through a pivot joint and a gear joint with bounded
@@ -33,6 +36,7 @@ _WALL_RADIUS = 0.005
 # changes no rounding and an arena gives bit-identical physics whatever its index or batch (positions
 # are then resolved to 2^-32 m = 0.2 nm). Arena offsets are multiples of that resolution.
 _BASE = 2.0 ** 20
+ARENAS_PER_SPACE = 64
 
 
 @njit(cache=True)
@@ -57,6 +61,41 @@ def _local_poses(rec, robot_rows, offsets, per_arena, out):
         out[i, 2] = math.atan2(math.sin(rec[r, 0]), math.cos(rec[r, 0]))
 
 
+class _Block:
+    """One pymunk Space holding a run of consecutive arenas, and its bodies' rows in pymunk's order."""
+
+    def __init__(self):
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.space.iterations = 10
+        self.space.collision_slop = 0.0002   # m of overlap tolerated (pymunk's default 0.1 suits pixels)
+        self.bodies: list[pymunk.Body] = []
+        self.controls: list[pymunk.Body] = []
+        self._read_buf, self._write_buf = pb.Buffer(), pb.Buffer()
+
+    def index(self) -> None:
+        """Rows of our bodies in pymunk's native iteration order (stable until add/remove)."""
+        buf = pb.Buffer()
+        pb.get_space_bodies(self.space, _READ, buf)
+        row = {int(i): r for r, i in enumerate(np.frombuffer(buf.int_buf(), dtype=np.uintp))}
+        self.robot_rows = np.array([row[b.id] for b in self.bodies])
+        self.control_rows = np.array([row[c.id] for c in self.controls])
+        self.n_records = len(row)
+        self._velocities = np.zeros((self.n_records, 3))
+
+    def records(self) -> np.ndarray:
+        buf = self._read_buf
+        buf.clear()
+        pb.get_space_bodies(self.space, _READ, buf)
+        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self.n_records, 6)
+
+    def step(self, commands: np.ndarray, dt: float) -> None:
+        _drive(self.records(), self.robot_rows, self.control_rows, commands, self._velocities)
+        self._write_buf.set_float_buf(self._velocities.ravel())
+        pb.set_space_bodies(self.space, _WRITE, self._write_buf)
+        self.space.step(dt)
+
+
 class World:
     def __init__(self, n_arenas: int = 1, robots_per_arena: int = 2, arena_size=(1.0, 1.0),
                  geometry: EpuckGeometry = EpuckGeometry(), physics_dt: float = 0.05, gap: float = 1.0):
@@ -75,37 +114,34 @@ class World:
         self._steps = 0
         pitch = _BASE * 2.0 ** -40 * math.ceil((width + gap) / (_BASE * 2.0 ** -40))
         self.offsets = np.array([[_BASE + k * pitch, _BASE] for k in range(n_arenas)])
-        self.space = pymunk.Space()
-        self.space.gravity = (0.0, 0.0)
-        self.space.iterations = 10
-        self.space.collision_slop = 0.0002   # m of overlap tolerated (pymunk's default 0.1 suits pixels)
-        self._bodies: list[pymunk.Body] = []
-        self._controls: list[pymunk.Body] = []
+        self._blocks = [_Block() for _ in range(0, n_arenas, ARENAS_PER_SPACE)]
         for k in range(n_arenas):
-            self._add_walls(self.offsets[k])
+            block = self._blocks[k // ARENAS_PER_SPACE]
+            self._add_walls(block.space, self.offsets[k])
             for m in range(robots_per_arena):
                 x = width * (m + 1) / (robots_per_arena + 1)
-                self._add_robot(self.offsets[k] + (x, height / 2), 0.0)
+                self._add_robot(block, self.offsets[k] + (x, height / 2), 0.0)
+        per_block = ARENAS_PER_SPACE * robots_per_arena
+        self._spans = [slice(b * per_block, (b + 1) * per_block) for b in range(len(self._blocks))]   # robots
+        for block in self._blocks:
+            block.index()
         self.commands = np.zeros((self.n_robots, 2))   # (v m/s, omega rad/s) per robot
-        self._index_bodies()
-        self._read_buf, self._write_buf = pb.Buffer(), pb.Buffer()
-        self._velocities = np.zeros((self._n_records, 3))
         self._poses = np.zeros((self.n_robots, 3))
         self._poses_valid = False
 
     # ---- construction -----------------------------------------------------------
-    def _add_walls(self, origin) -> None:
+    def _add_walls(self, space: pymunk.Space, origin) -> None:
         w, h = self.arena_size
         corners = [origin + c for c in ((0, 0), (w, 0), (w, h), (0, h))]
         for a, b in zip(corners, corners[1:] + corners[:1]):
-            seg = pymunk.Segment(self.space.static_body, tuple(a), tuple(b), _WALL_RADIUS)
+            seg = pymunk.Segment(space.static_body, tuple(a), tuple(b), _WALL_RADIUS)
             seg.friction, seg.elasticity = 0.3, 0.0
             # the wall's surface is the arena border: push the segment out by its radius
             normal = np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
             seg.unsafe_set_endpoints(tuple(a - normal * _WALL_RADIUS), tuple(b - normal * _WALL_RADIUS))
-            self.space.add(seg)
+            space.add(seg)
 
-    def _add_robot(self, position, heading) -> None:
+    def _add_robot(self, block: _Block, position, heading) -> None:
         g = self.geometry
         body = pymunk.Body()
         disc = pymunk.Circle(body, g.body_radius)
@@ -117,34 +153,22 @@ class World:
         pivot.max_bias, pivot.max_force = 0.0, g.max_force
         gear = pymunk.GearJoint(control, body, 0.0, 1.0)
         gear.max_bias, gear.max_force = 0.0, g.max_torque
-        self.space.add(body, disc, control, pivot, gear)
-        self._bodies.append(body)
-        self._controls.append(control)
-
-    def _index_bodies(self) -> None:
-        """Rows of our bodies in pymunk's native iteration order (stable until add/remove)."""
-        buf = pb.Buffer()
-        pb.get_space_bodies(self.space, _READ, buf)
-        row = {int(i): r for r, i in enumerate(np.frombuffer(buf.int_buf(), dtype=np.uintp))}
-        self._robot_rows = np.array([row[b.id] for b in self._bodies])
-        self._control_rows = np.array([row[c.id] for c in self._controls])
-        self._n_records = len(row)
+        block.space.add(body, disc, control, pivot, gear)
+        block.bodies.append(body)
+        block.controls.append(control)
 
     # ---- state ------------------------------------------------------------------
     @property
     def n_robots(self) -> int:
-        return len(self._bodies)
-
-    def _records(self) -> np.ndarray:
-        buf = self._read_buf
-        buf.clear()
-        pb.get_space_bodies(self.space, _READ, buf)
-        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self._n_records, 6)
+        return self.n_arenas * self.robots_per_arena
 
     def poses(self) -> np.ndarray:
         """(n_arenas, robots_per_arena, 3) local (x, y, heading in (-pi, pi])."""
         if not self._poses_valid:
-            _local_poses(self._records(), self._robot_rows, self.offsets, self.robots_per_arena, self._poses)
+            for b, (block, span) in enumerate(zip(self._blocks, self._spans)):
+                arenas = slice(b * ARENAS_PER_SPACE, (b + 1) * ARENAS_PER_SPACE)
+                _local_poses(block.records(), block.robot_rows, self.offsets[arenas], self.robots_per_arena,
+                             self._poses[span])
             self._poses_valid = True
         return self._poses.reshape(self.n_arenas, self.robots_per_arena, 3).copy()
 
@@ -155,20 +179,20 @@ class World:
         if not (r <= x <= w - r and r <= y <= h - r) or not math.isfinite(heading):
             raise ValueError(f"pose {pose} is outside arena [0, {w}] x [0, {h}] (robot radius {r})")
         arena = robot // self.robots_per_arena
-        for body in (self._bodies[robot], self._controls[robot]):
+        block = self._blocks[arena // ARENAS_PER_SPACE]
+        i = robot - self._spans[arena // ARENAS_PER_SPACE].start
+        for body in (block.bodies[i], block.controls[i]):
             body.position = tuple(self.offsets[arena] + (x, y))
             body.angle = heading
             body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
-        self.space.reindex_shapes_for_body(self._bodies[robot])
+        block.space.reindex_shapes_for_body(block.bodies[i])
         self._poses_valid = False
 
     # ---- time -------------------------------------------------------------------
     def step(self) -> None:
         """One physics step of physics_dt with the current commands."""
-        _drive(self._records(), self._robot_rows, self._control_rows, self.commands, self._velocities)
-        self._write_buf.set_float_buf(self._velocities.ravel())
-        pb.set_space_bodies(self.space, _WRITE, self._write_buf)
-        self.space.step(self.physics_dt)
+        for block, span in zip(self._blocks, self._spans):
+            block.step(self.commands[span], self.physics_dt)
         self._poses_valid = False
         self._steps += 1
         self.time = self._steps * self.physics_dt
