@@ -7,6 +7,7 @@ import pytest
 from sim_backend import ir
 from sim_backend.backend import SimBackend
 from sim_backend.epuck import EpuckGeometry
+from sim_backend.world import ARENAS_PER_SPACE
 
 G = EpuckGeometry()
 
@@ -93,6 +94,10 @@ def test_same_seed_same_world_and_arena_alone_equals_arena_in_batch():
     assert np.array_equal(alone_ir, again_ir) and np.array_equal(alone_pose, again_pose)
     assert np.array_equal(alone_ir[:, :, :], batch_ir[:, 2:4, :])
     assert np.array_equal(alone_pose, batch_pose[2:4])      # bit for bit: arenas share one binade
+    # arena 65 lives in the second pymunk Space of a 66-arena world
+    big_ir, big_pose = run(ARENAS_PER_SPACE + 2, list(range(ARENAS_PER_SPACE + 1)) + [7])
+    last = slice(2 * (ARENAS_PER_SPACE + 1), 2 * (ARENAS_PER_SPACE + 2))
+    assert np.array_equal(alone_ir, big_ir[:, last, :]) and np.array_equal(alone_pose, big_pose[last])
 
 
 def test_place_rejects_poses_outside_the_arena():
