@@ -268,6 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="instead: IR -> controller node -> wheel command latency over Zenoh on loopback")
     sub.add_parser("node", help="run one bus node: world, controller or observer (`python -m chains node -h`)",
                    add_help=False)
+    sub.add_parser("diagnose", help="the mechanism of emergence (`python -m chains diagnose emergence -h`)",
+                   add_help=False)
     return parser
 
 
@@ -277,6 +279,10 @@ def main(argv=None) -> int:
         from .nodes import main as node_main
 
         return node_main(argv[1:])
+    if argv[:1] == ["diagnose"]:
+        from .diagnose_command import main as diagnose_main
+
+        return diagnose_main(argv[1:])
     args = build_parser().parse_args(argv)
     if args.command == "bench":
         from . import bench

@@ -48,6 +48,18 @@ class PairConfig:
     # the pair stalls (wheels at zero) until the episode's reset, as Stage stalls colliding robots, and
     # the crash is punished again every tick for the first crash_stall_s of the stall.
     crash_stall_s: float = 0.0
+    # Readings of the reward delivery the thesis allows, off by default (docs/model.md, "Readings of the reward
+    # delivery"; in-process only): DA reaches the brains this long after the observer's judgement (the vat's
+    # "delayed reward of an actual task", §4.1.3) ...
+    da_delay_s: float = 0.0
+    # ... and DA latched: the last judged value is held, every tick, until the next message (the observer's
+    # next judgement, or the end of the interaction, when it sends 0), as a ROS topic's last value is.
+    da_latch: bool = False
+
+    def __post_init__(self) -> None:
+        if not (self.da_delay_s >= 0 and abs(self.da_delay_s / TICK_S - round(self.da_delay_s / TICK_S)) < 1e-6):
+            raise ValueError(f"PairConfig.da_delay_s must be a non-negative multiple of {TICK_S} s, "
+                             f"got {self.da_delay_s!r}")
 
 
 @dataclass
@@ -56,17 +68,20 @@ class PairRun:
     expert: str
     responses: list = field(default_factory=list)   # (t_s, episode, letter) of every learner response
     agent0_responses: list = field(default_factory=list)   # the same for agent0 (expert or teacher)
+    meetings: list = field(default_factory=list)    # (episode, t_s) of each episode's first observed interaction
     outcomes: list = field(default_factory=list)    # (t_s, episode, "dance" | "crash" | "stall", da)
     episode_success: list = field(default_factory=list)   # (t_end_s, success or None) after each episode
     episode_weights: list = field(default_factory=list)   # weights at each episode end
+    agent0_episode_weights: list = field(default_factory=list)   # agent0's, when it has a brain (a teacher)
     final_success: float | None = None
     final_weights: np.ndarray | None = None
 
 
 def in_process_only(config: PairConfig) -> None:
-    """The crash-stall probe lives in run_pairs' loop; the bus and lab paths do not implement it."""
-    if config.crash_stall_s:
-        raise ValueError("crash_stall_s is a probe of the in-process simulation; --bus and --lab runs do not support it")
+    """The crash-stall probe and the delivery readings live in run_pairs' loop; the bus and lab paths lack them."""
+    for name in ("crash_stall_s", "da_delay_s", "da_latch"):
+        if getattr(config, name):
+            raise ValueError(f"{name} is an option of the in-process simulation; --bus and --lab runs do not support it")
 
 
 def make_world(seeds, config: PairConfig) -> SimBackend:
@@ -80,10 +95,15 @@ def start_poses(config: PairConfig) -> tuple[tuple, tuple]:
     return (w / 2 - half, h / 2, 0.0), (w / 2 + half, h / 2, math.pi)
 
 
+def brain_row(agents: Agents, robot: int):
+    """Row in the brain batch of robot ``robot``, or None if it has no brain."""
+    rows = np.flatnonzero(agents.learner_idx == robot)
+    return int(rows[0]) if rows.size else None
+
+
 def agent1_brain_row(agents: Agents, run: int):
     """Row in the brain batch of run ``run``'s agent1 (robot 2 * run + 1), or None if it has no brain."""
-    rows = np.flatnonzero(agents.learner_idx == 2 * run + 1)
-    return int(rows[0]) if rows.size else None
+    return brain_row(agents, 2 * run + 1)
 
 
 def success_series(responses, expert, episode_ends, window: int):
@@ -177,10 +197,15 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     stalled = np.zeros(n, dtype=bool)
     stall_ticks = np.zeros(n, dtype=np.int64)
     punish_ticks = round(config.crash_stall_s / TICK_S)
+    latched = np.zeros(n)
+    delay_line = np.zeros((round(config.da_delay_s / TICK_S), n))   # row tick % len: DA judged len ticks ago
+    met = np.zeros(n, dtype=bool)
 
     def reset_all():
         stalled[:] = False
         stall_ticks[:] = 0
+        latched[:] = 0.0
+        met[:] = False
         for k in range(n):
             world.place(2 * k, expert_pose)
             world.place(2 * k + 1, learner_pose)
@@ -212,6 +237,16 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
             stalled |= judged.outcome == OUTCOME_CRASH
             for k in np.flatnonzero(held):
                 runs[k].outcomes.append((t, episode, "stall", float(da[k])))
+        if config.da_latch:
+            latched[:] = np.where(da != 0, da, np.where(judged.interacting, latched, 0.0))
+            da = latched.copy()
+        if len(delay_line):
+            judged_now, slot = da, tick % len(delay_line)
+            da = delay_line[slot].copy()
+            delay_line[slot] = judged_now
+        for k in np.flatnonzero(judged.interacting & ~met):
+            runs[k].meetings.append((episode, t))
+        met |= judged.interacting
         da_robots = np.repeat(da, 2)
         if runs_recorded:
             poses = world.poses()
@@ -234,6 +269,9 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
                     row = agent1_brain_row(agents, k)
                     if row is not None:
                         run.episode_weights.append(w[row].copy())
+                    row0 = brain_row(agents, 2 * k)
+                    if row0 is not None:
+                        run.agent0_episode_weights.append(w[row0].copy())
         if progress is not None:
             progress(1)
 
