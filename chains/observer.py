@@ -41,6 +41,9 @@ class TaskParams:
     min_speed: float = 0.02           # each robot's mean speed over the window (m/s), so spinning on the spot is no dance
     repeat_dance_s: float | None = None  # reward a continuing dance again every this many s; None: once per interaction
     repeat_crash_s: float | None = None  # punish a contact that goes on again every this many s; None: once per crash
+    # with repeat_crash_s: punish again until the robots part (the interaction ends), touching or not -- the crash
+    # "lasting" while the robots, still mobile, back off (docs/model.md, "Readings of the reward delivery")
+    repeat_crash_until_apart: bool = False
     da_reward: float = 1.0            # DA to both robots on a dance
     da_punish: float = -0.5           # DA to both robots on a crash
 
@@ -200,6 +203,7 @@ def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed,
     """One observer update for every pair: store the newest poses at ring slot ``head``, then judge."""
     meet, leave, crash_d, window_s, repeat, da_reward, da_punish, b_min, h_min, v_min, repeat_crash = (
         p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
+    until_apart = p[11] > 0
     size = ring_t.shape[0]
     order = np.empty(window_n, dtype=np.int64)
     for j in range(window_n):
@@ -221,7 +225,7 @@ def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed,
             continue
         if crashed[k]:                                         # after a crash only the contact is judged
             if (repeat_crash > 0 and t - last_da_t[k] >= repeat_crash - tick_s / 2
-                    and _touching(ring_dist, k, head, hold_n, crash_d)):
+                    and (until_apart or _touching(ring_dist, k, head, hold_n, crash_d))):
                 outcome[k], da[k] = OUTCOME_CRASH, da_punish
                 last_da_t[k] = t
             continue
@@ -297,7 +301,7 @@ class RewardObserver:
                                  params.dance_window_s, params.repeat_dance_s or -1.0, params.da_reward,
                                  params.da_punish, math.radians(params.dance_bearing_deg),
                                  math.radians(params.dance_heading_deg), params.min_speed,
-                                 params.repeat_crash_s or -1.0])
+                                 params.repeat_crash_s or -1.0, float(params.repeat_crash_until_apart)])
 
     @property
     def interacting(self) -> np.ndarray:

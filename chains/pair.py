@@ -84,6 +84,35 @@ def in_process_only(config: PairConfig) -> None:
             raise ValueError(f"{name} is an option of the in-process simulation; --bus and --lab runs do not support it")
 
 
+class Delivery:
+    """What the brains receive, tick by tick, of the DA the observer judges (PairConfig.da_latch, da_delay_s).
+
+    Latched: a judged value is held until the next message, i.e. until another value is judged or the
+    interaction ends (the observer then sends 0) or the episode is reset. Delayed: every value arrives
+    da_delay_s after it was judged, across resets too (the brain does not know the robots were moved).
+    By default it passes the judged DA through unchanged.
+    """
+
+    def __init__(self, n_pairs: int, config: PairConfig):
+        self.latch = config.da_latch
+        self.latched = np.zeros(n_pairs)
+        self.line = np.zeros((round(config.da_delay_s / TICK_S), n_pairs))   # a ring of the last judged values
+        self.head = 0
+
+    def reset(self) -> None:
+        self.latched[:] = 0.0
+
+    def __call__(self, da: np.ndarray, interacting: np.ndarray) -> np.ndarray:
+        if self.latch:
+            self.latched[:] = np.where(da != 0, da, np.where(interacting, self.latched, 0.0))
+            da = self.latched.copy()
+        if len(self.line):
+            judged, da = da, self.line[self.head].copy()
+            self.line[self.head] = judged
+            self.head = (self.head + 1) % len(self.line)
+        return da
+
+
 def make_world(seeds, config: PairConfig) -> SimBackend:
     """The simulated world of a batch of runs: one arena per run, seeded by the run's seed."""
     return SimBackend(n_arenas=len(seeds), robots_per_arena=2, arena_size=config.arena_size, arena_seeds=list(seeds))
@@ -197,14 +226,13 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     stalled = np.zeros(n, dtype=bool)
     stall_ticks = np.zeros(n, dtype=np.int64)
     punish_ticks = round(config.crash_stall_s / TICK_S)
-    latched = np.zeros(n)
-    delay_line = np.zeros((round(config.da_delay_s / TICK_S), n))   # row tick % len: DA judged len ticks ago
+    delivery = Delivery(n, config)
     met = np.zeros(n, dtype=bool)
 
     def reset_all():
         stalled[:] = False
         stall_ticks[:] = 0
-        latched[:] = 0.0
+        delivery.reset()
         met[:] = False
         for k in range(n):
             world.place(2 * k, expert_pose)
@@ -237,13 +265,7 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
             stalled |= judged.outcome == OUTCOME_CRASH
             for k in np.flatnonzero(held):
                 runs[k].outcomes.append((t, episode, "stall", float(da[k])))
-        if config.da_latch:
-            latched[:] = np.where(da != 0, da, np.where(judged.interacting, latched, 0.0))
-            da = latched.copy()
-        if len(delay_line):
-            judged_now, slot = da, tick % len(delay_line)
-            da = delay_line[slot].copy()
-            delay_line[slot] = judged_now
+        da = delivery(da, judged.interacting)
         for k in np.flatnonzero(judged.interacting & ~met):
             runs[k].meetings.append((episode, t))
         met |= judged.interacting

@@ -47,7 +47,7 @@ class Brain:
             p.noise_signal_weights == "initial",
             math.exp(-p.tick_s / p.noise_correlation_s) if p.noise_correlation_s > 0 else 0.0,
             p.dy_time_unit_s / p.h, p.tau_c, p.tau_d, p.w_max, p.da_shape == "impulse", p.inhibitory_plasticity,
-            p.theta_out, p.theta_diff, p.rest_iterations,
+            p.theta_out, p.theta_diff, p.rest_iterations, p.noise_reference == "input", p.weight_rule == "signed",
         )
 
     @property

@@ -79,7 +79,7 @@ def brain_tick(
     pre, post, noisy_nodes, input_node, right_node, left_node,
     h, tau, theta, input_current, n_steps, noise_std, noise_measured, noise_initial_weights, noise_keep,
     dy_scale, tau_c, tau_d, w_max, da_impulse, inhibitory_plasticity,
-    theta_out, theta_diff, rest_iterations,
+    theta_out, theta_diff, rest_iterations, noise_input, signed_weights,
     ticks, events,
 ):
     n_agents, n = y.shape
@@ -117,6 +117,9 @@ def brain_tick(
                     for j in range(n):
                         acc += w[a, j, i] * s[j]
                 scale = noise_std * abs(acc)
+            elif noise_input:
+                # against the stimulus current the input node receives now: no stimulus, no noise
+                scale = noise_std * input_current if proximity[a] else 0.0
             inp[i] += scale * noise[a, i]
         da_held = da[a]
         if da_impulse:
@@ -154,6 +157,10 @@ def brain_tick(
                         continue
                     dw = h * c[a, i, j] * d[a]    # change of the weight's magnitude
                     if dw > 0.0 and frozen:
+                        continue
+                    if signed_weights:                # Eq. 4.6 on the signed value, within [w_init, w_max]
+                        value = w[a, i, j] + dw
+                        w[a, i, j] = min(max(value, w_init[a, i, j]), w_max)
                         continue
                     lo = abs(w_init[a, i, j])
                     mag = abs(w[a, i, j]) + dw

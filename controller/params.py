@@ -9,6 +9,8 @@ import dataclasses
 from dataclasses import dataclass
 
 DA_SHAPES = ("tick", "impulse")
+NOISE_REFERENCES = ("signal", "fixed", "input")
+WEIGHT_RULES = ("magnitude", "signed")
 
 
 @dataclass(frozen=True)
@@ -21,7 +23,9 @@ class BrainParams:
     steps_per_tick: int = 10        # Euler steps between sensor/noise/output updates (§4.1.2)
     # Noise (§4.1.1): white Gaussian on hidden-node inputs, SNR against a reference power
     snr_db: float = 10.0            # float("inf") switches the noise off
-    noise_reference: str = "signal"   # "signal": each node's own input power; "fixed": noise_reference_power
+    # "signal": each node's own input power; "fixed": noise_reference_power; "input": the stimulus current the
+    # input node receives at the tick (I^2 under stimulus, so no noise without one)
+    noise_reference: str = "signal"
     noise_reference_power: float = 1.0
     # with noise_reference "signal": the node's input is measured through its initial weights ("initial": the noise
     # follows the network's activity but not what it has learned) or through its current ones ("current", the
@@ -35,6 +39,9 @@ class BrainParams:
     w_max: float = 10.0             # weight magnitude ceiling
     inhibitory_plasticity: bool = True  # inhibitory weights learn (in magnitude) like excitatory ones
     da_shape: str = "impulse"       # a DA delivery is a Dirac impulse (d jumps by DA) or is held for one tick
+    # Eq. 4.6 on each weight's magnitude within [|w_init|, w_max] (inhibitory weights grow more inhibitory), or
+    # "signed": on its value within [w_init, w_max] (reward moves an inhibitory weight towards 0 and beyond)
+    weight_rule: str = "magnitude"
     # Output control (Eq. 4.2)
     theta_out: float = 0.3
     theta_diff: float = 1.1
@@ -50,8 +57,11 @@ class BrainParams:
             raise ValueError("BrainParams.noise_correlation_s must be >= 0")
         if self.steps_per_tick < 1 or self.rest_iterations < 1:
             raise ValueError("BrainParams.steps_per_tick and rest_iterations must be >= 1")
-        if self.noise_reference not in ("signal", "fixed"):
-            raise ValueError(f"BrainParams.noise_reference must be 'signal' or 'fixed', got {self.noise_reference!r}")
+        if self.noise_reference not in NOISE_REFERENCES:
+            raise ValueError(f"BrainParams.noise_reference must be one of {NOISE_REFERENCES}, "
+                             f"got {self.noise_reference!r}")
+        if self.weight_rule not in WEIGHT_RULES:
+            raise ValueError(f"BrainParams.weight_rule must be one of {WEIGHT_RULES}, got {self.weight_rule!r}")
         if self.noise_signal_weights not in ("initial", "current"):
             raise ValueError("BrainParams.noise_signal_weights must be 'initial' or 'current', "
                              f"got {self.noise_signal_weights!r}")
@@ -61,7 +71,7 @@ class BrainParams:
     @property
     def noise_std(self) -> float:
         """Standard deviation of the additive noise: reference power / 10^(SNR/10)."""
-        ref = 1.0 if self.noise_measured else self.noise_reference_power
+        ref = self.noise_reference_power if self.noise_reference == "fixed" else 1.0
         return (ref / 10 ** (self.snr_db / 10)) ** 0.5
 
     @property

@@ -124,13 +124,17 @@ def validate(state: NeuralState, network: Network, params: BrainParams) -> None:
         raise StateError(f"weights exist outside the topology of network {network.name!r}")
     if np.any(w_init[:, mask] == 0):
         raise StateError(f"w_init is zero on a connection of network {network.name!r}")
-    if np.any(np.sign(w[:, mask]) != np.sign(w_init[:, mask])):
-        raise StateError("a weight has a different sign from its initial weight")
-    mag, lo = np.abs(w[:, mask]), np.abs(w_init[:, mask])
-    if np.any(lo > params.w_max):
+    if np.any(np.abs(w_init[:, mask]) > params.w_max):
         raise StateError(f"|w_init| exceeds w_max = {params.w_max}")
-    if np.any(mag < lo) or np.any(mag > params.w_max):
-        raise StateError(f"a weight lies outside [|w_init|, w_max = {params.w_max}]")
+    if params.weight_rule == "signed":           # Eq. 4.6 on the value: within [w_init, w_max]
+        if np.any(w[:, mask] < w_init[:, mask]) or np.any(w[:, mask] > params.w_max):
+            raise StateError(f"a weight lies outside [w_init, w_max = {params.w_max}] (signed weight rule)")
+    else:
+        if np.any(np.sign(w[:, mask]) != np.sign(w_init[:, mask])):
+            raise StateError("a weight has a different sign from its initial weight")
+        mag, lo = np.abs(w[:, mask]), np.abs(w_init[:, mask])
+        if np.any(mag < lo) or np.any(mag > params.w_max):
+            raise StateError(f"a weight lies outside [|w_init|, w_max = {params.w_max}]")
     if np.any(state.c < 0) or np.any(state.c[:, ~mask] != 0):
         raise StateError("tags c must be >= 0 and zero outside the topology")
     if not np.all(np.isin(state.behaviour, (0, 1, 2))):

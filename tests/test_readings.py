@@ -1,0 +1,120 @@
+"""Readings of the model the thesis allows, as options off by default (docs/model.md, "Readings the thesis
+allows"): reward delivery (latched, delayed), crash punishment until the robots part, noise against the
+stimulus current, the signed weight rule."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from chains.observer import OUTCOME_CRASH, TaskParams, centre_distance
+from chains.pair import PAIR_BRAIN, PairConfig, Delivery, in_process_only, run_pairs
+from controller.brain import Brain
+from controller.params import BrainParams
+from tests.conftest import QUIET
+from tests.test_observer import TICK, events, head_on, run
+
+
+def test_delivery_passes_da_through_by_default():
+    delivery = Delivery(2, PairConfig())
+    da = np.array([1.0, -0.5])
+    assert np.array_equal(delivery(da, np.array([True, True])), da)
+
+
+def test_latched_da_is_held_until_the_interaction_ends_or_the_next_value():
+    delivery = Delivery(1, PairConfig(da_latch=True))
+    seen = [float(delivery(np.array([da]), np.array([inside]))[0])
+            for da, inside in [(0, True), (1, True), (0, True), (0, True), (-0.5, True), (0, True), (0, False)]]
+    assert seen == [0, 1, 1, 1, -0.5, -0.5, 0]
+    delivery(np.array([1.0]), np.array([True]))
+    delivery.reset()
+    assert delivery(np.array([0.0]), np.array([True]))[0] == 0
+
+
+def test_delayed_da_arrives_the_delay_later_across_resets():
+    delivery = Delivery(1, PairConfig(da_delay_s=0.3))
+    judged = [1.0, 0, -0.5, 0, 0, 0, 0]
+    seen = []
+    for k, da in enumerate(judged):
+        if k == 2:
+            delivery.reset()
+        seen.append(float(delivery(np.array([da]), np.array([True]))[0]))
+    assert seen == [0, 0, 0, 1.0, 0, -0.5, 0]
+
+
+def test_delay_must_be_whole_ticks_and_the_readings_are_in_process_only():
+    with pytest.raises(ValueError, match="da_delay_s"):
+        PairConfig(da_delay_s=0.25)
+    for changes in ({"da_latch": True}, {"da_delay_s": 3.0}):
+        with pytest.raises(ValueError, match="in-process"):
+            in_process_only(PairConfig(**changes))
+
+
+def test_a_delay_changes_the_run_and_no_option_changes_the_default():
+    config = PairConfig(t_learn_s=60.0)
+    base, _ = run_pairs([3], ["R"], config)
+    same, _ = run_pairs([3], ["R"], dataclasses.replace(config, da_delay_s=0.0, da_latch=False))
+    late, _ = run_pairs([3], ["R"], dataclasses.replace(config, da_delay_s=3.0))
+    assert np.array_equal(base[0].final_weights, same[0].final_weights)
+    assert not np.array_equal(base[0].final_weights, late[0].final_weights)
+    assert base[0].meetings and base[0].meetings[0][0] == 0
+
+
+def test_crash_punished_until_the_robots_part():
+    seq = head_on()                                   # stalled in contact, backing off at 4.5 s
+    params = TaskParams(repeat_crash_s=0.1, repeat_crash_until_apart=True)
+    ev = events(*run(seq, params=params))
+    assert all(e[1] == OUTCOME_CRASH for e in ev)
+    contact_only = events(*run(seq, params=TaskParams(repeat_crash_s=0.1)))
+    distance = centre_distance(seq)
+    first = round(ev[0][0] / TICK)
+    apart = first + int(np.argmax(distance[first:] > params.leave_distance))   # the interaction ends
+    assert [round(e[0] / TICK) for e in ev] == list(range(first, apart))
+    assert len(ev) > len(contact_only)
+
+
+def test_noise_against_the_stimulus_current_is_zero_without_a_stimulus():
+    def trace(params, stimulus):
+        brain = Brain(seeds=[5], params=params, learning=False)
+        ys = []
+        for _ in range(30):
+            brain.tick(np.array([stimulus]))
+            ys.append(brain.state.y[0].copy())
+        return np.array(ys)
+
+    noisy = BrainParams(noise_reference="input")
+    assert noisy.noise_std == pytest.approx(10 ** -0.5)
+    assert np.array_equal(trace(noisy, False), trace(QUIET, False))
+    assert not np.array_equal(trace(noisy, True), trace(QUIET, True))
+    with pytest.raises(ValueError, match="noise_reference"):
+        BrainParams(noise_reference="other")
+
+
+@pytest.mark.parametrize("rule, sign", [("magnitude", -1), ("signed", +1)])
+def test_reward_moves_an_inhibitory_weight_by_the_rule(rule, sign):
+    """A tagged inhibitory w23 = -2 under reward: more inhibitory by magnitude, towards 0 when signed."""
+    brain = Brain(seeds=[0], params=QUIET.replace(weight_rule=rule))
+    brain.state.c[0, 1, 2] = 1.0
+    brain.tick(np.array([False]), np.array([1.0]))
+    assert np.sign(brain.state.w[0, 1, 2] - (-2.0)) == sign
+    assert brain.state.w[0, 0, 1] == 2.0               # untagged: unchanged
+    snapshot = brain.snapshot()
+    brain.restore(snapshot)                            # the state passes validation under its own rule
+
+
+def test_signed_rule_is_validated_on_values():
+    from controller.state import StateError, validate
+    brain = Brain(seeds=[0], params=QUIET.replace(weight_rule="signed"))
+    state = brain.snapshot()
+    state.w[0, 1, 2] = 1.0                              # w23 crossed to excitation: allowed when signed
+    validate(state, brain.network, brain.params)
+    with pytest.raises(StateError, match="different sign"):
+        validate(state, brain.network, QUIET)
+    state.w[0, 1, 2] = -3.0                             # below w_init: not allowed when signed
+    with pytest.raises(StateError, match="signed"):
+        validate(state, brain.network, brain.params)
+
+
+def test_pair_brain_default_is_unchanged():
+    assert PAIR_BRAIN.weight_rule == "magnitude" and PAIR_BRAIN.noise_reference == "fixed"
+    assert PairConfig().da_delay_s == 0 and not PairConfig().da_latch
+    assert not TaskParams().repeat_crash_until_apart
