@@ -87,6 +87,17 @@ def resume(args) -> int:
     return 0
 
 
+def check_lab_config(path) -> None:
+    """A `--lab` config that cannot run is refused in one line before anything is created or started."""
+    if path:
+        from firmware_bridge.config import ConfigError
+        from firmware_bridge.lab import load_runnable_lab
+        try:
+            load_runnable_lab(path, episodes=True)
+        except ConfigError as exc:
+            raise SystemExit(f"error: --lab {exc}") from None
+
+
 def brain_command(args) -> int:
     import zenoh
 
@@ -298,6 +309,7 @@ def main(argv=None) -> int:
         module = {"long-chain": "chain"}.get(args.experiment, args.experiment)
         command = importlib.import_module(f".{module}_command", __package__)
         params = parse_assignments(args.set, getattr(command, "BASE_BRAIN", None))
+        check_lab_config(getattr(args, "lab", None))
         Path(args.out).mkdir(parents=True, exist_ok=True)
         if getattr(command, "RESUMABLE", False):
             save_run_record(args)

@@ -45,9 +45,9 @@ class LabError(RuntimeError):
 
 
 def lab_stack(lab_path, clock_scale: float = 1.0, stale_s: float = 2.0) -> BusStack:
-    from firmware_bridge.config import load_lab
+    from firmware_bridge.lab import load_runnable_lab
 
-    lab = load_lab(lab_path)
+    lab = load_runnable_lab(lab_path, episodes=True)
     stack = BusStack([
         ("lab", nodes.lab_main, (str(lab_path),), {"clock_scale": clock_scale}, alive_key("world", "lab")),
         ("tracker", nodes.tracker_main, (str(lab_path),), {}, alive_key("tracker", lab.name)),

@@ -1,19 +1,100 @@
-"""Lab and robot configuration files (hw_configs/*.toml), validated with errors that name file and key."""
+"""Lab and robot configuration files (hw_configs/*.toml): a typed schema (msgspec, unknown keys refused)
+plus the rules that span fields and files; every error is one line naming the file and the key."""
 from __future__ import annotations
 
+import itertools
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Literal
+
+import msgspec
+from msgspec import Meta
 
 MODELS = ("e-puck1", "e-puck2")
 TRANSPORTS = ("serial", "can")
+EMULATED = "emulated"              # a port that starts a firmware emulator (firmware_bridge.emulator)
+# the e-puck body: 71 mm across (Webots model table; docs/reference epuck.md, "Body"), as sim_backend/epuck.py
+BODY_RADIUS_M = 0.0355
 
 
 class ConfigError(ValueError):
     """A configuration file that is missing, unreadable or invalid; the message names file and key."""
 
 
+def _between(lo: float, hi: float):
+    return Annotated[float, Meta(gt=lo, lt=hi)]
+
+
+Count = Annotated[int, Meta(ge=0, le=4095)]          # a raw IR count (12-bit ADC)
+NAME_PATTERN = r"^[^/]+$"
+Name = Annotated[str, Meta(pattern=NAME_PATTERN)]     # a bus key chunk: non-empty, no '/'
+NonEmpty = Annotated[str, Meta(min_length=1)]
+Number = Annotated[float, Meta(gt=-1e9, lt=1e9)]      # finite: NaN and inf fail the bounds
+
+
+class _Table(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """A TOML table: every key is declared, a misspelt one is an error (not silently ignored)."""
+
+
+# ---- robots/<robot>.toml ------------------------------------------------------------------------
+class RobotTable(_Table):
+    id: Name
+    model: Literal["e-puck1", "e-puck2"]
+    marker_id: Annotated[int, Meta(ge=0)]
+
+
+class TransportTable(_Table):
+    kind: Literal["serial", "can"]
+    port: NonEmpty                 # serial port / pyserial URL, "emulated", or the CAN channel
+
+
+class CalibrationTable(_Table):
+    wheel_radius_m: _between(0.01, 0.03) = 0.0205
+    axle_m: _between(0.03, 0.08) = 0.053
+    ir_baseline: Annotated[tuple[Count, ...], Meta(min_length=8, max_length=8)] | None = None
+
+
+class RobotFile(_Table):
+    robot: RobotTable
+    transport: TransportTable
+    calibration: CalibrationTable = CalibrationTable()
+
+
+# ---- lab.toml -----------------------------------------------------------------------------------
+class LabTable(_Table):
+    name: Name
+
+
+class ArenaTable(_Table):
+    width_m: _between(0.2, 20.0)
+    height_m: _between(0.2, 20.0)
+    corners_px: Annotated[tuple[Annotated[tuple[Number, Number], Meta()], ...],
+                          Meta(min_length=4, max_length=4)] | None = None
+
+
+class StartPose(_Table):
+    x: Number
+    y: Number
+    heading_deg: Number
+
+
+class ZenohTable(_Table):
+    mode: Literal["client", "peer", "router"] = "client"
+    connect: tuple[NonEmpty, ...] = ()
+
+
+class LabFile(_Table):
+    robots: Annotated[tuple[NonEmpty, ...], Meta(min_length=1)]
+    lab: LabTable
+    arena: ArenaTable
+    start_poses: tuple[StartPose, ...] = ()
+    zenoh: ZenohTable = ZenohTable()
+
+
+# ---- what the rest of the toolkit reads ---------------------------------------------------------
 @dataclass(frozen=True)
 class RobotConfig:
     path: Path
@@ -44,117 +125,120 @@ class LabConfig:
     robots: tuple                 # RobotConfig, ...
 
 
-class _Reader:
-    def __init__(self, path: Path):
-        self.path = path
-        try:
-            self.data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: file not found") from None
-        except (OSError, UnicodeDecodeError, ValueError) as exc:   # ValueError: e.g. a NUL in the path
-            if isinstance(exc, tomllib.TOMLDecodeError):
-                raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-            raise ConfigError(f"{path}: cannot read: {exc}") from None
-        except RecursionError:
-            raise ConfigError(f"{path}: not valid TOML: nested too deeply") from None
-
-    def fail(self, key: str, why: str) -> ConfigError:
-        return ConfigError(f"{self.path}: {key}: {why}")
-
-    def get(self, key: str, kind, default=...):
-        node = self.data
-        for part in key.split("."):
-            if not isinstance(node, dict) or part not in node:
-                if default is not ...:
-                    return default
-                raise self.fail(key, "missing")
-            node = node[part]
-        if kind is float and isinstance(node, int) and not isinstance(node, bool):
-            node = float(node)
-        if not isinstance(node, kind) or isinstance(node, bool) and kind is not bool:
-            raise self.fail(key, f"must be {kind.__name__}, got {type(node).__name__} {node!r}")
-        return node
-
-    def number(self, key: str, lo: float, hi: float, default=...) -> float:
-        value = self.get(key, float, default)
-        if not (math.isfinite(value) and lo < value < hi):
-            raise self.fail(key, f"must be between {lo} and {hi}, got {value!r}")
-        return value
-
-    def choice(self, key: str, options, default=...) -> str:
-        value = self.get(key, str, default)
-        if value not in options:
-            raise self.fail(key, f"must be one of {', '.join(options)}, got {value!r}")
-        return value
-
-
-    def counts(self, key: str, n: int = 8):
-        """None when absent, else a tuple of n integers in 0..4095 (raw IR counts)."""
-        values = self.get(key, list, None)
-        if values is None:
-            return None
-        if len(values) != n or not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 4095
-                                       for v in values):
-            raise self.fail(key, f"must be {n} integers in 0..4095, got {values!r}")
-        return tuple(values)
-
-
 def load_robot(path) -> RobotConfig:
-    r = _Reader(Path(path))
-    if r.get("calibration.ir_offsets", list, None) is not None:
-        raise r.fail("calibration.ir_offsets", "renamed to calibration.ir_baseline "
-                     "(rerun python -m firmware_bridge calibrate, or rename the key)")
-    baseline = r.counts("calibration.ir_baseline")
-    marker = r.get("robot.marker_id", int)
-    if marker < 0:
-        raise r.fail("robot.marker_id", f"must be >= 0, got {marker}")
-    robot_id = r.get("robot.id", str)
-    if not robot_id or "/" in robot_id:
-        raise r.fail("robot.id", f"must be a non-empty name without '/', got {robot_id!r}")
-    return RobotConfig(
-        path=r.path, id=robot_id, model=r.choice("robot.model", MODELS), marker_id=marker,
-        transport=r.choice("transport.kind", TRANSPORTS), port=r.get("transport.port", str),
-        wheel_radius_m=r.number("calibration.wheel_radius_m", 0.01, 0.03, 0.0205),
-        axle_m=r.number("calibration.axle_m", 0.03, 0.08, 0.053), ir_baseline=baseline)
+    path = Path(path)
+    data = _read_toml(path)
+    if isinstance(data.get("calibration"), dict) and "ir_offsets" in data["calibration"]:
+        raise ConfigError(f"{path}: calibration.ir_offsets: renamed to calibration.ir_baseline "
+                          "(rerun python -m firmware_bridge calibrate, or rename the key)")
+    f = _convert(path, data, RobotFile)
+    return RobotConfig(path=path, id=f.robot.id, model=f.robot.model, marker_id=f.robot.marker_id,
+                       transport=f.transport.kind, port=f.transport.port,
+                       wheel_radius_m=f.calibration.wheel_radius_m, axle_m=f.calibration.axle_m,
+                       ir_baseline=f.calibration.ir_baseline)
 
 
 def load_lab(path) -> LabConfig:
-    r = _Reader(Path(path))
-    width = r.number("arena.width_m", 0.2, 20.0)
-    height = r.number("arena.height_m", 0.2, 20.0)
-    corners = r.get("arena.corners_px", list, [])
-    if corners and (len(corners) != 4 or not all(
-            isinstance(c, list) and len(c) == 2 and all(_is_number(v) for v in c) for c in corners)):
-        raise r.fail("arena.corners_px", "must be 4 [x, y] pixel pairs (the arena's corners in the camera image)")
-    poses = []
-    for i, pose in enumerate(r.get("start_poses", list, [])):
-        key = f"start_poses[{i}]"
-        if not isinstance(pose, dict) or set(pose) != {"x", "y", "heading_deg"}:
-            raise r.fail(key, "must be a table with x, y and heading_deg")
-        x, y, h = pose["x"], pose["y"], pose["heading_deg"]
-        if not all(_is_number(v) and math.isfinite(v) for v in (x, y, h)):
-            raise r.fail(key, f"x, y and heading_deg must be numbers, got {pose!r}")
-        if not (0 < x < width and 0 < y < height):
-            raise r.fail(key, f"({x}, {y}) lies outside the {width} x {height} m arena")
-        poses.append((float(x), float(y), math.radians(h)))
-    robot_files = r.get("robots", list)
-    if not robot_files:
-        raise r.fail("robots", "must list at least one robot file")
-    if not all(isinstance(f, str) and f for f in robot_files):
-        raise r.fail("robots", f"must be robot file names (strings), got {robot_files!r}")
-    connect = r.get("zenoh.connect", list, [])
-    if not all(isinstance(c, str) for c in connect):
-        raise r.fail("zenoh.connect", f"must be Zenoh endpoints (strings), got {connect!r}")
-    robots = tuple(load_robot(r.path.parent / f) for f in robot_files)
-    ids = [robot.id for robot in robots]
-    if len(set(ids)) != len(ids):
-        raise r.fail("robots", f"robot ids must be unique, got {ids}")
+    path = Path(path)
+    f = _convert(path, _read_toml(path), LabFile)
+    width, height = f.arena.width_m, f.arena.height_m
+    robots = tuple(load_robot(path.parent / name) for name in f.robots)
+
+    def fail(key: str, why: str) -> ConfigError:
+        return ConfigError(f"{path}: {key}: {why}")
+
+    for key in ("id", "marker_id"):
+        values = [getattr(r, key) for r in robots]
+        for i, j in itertools.combinations(range(len(robots)), 2):
+            if values[i] == values[j]:
+                raise fail(f"robots[{j}]", f"{robots[j].path.name} has the same {key} ({values[j]!r}) as "
+                                           f"{robots[i].path.name}; each robot needs its own")
+    for i, j in itertools.combinations(range(len(robots)), 2):   # two robots cannot share one serial link
+        a, b = robots[i], robots[j]
+        if a.transport == b.transport == "serial" and a.port == b.port != EMULATED:
+            raise fail(f"robots[{j}]", f"{b.path.name} has the same transport.port ({b.port!r}) as {a.path.name}")
+    if f.start_poses and len(f.start_poses) < len(robots):
+        raise fail("start_poses", _too_few_poses(len(f.start_poses), len(robots)))
+    r = BODY_RADIUS_M
+    for i, pose in enumerate(f.start_poses):
+        if not (r <= pose.x <= width - r and r <= pose.y <= height - r):
+            raise fail(f"start_poses[{i}]", f"({pose.x}, {pose.y}) puts the robot (radius {r} m) outside "
+                                            f"the {width} x {height} m arena")
+    for i, j in itertools.combinations(range(len(f.start_poses)), 2):
+        a, b = f.start_poses[i], f.start_poses[j]
+        if math.hypot(a.x - b.x, a.y - b.y) < 2 * r:
+            raise fail(f"start_poses[{j}]", f"({b.x}, {b.y}) overlaps start_poses[{i}] ({a.x}, {a.y}): "
+                                            f"robots {2 * r} m across need their centres at least that far apart")
     return LabConfig(
-        path=r.path, name=r.get("lab.name", str), arena_size_m=(width, height),
-        corners_px=tuple(tuple(c) for c in corners), start_poses=tuple(poses),
-        zenoh_mode=r.choice("zenoh.mode", ("client", "peer", "router"), "client"),
-        zenoh_connect=tuple(connect), robots=robots)
+        path=path, name=f.lab.name, arena_size_m=(width, height),
+        corners_px=tuple(f.arena.corners_px or ()),
+        start_poses=tuple((p.x, p.y, math.radians(p.heading_deg)) for p in f.start_poses),
+        zenoh_mode=f.zenoh.mode, zenoh_connect=tuple(f.zenoh.connect), robots=robots)
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+def _too_few_poses(given: int, robots: int) -> str:
+    return f"{given} given for {robots} robots: give one [[start_poses]] per robot (where it starts every episode)"
+
+
+def require_start_poses(lab: LabConfig) -> None:
+    """What a lab run needs beyond a loadable lab: a start pose per robot (homing drives them there)."""
+    if len(lab.start_poses) < len(lab.robots):
+        raise ConfigError(f"{lab.path}: start_poses: {_too_few_poses(len(lab.start_poses), len(lab.robots))}")
+
+
+# ---- reading and error messages -----------------------------------------------------------------
+def _read_toml(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: not valid TOML: nested too deeply") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:   # ValueError: e.g. a NUL in the path
+        raise ConfigError(f"{path}: cannot read: {exc}") from None
+
+
+_AT = re.compile(r"^(?P<what>.*?)(?: - at `\$(?P<at>[^`]*)`)?$", re.S)
+_FIELD = re.compile(r"^Object (?P<kind>contains unknown|missing required) field `(?P<name>[^`]*)`$")
+
+
+def _convert(path: Path, data: dict, schema):
+    try:
+        return msgspec.convert(data, schema)
+    except msgspec.ValidationError as exc:
+        raise ConfigError(f"{path}: {_explain(str(exc), data, schema)}") from None
+
+
+def _explain(message: str, data, schema) -> str:
+    """msgspec's "Expected `int`, got `str` - at `$.robot.marker_id`" as "robot.marker_id: must be int, got 'one'"."""
+    m = _AT.match(message)
+    what, at = m["what"], (m["at"] or "").lstrip(".")
+    field = _FIELD.match(what)
+    if field:
+        key = f"{at}.{field['name']}" if at else field["name"]
+        return f"{key}: {'unknown key' if field['kind'] == 'contains unknown' else 'missing'}"
+    parts = [int(p) if p.isdigit() else p for p in re.findall(r"[^.\[\]]+", at)]
+    value, kind = data, schema
+    for part in parts:
+        try:
+            value = value[part]
+        except (KeyError, IndexError, TypeError):
+            value = None
+        kind = _field_type(kind, part)
+    options = getattr(kind, "__args__", None) if getattr(kind, "__origin__", None) is Literal else None
+    why = f"must be one of {', '.join(options)}" if options else what.replace("Expected", "must be").replace("`", "")
+    why = why.replace(f"str matching regex {NAME_PATTERN!r}", "a non-empty name without '/'")
+    why += f" {value!r}" if ", got" in why else f", got {value!r}"
+    return f"{at}: {why}" if at else why
+
+
+def _field_type(kind, part):
+    """The declared type of field (or item) ``part`` of ``kind``, for naming a Literal's options."""
+    while getattr(kind, "__metadata__", None) is not None:     # Annotated[...]
+        kind = kind.__origin__
+    if isinstance(kind, type) and issubclass(kind, msgspec.Struct) and isinstance(part, str):
+        hints = {f.name: f.type for f in msgspec.structs.fields(kind)}
+        return hints.get(part)
+    return None

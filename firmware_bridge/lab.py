@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from .backend import HardwareBackend
-from .config import ConfigError, LabConfig, load_lab
+from .config import ConfigError, LabConfig, load_lab, require_start_poses
 
 
 def open_lab(lab: LabConfig | str, timeout: float = 1.0, clock_scale: float = 1.0,
@@ -13,14 +13,8 @@ def open_lab(lab: LabConfig | str, timeout: float = 1.0, clock_scale: float = 1.
     lab's arena and start poses) on a clock running ``clock_scale`` times real time; the
     backend's ``emulated_world`` is that world (for a simulated overhead camera).
     """
-    lab = load_lab(lab) if not isinstance(lab, LabConfig) else lab
-    models = {robot.model for robot in lab.robots}
-    for robot in lab.robots:
-        if robot.transport != "serial":
-            raise ConfigError(f"{robot.path}: transport.kind: only serial robots open as a HardwareBackend")
-    if len(models) > 1:
-        raise ConfigError(f"{lab.path}: robots: one HardwareBackend drives one model, got {sorted(models)}")
-    model = models.pop()
+    lab = load_runnable_lab(lab)
+    model = lab.robots[0].model
     emulators, ports, world = [], [], None
     if any(robot.port == "emulated" for robot in lab.robots):
         from .emulated_world import EmulatedWorld
@@ -46,6 +40,21 @@ def open_lab(lab: LabConfig | str, timeout: float = 1.0, clock_scale: float = 1.
     except Exception:
         stop_emulators()
         raise
+
+
+def load_runnable_lab(lab: LabConfig | str, episodes: bool = False) -> LabConfig:
+    """The lab config, checked also for what opening it needs (serial robots of one model) and, with
+    ``episodes``, what running experiments needs (a start pose per robot); ConfigError if not."""
+    lab = load_lab(lab) if not isinstance(lab, LabConfig) else lab
+    if episodes:
+        require_start_poses(lab)
+    for robot in lab.robots:
+        if robot.transport != "serial":
+            raise ConfigError(f"{robot.path}: transport.kind: only serial robots open as a HardwareBackend")
+    models = {robot.model for robot in lab.robots}
+    if len(models) > 1:
+        raise ConfigError(f"{lab.path}: robots: one HardwareBackend drives one model, got {sorted(models)}")
+    return lab
 
 
 def lab_arena_size(lab: LabConfig) -> tuple:

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from firmware_bridge.config import ConfigError, load_lab, load_robot
-from firmware_bridge.lab import open_lab
+from firmware_bridge.lab import load_runnable_lab, open_lab
 
 CONFIGS = Path(__file__).resolve().parents[1] / "hw_configs"
 
@@ -33,14 +33,22 @@ ROBOT = """[robot]\nid = "r1"\nmodel = "e-puck1"\nmarker_id = 1\n[transport]\nki
 
 @pytest.mark.parametrize("text, key, why", [
     (ROBOT.replace('model = "e-puck1"', 'model = "e-puck9"'), "robot.model", "must be one of"),
-    (ROBOT.replace("marker_id = 1", 'marker_id = "one"'), "robot.marker_id", "must be int"),
+    (ROBOT.replace("marker_id = 1", 'marker_id = "one"'), "robot.marker_id", "must be int, got str 'one'"),
+    (ROBOT.replace("marker_id = 1", "marker_id = true"), "robot.marker_id", "must be int, got bool"),
+    (ROBOT.replace("marker_id = 1", "marker_id = -1"), "robot.marker_id", "must be int >= 0, got -1"),
     (ROBOT.replace('port = "/dev/x"\n', ""), "transport.port", "missing"),
-    (ROBOT + "[calibration]\naxle_m = 0.5\n", "calibration.axle_m", "between"),
-    (ROBOT + "[calibration]\nir_baseline = [1, 2]\n", "calibration.ir_baseline", "8 integers"),
-    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 4096]\n", "calibration.ir_baseline", "0..4095"),
-    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, -1]\n", "calibration.ir_baseline", "0..4095"),
-    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 1.5]\n", "calibration.ir_baseline", "integers"),
+    (ROBOT.replace('port = "/dev/x"', 'port = ""'), "transport.port", "length >= 1, got ''"),
+    (ROBOT + "[calibration]\naxle_m = 0.5\n", "calibration.axle_m", "must be float < 0.08, got 0.5"),
+    (ROBOT + "[calibration]\naxle_m = nan\n", "calibration.axle_m", "must be float > 0.03, got nan"),
+    (ROBOT + "[calibration]\nir_baseline = [1, 2]\n", "calibration.ir_baseline", "length >= 8"),
+    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 4096]\n", "calibration.ir_baseline[7]", "<= 4095"),
+    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, -1]\n", "calibration.ir_baseline[7]", ">= 0"),
+    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 1.5]\n", "calibration.ir_baseline[7]", "must be int"),
     (ROBOT + "[calibration]\nir_offsets = [0, 0, 0, 0, 0, 0, 0, 0]\n", "calibration.ir_offsets", "renamed"),
+    # a misspelt key is an error, not silently ignored (the robot would run uncalibrated without a word)
+    (ROBOT + "[calibration]\nir_basline = [0, 0, 0, 0, 0, 0, 0, 0]\n", "calibration.ir_basline", "unknown key"),
+    (ROBOT.replace("[transport]", "colour = 'red'\n[transport]"), "robot.colour", "unknown key"),
+    (ROBOT + "[calibrations]\n", "calibrations", "unknown key"),
     (ROBOT.replace('id = "r1"', 'id = "a/b"'), "robot.id", "without '/'"),
     ("robot = [", "", "not valid TOML"),
 ])
@@ -51,18 +59,62 @@ def test_malformed_robot_files_name_file_and_key(tmp_path, text, key, why):
     assert str(path) in str(err.value) and key in str(err.value) and why in str(err.value)
 
 
-def test_malformed_lab_files_name_file_and_key(tmp_path):
+def pose(x, y=0.5):
+    return f"[[start_poses]]\nx = {x}\ny = {y}\nheading_deg = 0\n"
+
+
+LAB = 'robots = ["r.toml", "r2.toml"]\n[lab]\nname = "x"\n[arena]\nwidth_m = 1.0\nheight_m = 1.0\n'
+TWO_POSES = pose(0.3) + pose(0.7)
+
+
+@pytest.mark.parametrize("text, message", [
+    (LAB.replace("width_m = 1.0", "width_m = -1.0") + TWO_POSES, "lab.toml: arena.width_m: must be float > 0.2, got -1.0"),
+    (LAB + pose(5.0) + pose(0.7), "lab.toml: start_poses[0]: (5.0, 0.5) puts the robot"),
+    (LAB + pose(0.01) + pose(0.7), "lab.toml: start_poses[0]: (0.01, 0.5) puts the robot (radius 0.0355 m) outside"),
+    (LAB.replace('"r2.toml"', '"missing.toml"') + TWO_POSES, "missing.toml: file not found"),
+    (LAB.replace('"r2.toml"', '"r.toml"') + TWO_POSES, "lab.toml: robots[1]: r.toml has the same id ('r1') as r.toml"),
+    (LAB.replace('"r2.toml"', '"same-marker.toml"') + TWO_POSES, "lab.toml: robots[1]: same-marker.toml has the same marker_id (1)"),
+    (LAB.replace('"r2.toml"', '"same-port.toml"') + TWO_POSES, "robots[1]: same-port.toml has the same transport.port ('/dev/x')"),
+    (LAB + pose(0.3), "lab.toml: start_poses: 1 given for 2 robots"),
+    (LAB + pose(0.3) + pose(0.35), "lab.toml: start_poses[1]: (0.35, 0.5) overlaps start_poses[0] (0.3, 0.5)"),
+    (LAB + TWO_POSES + '[zenoh]\nconect = ["tcp/1.2.3.4:7447"]\n', "lab.toml: zenoh.conect: unknown key"),
+    (LAB.replace("[lab]", "robot = 'r.toml'\n[lab]") + TWO_POSES, "lab.toml: robot: unknown key"),
+    (LAB + TWO_POSES + "[[start_poses]]\nx = 0.5\ny = 0.8\nheading = 0\n", "lab.toml: start_poses[2].heading: unknown key"),
+    (LAB + TWO_POSES + "[zenoh]\nmode = 'server'\n", "lab.toml: zenoh.mode: must be one of client, peer, router, got 'server'"),
+    (LAB.replace('robots = ["r.toml", "r2.toml"]', "robots = []") + TWO_POSES, "lab.toml: robots: must be array of length >= 1"),
+    (LAB.replace('"r2.toml"', '""') + TWO_POSES, "lab.toml: robots[1]: must be str of length >= 1, got ''"),
+])
+def test_malformed_lab_files_name_file_and_key(tmp_path, text, message):
     write(tmp_path, "r.toml", ROBOT)
-    base = 'robots = ["r.toml"]\n[lab]\nname = "x"\n[arena]\nwidth_m = 1.0\nheight_m = 1.0\n'
-    cases = [
-        (base.replace("width_m = 1.0", "width_m = -1.0"), "arena.width_m"),
-        (base + '[[start_poses]]\nx = 5.0\ny = 0.5\nheading_deg = 0\n', "start_poses[0]"),
-        (base.replace('robots = ["r.toml"]', 'robots = ["missing.toml"]'), "missing.toml: file not found"),
-        (base.replace('robots = ["r.toml"]', 'robots = ["r.toml", "r.toml"]'), "unique"),
-    ]
-    for i, (text, key) in enumerate(cases):
-        path = write(tmp_path, f"lab{i}.toml", text)
-        with pytest.raises(ConfigError, match=key.replace("[", r"\[").replace("]", r"\]")):
-            load_lab(path)
+    write(tmp_path, "r2.toml", ROBOT.replace('"r1"', '"r2"').replace("marker_id = 1", "marker_id = 2")
+          .replace("/dev/x", "/dev/y"))
+    write(tmp_path, "same-marker.toml", ROBOT.replace('"r1"', '"r3"').replace("/dev/x", "/dev/z"))
+    write(tmp_path, "same-port.toml", ROBOT.replace('"r1"', '"r4"').replace("marker_id = 1", "marker_id = 4"))
+    path = write(tmp_path, "lab.toml", text)
+    with pytest.raises(ConfigError) as err:
+        load_lab(path)
+    assert message in str(err.value) and "\n" not in str(err.value)
+    assert str(err.value).startswith(str(tmp_path))
+
+
+def test_a_good_lab_loads_and_emulated_robots_may_share_the_port_name(tmp_path):
+    write(tmp_path, "r.toml", ROBOT.replace("/dev/x", "emulated"))
+    write(tmp_path, "r2.toml", ROBOT.replace('"r1"', '"r2"').replace("marker_id = 1", "marker_id = 2")
+          .replace("/dev/x", "emulated"))
+    lab = load_lab(write(tmp_path, "lab.toml", LAB + TWO_POSES))
+    assert [r.port for r in lab.robots] == ["emulated", "emulated"] and len(lab.start_poses) == 2
+
+
+def test_a_lab_run_needs_a_start_pose_per_robot(tmp_path):
+    write(tmp_path, "r.toml", ROBOT.replace("/dev/x", "emulated"))
+    write(tmp_path, "r2.toml", ROBOT.replace('"r1"', '"r2"').replace("marker_id = 1", "marker_id = 2")
+          .replace("/dev/x", "emulated"))
+    path = write(tmp_path, "lab.toml", LAB)
+    assert load_lab(path).start_poses == ()          # opening the robots needs none (calibration, probing)
+    with pytest.raises(ConfigError, match="lab.toml: start_poses: 0 given for 2 robots"):
+        load_runnable_lab(path, episodes=True)
+
+
+def test_a_missing_lab_file_is_named(tmp_path):
     with pytest.raises(ConfigError, match="file not found"):
         load_lab(tmp_path / "nope.toml")

@@ -1,0 +1,51 @@
+"""A lab config that cannot run is refused by `run pair|chain --lab` in one line naming file and key,
+before any output folder is made or any node started."""
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+EMULATED = REPO / "hw_configs" / "emulated_lab"
+
+
+def broken_lab(tmp_path, robot_edit=None, lab_edit=None) -> Path:
+    lab = tmp_path / "lab"
+    shutil.copytree(EMULATED, lab)
+    if robot_edit:
+        path = lab / "robots" / "emu-1.toml"
+        path.write_text(robot_edit(path.read_text()))
+    if lab_edit:
+        path = lab / "lab.toml"
+        path.write_text(lab_edit(path.read_text()))
+    return lab / "lab.toml"
+
+
+@pytest.mark.parametrize("experiment, robot_edit, lab_edit, expected", [
+    ("pair", lambda t: t.replace("axle_m", "axle_mm"), None, "robots/emu-1.toml: calibration.axle_mm: unknown key"),
+    ("pair", lambda t: t + "ir_basline = [0, 0, 0, 0, 0, 0, 0, 0]\n", None,
+     "robots/emu-1.toml: calibration.ir_basline: unknown key"),
+    ("pair", lambda t: t.replace("marker_id = 1", "marker_id = 0"), None,
+     "lab.toml: robots[1]: emu-1.toml has the same marker_id (0) as emu-0.toml"),
+    ("pair", None, lambda t: t[:t.rindex("[[start_poses]]")] + "[zenoh]\nmode = 'client'\n",
+     "lab.toml: start_poses: 1 given for 2 robots"),
+    ("pair", None, lambda t: t[:t.index("[[start_poses]]")] + "[zenoh]\nmode = 'client'\n",
+     "lab.toml: start_poses: 0 given for 2 robots"),
+    ("chain", None, lambda t: t.replace("x = 1.125", "x = 0.9"), "lab.toml: start_poses[1]: (0.9, 1.0) overlaps"),
+    ("chain", lambda t: t.replace('kind = "serial"', 'kind = "can"'), None,
+     "robots/emu-1.toml: transport.kind: only serial robots"),
+])
+def test_a_bad_lab_config_is_one_line_and_leaves_no_folder(tmp_path, experiment, robot_edit, lab_edit, expected):
+    lab = broken_lab(tmp_path, robot_edit, lab_edit)
+    out = tmp_path / "out"
+    extra = ["--generations", "2"] if experiment == "chain" else []
+    done = subprocess.run([sys.executable, "-m", "chains", "run", experiment, "--runs", "1", "--t-learn", "15s",
+                           *extra, "--lab", str(lab), "--out", str(out), "--no-progress"],
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert done.returncode != 0
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: --lab ") and expected in lines[0], done.stderr
+    assert "Traceback" not in done.stderr + done.stdout
+    assert not out.exists()
