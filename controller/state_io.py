@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import tempfile
 import tokenize
@@ -25,7 +26,12 @@ from .state import ARRAY_SPECS, NeuralState, StateError, validate
 
 FORMAT_NAME = "epuck-ctrnn-neural-state"
 FORMAT_VERSION = 1
-MAX_BYTES = 64 * 1024 * 1024  # refuse absurd payloads before unpacking them
+MAX_BYTES = 64 * 1024 * 1024  # refuse absurd payloads before unpacking them, packed or unpacked
+MAX_MANIFEST_BYTES = 1024 * 1024
+NPY_HEADER_BYTES = 4096       # room for a member's .npy header (numpy writes 128 bytes for these arrays)
+# members are read only if stored or deflated: zipfile inflates deflate in bounded steps and stops at
+# the declared size, but decompresses a bzip2 or LZMA chunk whole before cutting it (a bomb's way in)
+_COMPRESSIONS = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
 # What zipfile and numpy raise on corrupt input (found by tests/test_fuzz_parsers.py): corrupt deflate
 # data is a zlib.error, an unknown zip or compression version NotImplementedError, an encrypted member
 # RuntimeError; a corrupt .npy header reaches numpy's header parser as SyntaxError or TokenError.
@@ -68,6 +74,7 @@ def from_bytes(data: bytes, source: str = "<bytes>") -> tuple[NeuralState, Netwo
     except _UNREADABLE as exc:
         raise fail(f"not a neural-state archive (truncated or corrupt: {exc})") from None
     with zf:
+        _check_declared_sizes(zf.infolist(), fail)
         try:
             manifest = json.loads(zf.read("manifest.json"))
         except KeyError:
@@ -83,6 +90,7 @@ def from_bytes(data: bytes, source: str = "<bytes>") -> tuple[NeuralState, Netwo
             params = BrainParams.from_dict(manifest["params"])
         except (KeyError, TypeError, ValueError) as exc:
             raise fail(f"manifest network/params invalid: {exc}") from None
+        _check_array_sizes(zf, manifest, fail)
         arrays = {}
         for name in ARRAY_SPECS:
             member = f"{name}.npy"
@@ -103,6 +111,37 @@ def from_bytes(data: bytes, source: str = "<bytes>") -> tuple[NeuralState, Netwo
     if not isinstance(meta, dict):
         raise fail(f"manifest meta must be a JSON object, got {type(meta).__name__}")
     return state, network, params, meta
+
+
+def _check_declared_sizes(infos, fail) -> None:
+    """Before anything is decompressed: what the members declare they unpack to must fit the limits."""
+    total = sum(info.file_size for info in infos)
+    if total > MAX_BYTES:
+        raise fail(f"members unpack to {total} bytes, over the {MAX_BYTES}-byte limit (refused unread)")
+    for info in infos:
+        if info.compress_type not in _COMPRESSIONS:
+            raise fail(f"member {info.filename} uses compression method {info.compress_type}; "
+                       "only stored (0) and deflate (8) are read")
+        if info.filename == "manifest.json" and info.file_size > MAX_MANIFEST_BYTES:
+            raise fail(f"manifest.json unpacks to {info.file_size} bytes, over the {MAX_MANIFEST_BYTES}-byte "
+                       "limit (refused unread)")
+
+
+def _check_array_sizes(zf: zipfile.ZipFile, manifest: dict, fail) -> None:
+    """Each array member may unpack to no more than the manifest's n_agents and n_nodes imply."""
+    n_agents, n_nodes = manifest.get("n_agents"), manifest.get("n_nodes")
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in (n_agents, n_nodes)):
+        raise fail(f"manifest n_agents and n_nodes must be integers >= 1, got {n_agents!r} and {n_nodes!r}")
+    for name, (dtype, suffix) in ARRAY_SPECS.items():
+        try:
+            info = zf.getinfo(f"{name}.npy")
+        except KeyError:
+            continue                  # reported as missing when read
+        cells = n_agents * math.prod(n_nodes if dim == "N" else dim for dim in suffix)
+        allowed = cells * np.dtype(dtype).itemsize + NPY_HEADER_BYTES
+        if info.file_size > allowed:
+            raise fail(f"array {name}.npy declares {info.file_size} bytes unpacked; {n_agents} agent(s) of "
+                       f"{n_nodes} nodes need at most {allowed} (refused unread)")
 
 
 def _umask() -> int:

@@ -100,3 +100,25 @@ def test_brain_cli_get_and_set(controller_and_client, tmp_path):
     bad.write_bytes(b"nope")
     with pytest.raises(SystemExit, match="not a neural-state archive"):
         main(["brain", "set", "epuck/a0/r1/brain", str(bad), "--connect", endpoint])
+
+
+def test_a_zip_bomb_set_is_refused_unread_and_the_brain_untouched(controller_and_client):
+    """780 KB on the wire that would unpack to 800 MB: refused from the declared sizes, in milliseconds."""
+    import tracemalloc
+
+    from tests.zip_bomb import bomb_archive
+    brain, client, ticking, _ = controller_and_client
+    key = brain_key("a0", "r1")
+    get_brain(client, key)                                       # the route is up
+    before = brain.snapshot()
+    bomb = bomb_archive(brain.to_bytes())
+    tracemalloc.start()
+    start = time.monotonic()
+    try:
+        with pytest.raises(BrainServiceError, match=r"brain set on epuck/a0/r1/brain: members unpack to 838\d+ bytes"):
+            set_brain(client, key, bomb)
+        elapsed, (_, peak) = time.monotonic() - start, tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert elapsed < 2.0 and peak < 32 * 2**20, (elapsed, peak)     # the controller runs in this process
+    assert brain.state.equals(before)

@@ -152,3 +152,56 @@ def test_manifest_is_documented_json():
     manifest = json.loads(zf.read("manifest.json"))
     assert manifest["format"] == state_io.FORMAT_NAME and manifest["version"] == state_io.FORMAT_VERSION
     assert manifest["n_agents"] == 2 and manifest["arrays"]["w"] == {"dtype": "float64", "shape": [2, 5, 5]}
+
+
+def refused_quickly_and_small(call, match):
+    """``call`` raises StateError matching ``match`` within 0.5 s with under 16 MB allocated at the peak."""
+    import time
+    import tracemalloc
+    tracemalloc.start()
+    start = time.monotonic()
+    try:
+        with pytest.raises(StateError, match=match) as err:
+            call()
+        elapsed, (_, peak) = time.monotonic() - start, tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert elapsed < 0.5 and peak < 16 * 2**20, (elapsed, peak)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("member, mib, match", [
+    ("w.npy", 800, r"members unpack to 838\d+ bytes, over the 67108864-byte limit \(refused unread\)"),
+    ("w.npy", 40, r"array w.npy declares 41943040 bytes unpacked; 1 agent\(s\) of 5 nodes need at most 4296 \(refused unread\)"),
+    ("manifest.json", 40, r"manifest.json unpacks to 41943040 bytes, over the 1048576-byte limit"),
+])
+def test_a_zip_bomb_is_refused_unread(tmp_path, member, mib, match):
+    from tests.zip_bomb import bomb_archive
+    brain = Brain(seeds=[1])
+    bomb = bomb_archive(brain.to_bytes(), member, mib)
+    assert len(bomb) < 2**20                                    # small on the wire: the limit on it does not help
+    with zipfile.ZipFile(io.BytesIO(bomb)) as zf, zf.open(member) as real:
+        assert real.read(2**20) == bytes(2**20)                 # a real archive of zeros, not just a false header
+    refused_quickly_and_small(lambda: state_io.from_bytes(bomb, "bomb.npz"), match)
+    path = tmp_path / "bomb.npz"
+    path.write_bytes(bomb)
+    refused_quickly_and_small(lambda: Brain.load(path), match)
+    before = brain.snapshot()
+    refused_quickly_and_small(lambda: brain.replace_agent_from_bytes(0, bomb, "bomb"), match)
+    assert brain.state.equals(before)
+
+
+def test_only_stored_or_deflated_members_are_read():
+    """zipfile decompresses a bzip2 or LZMA chunk whole before cutting it at the declared size."""
+    good = Brain(seeds=[1]).to_bytes()
+    buf = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(good)) as src, zipfile.ZipFile(buf, "w", zipfile.ZIP_BZIP2) as dst:
+        for info in src.infolist():
+            dst.writestr(info.filename, src.read(info))
+    with pytest.raises(StateError, match="uses compression method 12; only stored"):
+        state_io.from_bytes(buf.getvalue())
+    stored = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(good)) as src, zipfile.ZipFile(stored, "w", zipfile.ZIP_STORED) as dst:
+        for info in src.infolist():
+            dst.writestr(info.filename, src.read(info))
+    assert state_io.from_bytes(stored.getvalue())[0].equals(state_io.from_bytes(good)[0])
