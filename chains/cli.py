@@ -99,15 +99,34 @@ def check_lab_config(path) -> None:
 
 
 def brain_command(args) -> int:
+    import math
+
     import zenoh
 
     from controller import state_io
-    from controller.bus import BrainServiceError, get_brain, session_config, set_brain
+    from controller.bus import BrainServiceError, get_brain, one_brain_key, session_config, set_brain
     from controller.state import StateError
 
     if not args.connect and not args.zenoh_config:
         raise SystemExit("error: give the Zenoh endpoint of the robot's controller or router with --connect "
                          "(or a Zenoh client config with --zenoh-config)")
+    try:
+        key = one_brain_key(args.key)
+    except ValueError as exc:
+        raise SystemExit(f"error: brain {args.action}: {exc}") from None
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise SystemExit(f"error: --timeout must be a positive number of seconds, got {args.timeout}")
+    file = Path(args.file)
+    if args.action == "get" and file.is_dir():
+        raise SystemExit(f"error: cannot write {file}: it is a directory")
+    if args.action == "set":
+        try:
+            data = file.read_bytes()
+            state_io.from_bytes(data, source=str(file))            # refuse a bad file before sending it
+        except OSError as exc:
+            raise SystemExit(f"error: cannot read {file}: {exc.strerror or exc}") from None
+        except StateError as exc:
+            raise SystemExit(f"error: {exc}") from None
     try:
         if args.zenoh_config:
             from controller.bus_security import SecurityConfigError, load_config
@@ -119,25 +138,22 @@ def brain_command(args) -> int:
             config = session_config(mode="client", connect=args.connect)
         session = zenoh.open(config)
     except zenoh.ZError as exc:
-        raise SystemExit(f"error: cannot connect to {', '.join(args.connect) or args.zenoh_config}: {exc}") from None
+        why = str(exc).split(" at /", 1)[0]
+        raise SystemExit(f"error: cannot connect to {', '.join(args.connect) or args.zenoh_config}: {why}") from None
     with session:
         try:
             if args.action == "get":
-                data = get_brain(session, args.key, args.timeout)
-                state_io.from_bytes(data, source=args.key)          # validate before writing
-                state_io.atomic_write_bytes(args.file, data)
-                print(f"wrote {args.file} ({len(data)} bytes) from {args.key}")
-            else:
+                data = get_brain(session, key, args.timeout)
+                state_io.from_bytes(data, source=key)              # validate before writing
                 try:
-                    data = Path(args.file).read_bytes()
-                    state_io.from_bytes(data, source=args.file)     # refuse a bad file before sending it
+                    state_io.atomic_write_bytes(file, data)
                 except OSError as exc:
-                    raise SystemExit(f"error: cannot read {args.file}: {exc.strerror}") from None
-                except StateError as exc:
-                    raise SystemExit(f"error: {exc}") from None
-                answer = set_brain(session, args.key, data, args.timeout)
-                print(f"{args.key}: new state applied (agent at tick {answer['ticks']})")
-        except BrainServiceError as exc:
+                    raise SystemExit(f"error: cannot write {file}: {exc.strerror or exc}") from None
+                print(f"wrote {file} ({len(data)} bytes) from {key}")
+            else:
+                answer = set_brain(session, key, data, args.timeout)
+                print(f"{key}: new state applied (agent at tick {answer['ticks']})")
+        except (BrainServiceError, StateError) as exc:
             raise SystemExit(f"error: {exc}") from None
     return 0
 
@@ -256,7 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     brain = sub.add_parser("brain", help="get or set a robot controller's neural state over Zenoh")
     brain.add_argument("action", choices=("get", "set"))
-    brain.add_argument("key", help="the brain key, e.g. epuck/a0/r1/brain")
+    brain.add_argument("key", help="one robot's brain key, e.g. epuck/a0/r1/brain (no wildcards)")
     brain.add_argument("file", help="state file to write (get) or send (set)")
     brain.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                        help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")

@@ -39,6 +39,24 @@ def brain_key(arena: str, robot: str) -> str:
     return f"epuck/{arena}/{robot}/brain"
 
 
+def one_brain_key(key: str) -> str:
+    """``key`` if it names one robot's brain (``epuck/<arena>/<robot>/brain``); else ValueError saying why.
+
+    A wildcard is refused: a query reaches every matching controller, so a set would replace every
+    matching brain at once and a get would keep whichever answered first."""
+    try:
+        zenoh.KeyExpr(key)
+    except zenoh.ZError as exc:
+        why = str(exc).split(" at /", 1)[0]                   # zenoh appends its own source path
+        raise ValueError(f"{key!r} is not a valid key expression: {why}") from None
+    if any(chunk in ("*", "**") or "$*" in chunk for chunk in key.split("/")):
+        raise ValueError(f"{key!r} is a wildcard: name one robot's brain, e.g. epuck/lab/epuck-3/brain "
+                         "(a query on a wildcard reaches every matching controller)")
+    if not key.startswith("epuck/") or not key.endswith("/brain") or key.count("/") < 3:
+        raise ValueError(f"{key!r} is not a brain key: epuck/<arena>/<robot>/brain, e.g. epuck/a0/r1/brain")
+    return key
+
+
 class BrainServiceError(RuntimeError):
     """A brain get/set that was refused, or got no answer."""
 

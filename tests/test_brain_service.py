@@ -122,3 +122,49 @@ def test_a_zip_bomb_set_is_refused_unread_and_the_brain_untouched(controller_and
         tracemalloc.stop()
     assert elapsed < 2.0 and peak < 32 * 2**20, (elapsed, peak)     # the controller runs in this process
     assert brain.state.equals(before)
+
+
+def cli_error(argv) -> str:
+    """The one-line error `python -m chains brain ...` exits with (SystemExit with a message, no traceback)."""
+    from chains.cli import main
+    with pytest.raises(SystemExit) as err:
+        main(argv)
+    message = str(err.value.code)
+    assert message.startswith("error: ") and "\n" not in message and " at /" not in message, message
+    return message
+
+
+def test_brain_cli_refuses_a_wildcard_and_leaves_every_brain_untouched(controller_and_client, tmp_path):
+    brain, client, ticking, endpoint = controller_and_client
+    before = brain.snapshot()
+    donor = tmp_path / "donor.npz"
+    Brain(seeds=[99]).save(donor)
+    for key in ("epuck/a0/*/brain", "epuck/**/brain", "epuck/a0/r$*/brain", "epuck/**"):
+        for action, file in (("set", donor), ("get", tmp_path / "out.npz")):
+            message = cli_error(["brain", action, key, str(file), "--connect", endpoint])
+            assert "is a wildcard: name one robot's brain" in message
+    assert brain.state.equals(before) and not (tmp_path / "out.npz").exists()
+
+
+@pytest.mark.parametrize("key, why", [
+    ("epuck/a0//brain", "is not a valid key expression: Invalid Key Expr"),
+    ("epuck/a0/r1/brain/", "is not a valid key expression"),
+    ("", "is not a valid key expression"),
+    ("epuck/a0/r1/ir", "is not a brain key"),
+])
+def test_brain_cli_refuses_a_bad_key_in_one_line(tmp_path, key, why):
+    assert why in cli_error(["brain", "get", key, str(tmp_path / "x.npz"), "--connect", "tcp/127.0.0.1:9"])
+
+
+def test_brain_cli_get_to_an_unwritable_path_is_one_line(controller_and_client, tmp_path):
+    brain, client, ticking, endpoint = controller_and_client
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert "cannot write" in cli_error(["brain", "get", "epuck/a0/r1/brain", str(blocker / "x.npz"),
+                                        "--connect", endpoint])
+    assert "it is a directory" in cli_error(["brain", "get", "epuck/a0/r1/brain", str(tmp_path),
+                                             "--connect", endpoint])
+    assert "--timeout must be a positive" in cli_error(["brain", "get", "epuck/a0/r1/brain", str(tmp_path / "y"),
+                                                        "--connect", endpoint, "--timeout", "nan"])
+    assert "cannot connect" in cli_error(["brain", "get", "epuck/a0/r1/brain", str(tmp_path / "y"),
+                                          "--connect", "nonsense"])
