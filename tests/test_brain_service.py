@@ -100,3 +100,71 @@ def test_brain_cli_get_and_set(controller_and_client, tmp_path):
     bad.write_bytes(b"nope")
     with pytest.raises(SystemExit, match="not a neural-state archive"):
         main(["brain", "set", "epuck/a0/r1/brain", str(bad), "--connect", endpoint])
+
+
+def test_a_zip_bomb_set_is_refused_unread_and_the_brain_untouched(controller_and_client):
+    """780 KB on the wire that would unpack to 800 MB: refused from the declared sizes, in milliseconds."""
+    import tracemalloc
+
+    from tests.zip_bomb import bomb_archive
+    brain, client, ticking, _ = controller_and_client
+    key = brain_key("a0", "r1")
+    get_brain(client, key)                                       # the route is up
+    before = brain.snapshot()
+    bomb = bomb_archive(brain.to_bytes())
+    tracemalloc.start()
+    start = time.monotonic()
+    try:
+        with pytest.raises(BrainServiceError, match=r"brain set on epuck/a0/r1/brain: members unpack to 838\d+ bytes"):
+            set_brain(client, key, bomb)
+        elapsed, (_, peak) = time.monotonic() - start, tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert elapsed < 2.0 and peak < 32 * 2**20, (elapsed, peak)     # the controller runs in this process
+    assert brain.state.equals(before)
+
+
+def cli_error(argv) -> str:
+    """The one-line error `python -m chains brain ...` exits with (SystemExit with a message, no traceback)."""
+    from chains.cli import main
+    with pytest.raises(SystemExit) as err:
+        main(argv)
+    message = str(err.value.code)
+    assert message.startswith("error: ") and "\n" not in message and " at /" not in message, message
+    return message
+
+
+def test_brain_cli_refuses_a_wildcard_and_leaves_every_brain_untouched(controller_and_client, tmp_path):
+    brain, client, ticking, endpoint = controller_and_client
+    before = brain.snapshot()
+    donor = tmp_path / "donor.npz"
+    Brain(seeds=[99]).save(donor)
+    for key in ("epuck/a0/*/brain", "epuck/**/brain", "epuck/a0/r$*/brain", "epuck/**"):
+        for action, file in (("set", donor), ("get", tmp_path / "out.npz")):
+            message = cli_error(["brain", action, key, str(file), "--connect", endpoint])
+            assert "is a wildcard: name one robot's brain" in message
+    assert brain.state.equals(before) and not (tmp_path / "out.npz").exists()
+
+
+@pytest.mark.parametrize("key, why", [
+    ("epuck/a0//brain", "is not a valid key expression: Invalid Key Expr"),
+    ("epuck/a0/r1/brain/", "is not a valid key expression"),
+    ("", "is not a valid key expression"),
+    ("epuck/a0/r1/ir", "is not a brain key"),
+])
+def test_brain_cli_refuses_a_bad_key_in_one_line(tmp_path, key, why):
+    assert why in cli_error(["brain", "get", key, str(tmp_path / "x.npz"), "--connect", "tcp/127.0.0.1:9"])
+
+
+def test_brain_cli_get_to_an_unwritable_path_is_one_line(controller_and_client, tmp_path):
+    brain, client, ticking, endpoint = controller_and_client
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert "cannot write" in cli_error(["brain", "get", "epuck/a0/r1/brain", str(blocker / "x.npz"),
+                                        "--connect", endpoint])
+    assert "it is a directory" in cli_error(["brain", "get", "epuck/a0/r1/brain", str(tmp_path),
+                                             "--connect", endpoint])
+    assert "--timeout must be a positive" in cli_error(["brain", "get", "epuck/a0/r1/brain", str(tmp_path / "y"),
+                                                        "--connect", endpoint, "--timeout", "nan"])
+    assert "cannot connect" in cli_error(["brain", "get", "epuck/a0/r1/brain", str(tmp_path / "y"),
+                                          "--connect", "nonsense"])
