@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from controller import state_io  # noqa: E402
 from controller.network import dancer_network  # noqa: E402
-from controller.state import NeuralState  # noqa: E402
+from controller.state import NeuralState, StateError  # noqa: E402
 
 from . import metrics, results  # noqa: E402
 from .chain import advance_chains, chains_from_records, new_chains  # noqa: E402
@@ -29,34 +29,53 @@ def initials_for(args, n: int) -> list:
     return [None] * n if args.no_expert else results.directions(args.initial, n)
 
 
-CHECKPOINT = "checkpoint.json"
-CHECKPOINT_STATES = "checkpoint_states.npz"
+CHECKPOINT = "checkpoint.npz"
+LEGACY_CHECKPOINT = ("checkpoint.json", "checkpoint_states.npz")     # before one file held both
+
+
+def chain_records(chains) -> list[dict]:
+    return [{"seed": c.seed, "initial": c.initial,
+             "agents": [{"generation": a.generation, "rates": a.rates, "success": a.success,
+                         "weight_ratio": a.weight_ratio} for a in c.agents]} for c in chains]
 
 
 def save_checkpoint(out: Path, generation: int, chains, params) -> None:
-    """After a generation: the chain records and every agent's state, written atomically (states first)."""
+    """After a generation: every agent's state with the chain records in its manifest, one atomic file
+    (one commit point: a crash leaves the previous checkpoint or this one, never a mix)."""
     states = NeuralState.stack([a.state for c in chains for a in c.agents])
-    state_io.save(out / CHECKPOINT_STATES, states, dancer_network(), params, meta={"generation": generation})
-    results.write_json(out / CHECKPOINT, {"generation": generation, "chains": [
-        {"seed": c.seed, "initial": c.initial,
-         "agents": [{"generation": a.generation, "rates": a.rates, "success": a.success,
-                     "weight_ratio": a.weight_ratio} for a in c.agents]} for c in chains]})
+    state_io.save(out / CHECKPOINT, states, dancer_network(), params,
+                  meta={"generation": generation, "chains": chain_records(chains)})
+    for name in LEGACY_CHECKPOINT:
+        (out / name).unlink(missing_ok=True)
+
+
+def _read_checkpoint(out: Path):
+    """(generation, chain records, states) from the checkpoint file, or the two files of older runs."""
+    if (out / CHECKPOINT).exists():
+        states, _, _, meta = state_io.load(out / CHECKPOINT)
+        return meta["generation"], meta["chains"], states
+    import json
+    record = json.loads((out / LEGACY_CHECKPOINT[0]).read_text())
+    states, *_ = state_io.load(out / LEGACY_CHECKPOINT[1])
+    return record["generation"], record["chains"], states
 
 
 def load_checkpoint(out: Path):
-    """(generation done, chains with their agents' states) or None if there is no checkpoint."""
-    if not (out / CHECKPOINT).exists():
+    """(generation done, chains with their agents' states), or None when no generation has finished."""
+    if not (out / CHECKPOINT).exists() and not (out / LEGACY_CHECKPOINT[0]).exists():
         return None
-    import json
-    record = json.loads((out / CHECKPOINT).read_text())
-    states, *_ = state_io.load(out / CHECKPOINT_STATES)
-    chains = chains_from_records(record["chains"])
-    rows = [a for c in chains for a in c.agents]
-    if len(rows) != states.n_agents:
-        raise SystemExit(f"error: {out / CHECKPOINT} and {out / CHECKPOINT_STATES} disagree; delete both to restart")
+    try:
+        generation, records, states = _read_checkpoint(out)
+        chains = chains_from_records(records)
+        rows = [a for c in chains for a in c.agents]
+        if len(rows) != states.n_agents or not isinstance(generation, int):
+            raise ValueError(f"{len(rows)} agent records for {states.n_agents} states")
+    except (OSError, ValueError, KeyError, TypeError, StateError) as exc:
+        raise SystemExit(f"error: {out / CHECKPOINT}: unreadable checkpoint ({exc}); delete it to restart "
+                         "the run from generation 1, or use another --out") from None
     for row, agent in enumerate(rows):
         agent.state = states.select(row)
-    return record["generation"], chains
+    return generation, chains
 
 
 def archive_outgoing(out: Path, stack) -> None:
@@ -79,10 +98,12 @@ def run(args, params) -> dict:
     if resumed is not None:
         done, chains = resumed
         teachers = [c.agents[-1].state for c in chains]
+    elif getattr(args, "command_line", None):             # `resume` of a run that had finished no generation
+        print(f"{out}: no checkpoint (no generation had finished): starting at generation 1", flush=True)
     per_generation = round(args.t_learn / 0.1)
     with executor(args.workers, getattr(args, "dask", None)) as (pool, chunks), \
             bus_stack(getattr(args, "bus", False), args.runs, config, getattr(args, "lab", None),
-                      getattr(args, "clock_scale", 1.0)) as stack, \
+                      getattr(args, "clock_scale", None) or 1.0) as stack, \
             progress_bar(per_generation * (args.generations - 1), f"{args.experiment} x{args.runs}",
                          enabled=not args.no_progress) as update:
         update(per_generation * done)
@@ -109,12 +130,9 @@ def run(args, params) -> dict:
             "l_rate_categories": metrics.categories(metrics.inheritance_points(chains, lambda a: a.rates["L"])),
         },
         "society_type": metrics.society_type(chains),
-        "chains": [{
-            "seed": c.seed, "initial": c.initial, "emerged_generation": c.emerged_generation,
-            "breakdowns": c.breakdowns, "swaps": c.swaps,
-            "agents": [{"generation": a.generation, "rates": a.rates, "success": a.success,
-                        "weight_ratio": a.weight_ratio} for a in c.agents],
-        } for c in chains],
+        "chains": [{"seed": c.seed, "initial": c.initial, "emerged_generation": c.emerged_generation,
+                    "breakdowns": c.breakdowns, "swaps": c.swaps, "agents": record["agents"]}
+                   for c, record in zip(chains, chain_records(chains))],
     }
     results.write_csv(out / "agents.csv", ["chain_seed", "initial", "generation", "R", "L", "N", "success",
                                            "weight_ratio"],

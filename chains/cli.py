@@ -7,31 +7,12 @@ from pathlib import Path
 
 from controller.params import BrainParams
 
+from . import flag_types as ft
 from .durations import seconds, seconds_list
+from .flag_types import generation_count, non_negative_int, positive_int
+from .run_folders import RUN_RECORD, RunFolderError, check_writable, claim, read_record, staged
 
 EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence", "thesis")
-
-
-def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> BrainParams:
-    """`--set tau_c=3 --set da_shape=tick` -> BrainParams (changes to ``base``), with clear errors."""
-    base = base or BrainParams()
-    fields = base.to_dict()
-    changes = {}
-    for pair in pairs:
-        if "=" not in pair:
-            raise SystemExit(f"error: --set expects NAME=VALUE, got {pair!r}")
-        name, raw = pair.split("=", 1)
-        if name not in fields:
-            raise SystemExit(f"error: --set {name}: unknown brain parameter; known: {', '.join(fields)}")
-        kind = type(fields[name])
-        try:
-            changes[name] = kind(raw) if kind is not bool else raw.lower() in ("1", "true", "yes")
-        except ValueError:
-            raise SystemExit(f"error: --set {name}={raw!r}: expected a {kind.__name__}") from None
-    try:
-        return base.replace(**changes)
-    except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from None
 
 
 def add_bus_flag(parser, lab: bool = False) -> None:
@@ -42,49 +23,73 @@ def add_bus_flag(parser, lab: bool = False) -> None:
         parser.add_argument("--lab", metavar="LAB_TOML",
                             help="run in the lab of this config: robots through the firmware bridge, the overhead "
                                  "tracker, homing resets (hw_configs/emulated_lab/lab.toml: a dry run; docs/lab.md)")
-        parser.add_argument("--clock-scale", type=float, default=1.0, metavar="K",
+        parser.add_argument("--clock-scale", type=ft.positive_float, default=None, metavar="K",
                             help="with an emulated lab: run its clock K times faster than real time (default 1)")
 
 
-RUN_RECORD = "run.json"
+RESUMABLE = ("chain", "long-chain", "thesis")
 
 
-def save_run_record(args) -> None:
-    """What `resume` needs to continue the run: its arguments and command line (written once, atomically)."""
-    from .results import command_line, write_json
+def experiment_module(experiment: str):
+    import importlib
 
-    path = Path(args.out) / RUN_RECORD
-    record = {"argv": sys.argv[1:] if getattr(args, "argv", None) is None else args.argv,
-              "command_line": command_line(), "args": {k: v for k, v in vars(args).items() if k != "argv"}}
-    if path.exists():
-        old = __import__("json").loads(path.read_text())
-        if old["args"] != record["args"]:
-            raise SystemExit(f"error: {args.out} holds a different run ({path}); use another --out, or "
-                             f"`python -m chains resume {args.out}` to continue it")
-        return
-    write_json(path, record)
+    return importlib.import_module(f".{ {'long-chain': 'chain'}.get(experiment, experiment)}_command", __package__)
+
+
+def run_record(args) -> dict:
+    """What `resume` needs to continue the run: its arguments and command line."""
+    from .results import command_line
+
+    return {"argv": sys.argv[1:] if getattr(args, "argv", None) is None else args.argv,
+            "command_line": command_line(), "args": {k: v for k, v in vars(args).items() if k != "argv"}}
+
+
+def finish(command, summary: dict, out) -> int:
+    print(command.report(summary))
+    print(f"wrote {Path(out) / 'summary.json'} and the files it lists")
+    return 0
+
+
+def run_experiment(args) -> int:
+    """``run EXPERIMENT`` with checked flags: into a claimed folder (resumable) or a staged one (the rest)."""
+    from argparse import Namespace
+
+    out = Path(args.out)
+    try:
+        check_writable(out)
+        command = experiment_module(args.experiment)
+        params = ft.parse_assignments(args.set, getattr(command, "BASE_BRAIN", None))
+        if getattr(command, "RESUMABLE", False):
+            out.mkdir(parents=True, exist_ok=True)
+            claim(out, run_record(args))
+            return finish(command, command.run(args, params), out)
+        with staged(out) as work:
+            summary = command.run(Namespace(**{**vars(args), "out": str(work)}), params)
+    except RunFolderError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    return finish(command, summary, out)
 
 
 def resume(args) -> int:
-    import importlib
-    import json
     from argparse import Namespace
 
-    path = Path(args.dir) / RUN_RECORD
-    if not path.exists():
-        raise SystemExit(f"error: {path} not found: nothing to resume (only chain and long-chain runs resume)")
-    record = json.loads(path.read_text())
-    run_args = Namespace(**record["args"])
-    run_args.out = args.dir
-    run_args.no_progress = args.no_progress or run_args.no_progress
-    run_args.command_line = record["command_line"]
-    module = {"long-chain": "chain"}.get(run_args.experiment, run_args.experiment)
-    command = importlib.import_module(f".{module}_command", __package__)
-    params = parse_assignments(run_args.set, getattr(command, "BASE_BRAIN", None))
-    summary = command.run(run_args, params)
-    print(command.report(summary))
-    print(f"wrote {Path(args.dir) / 'summary.json'} and the files it lists")
-    return 0
+    out = Path(args.dir)
+    if not (out / RUN_RECORD).exists():
+        raise SystemExit(f"error: {out / RUN_RECORD} not found: nothing to resume (only chain, long-chain and "
+                         "thesis runs resume)")
+    try:
+        record = read_record(out)
+        run_args = Namespace(**record["args"])
+        if getattr(run_args, "experiment", None) not in RESUMABLE:
+            raise RunFolderError(f"{out / RUN_RECORD}: not a chain, long-chain or thesis run")
+        run_args.out = args.dir
+        run_args.no_progress = args.no_progress or run_args.no_progress
+        run_args.command_line = record["command_line"]
+        command = experiment_module(run_args.experiment)
+        params = ft.parse_assignments(run_args.set, getattr(command, "BASE_BRAIN", None))
+    except (RunFolderError, ValueError, AttributeError, TypeError) as exc:
+        raise SystemExit(f"error: {out / RUN_RECORD}: cannot resume from it ({exc})") from None
+    return finish(command, command.run(run_args, params), out)
 
 
 def brain_command(args) -> int:
@@ -131,27 +136,6 @@ def brain_command(args) -> int:
     return 0
 
 
-def positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError("must be >= 1")
-    return value
-
-
-def generation_count(text: str) -> int:
-    value = int(text)
-    if value < 2:
-        raise argparse.ArgumentTypeError("must be >= 2: a chain of N generations is A0 and N - 1 learners")
-    return value
-
-
-def non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError("must be >= 0")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m chains", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -160,13 +144,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     vat = exp.add_parser("vat", help="brain-in-a-vat learning test (thesis §4.1.3)")
     vat.add_argument("--runs", type=positive_int, default=10, help="independent runs (default 10)")
-    vat.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first run; run i uses seed+i")
-    vat.add_argument("--out", required=True, help="output directory")
+    vat.add_argument("--seed", type=ft.seed, default=0, help="seed of the first run; run i uses seed+i")
+    vat.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
     vat.add_argument("--rewarded", choices=("R", "L", "both"), default="R",
                      help="rewarded response (default R, as in the thesis; both = alternate)")
-    vat.add_argument("--minutes", type=float, default=10.0, help="simulated minutes (default 10)")
+    vat.add_argument("--minutes", type=ft.finite_float, default=10.0, help="simulated minutes (default 10)")
     vat.add_argument("--no-learning", action="store_true", help="freeze the weights (baseline)")
-    vat.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+    vat.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE",
                      help="override a brain parameter (see docs/model.md)")
     vat.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -174,21 +158,21 @@ def build_parser() -> argparse.ArgumentParser:
     pair.add_argument("--runs", type=positive_int, default=10, help="independent pairs (default 10)")
     pair.add_argument("--t-learn", type=seconds_list, default=[12 * 60.0],
                       help="learning time(s), e.g. 12m or 5m,7m,10m,12m (default 12m)")
-    pair.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first run; run i uses seed+i")
-    pair.add_argument("--out", required=True, help="output directory")
+    pair.add_argument("--seed", type=ft.seed, default=0, help="seed of the first run; run i uses seed+i")
+    pair.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
     pair.add_argument("--expert", choices=("R", "L", "both"), default="both",
                       help="expert direction (default both: half R, half L)")
     pair.add_argument("--no-learning", action="store_true", help="freeze the learner's weights (baseline)")
     pair.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
-    pair.add_argument("--da-reward", type=float, default=1.0, help="DA on a dance (default 1)")
-    pair.add_argument("--da-punish", type=float, default=-0.5, help="DA on a crash (default -0.5)")
+    pair.add_argument("--da-reward", type=ft.finite_float, default=1.0, help="DA on a dance (default 1)")
+    pair.add_argument("--da-punish", type=ft.finite_float, default=-0.5, help="DA on a crash (default -0.5)")
     pair.add_argument("--repeat-dance", type=seconds, default=None, metavar="DURATION",
                       help="reward a continuing dance again every DURATION (default 0.1s: every tick)")
     pair.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     pair.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
     add_bus_flag(pair, lab=True)
     pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
-    pair.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
+    pair.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE", help="override a brain parameter")
     pair.add_argument("--no-progress", action="store_true", help="no progress bar")
     for name, help_text, generations, t_learn in (
             ("chain", "transmission chains (thesis Chapter 5)", 10, 12 * 60.0),
@@ -200,8 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
                            help="generations per chain, counted as the thesis does: agents A0..A(N-1), "
                                 "so N - 1 learners (default %(default)s)")
         chain.add_argument("--t-learn", type=seconds, default=t_learn, help="learning time per generation")
-        chain.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first chain; chain i uses seed+i")
-        chain.add_argument("--out", required=True, help="output directory")
+        chain.add_argument("--seed", type=ft.seed, default=0, help="seed of the first chain; chain i uses seed+i")
+        chain.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
         if name == "chain":
             chain.add_argument("--no-expert", action="store_true", help="agent 0 is a naive learner, not an expert")
             chain.add_argument("--initial", choices=("R", "L", "both"), default="both",
@@ -209,38 +193,39 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             chain.set_defaults(no_expert=True, initial=None)
         chain.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
-        chain.add_argument("--da-reward", type=float, default=1.0)
-        chain.add_argument("--da-punish", type=float, default=-0.5)
+        chain.add_argument("--da-reward", type=ft.finite_float, default=1.0)
+        chain.add_argument("--da-punish", type=ft.finite_float, default=-0.5)
         chain.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
         chain.add_argument("--dask", metavar="ADDRESS",
                            help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
         add_bus_flag(chain, lab=True)
-        chain.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a brain parameter")
+        chain.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE", help="override a brain parameter")
         chain.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     emergence = exp.add_parser("emergence", help="two naive learners discover dancing (thesis §6.1)")
     emergence.add_argument("--runs", type=positive_int, default=20, help="pairs (default 20)")
     emergence.add_argument("--t-learn", type=seconds, default=3600.0, help="interaction time (default 60m)")
-    emergence.add_argument("--seed", type=non_negative_int, default=0)
-    emergence.add_argument("--out", required=True, help="output directory")
-    emergence.add_argument("--threshold", type=float, default=0.9,
+    emergence.add_argument("--seed", type=ft.seed, default=0)
+    emergence.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
+    emergence.add_argument("--threshold", type=ft.open_fraction, default=0.9,
                            help="discovered when the pair's mean R or L rate over 2 min exceeds this (Fig. 6.3: 0.8)")
     emergence.add_argument("--t-reset", type=seconds, default=15.0)
-    emergence.add_argument("--da-reward", type=float, default=1.0)
-    emergence.add_argument("--da-punish", type=float, default=-0.5)
+    emergence.add_argument("--da-reward", type=ft.finite_float, default=1.0)
+    emergence.add_argument("--da-punish", type=ft.finite_float, default=-0.5)
     emergence.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     emergence.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster (docs/scaling.md)")
     add_bus_flag(emergence)
-    emergence.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    emergence.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE")
     emergence.add_argument("--no-progress", action="store_true")
 
+    parser.run_parsers = exp.choices          # name -> parser, for errors across flags (parse)
     thesis = exp.add_parser("thesis", help="every experiment of Chapters 4-6 and report.md")
-    thesis.add_argument("--out", required=True, help="output directory")
-    thesis.add_argument("--seed", type=non_negative_int, default=0)
-    thesis.add_argument("--scale", type=float, default=1.0, help="fraction of the thesis's run counts (default 1)")
+    thesis.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
+    thesis.add_argument("--seed", type=ft.seed, default=0)
+    thesis.add_argument("--scale", type=ft.positive_float, default=1.0, help="fraction of the thesis's run counts (default 1)")
     thesis.add_argument("--workers", type=positive_int, default=1)
     thesis.add_argument("--dask", metavar="ADDRESS")
-    thesis.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    thesis.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE")
     thesis.add_argument("--no-progress", action="store_true")
 
     brain = sub.add_parser("brain", help="get or set a robot controller's neural state over Zenoh")
@@ -259,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     pool = sub.add_parser("pool", help="several `run thesis` programmes (other seeds) side by side and pooled")
     pool.add_argument("dirs", nargs="+", metavar="DIR", help="`run thesis --out` directories")
-    pool.add_argument("--out", metavar="FILE", help="write the markdown here (default: print it)")
+    pool.add_argument("--out", metavar="FILE", type=ft.non_empty_path, help="write the markdown here (default: print it)")
 
     bench = sub.add_parser("bench", help="speed of the pair simulation (see docs/performance.md)")
     bench.add_argument("--json", action="store_true", help="one JSON line")
@@ -271,13 +256,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["node"]:
-        from .nodes import main as node_main
+def parse(argv: list[str]):
+    """The parsed command line, every flag checked alone and against the others (usage error: exit 2)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "run":
+        base = getattr(experiment_module(args.experiment), "BASE_BRAIN", None)
+        problem = ft.check_run_flags(args, base)
+        if problem:
+            parser.run_parsers[args.experiment].error(problem)
+    return args
 
-        return node_main(argv[1:])
-    args = build_parser().parse_args(argv)
+
+def dispatch(args) -> int:
     if args.command == "bench":
         from . import bench
 
@@ -290,22 +281,31 @@ def main(argv=None) -> int:
         return resume(args)
     if args.command == "brain":
         return brain_command(args)
-    if args.command == "run":
-        import importlib
+    return run_experiment(args)
 
-        if args.experiment == "vat" and args.minutes < 1:
-            raise SystemExit("error: --minutes must be at least 1 (rates are measured over the last minute)")
-        module = {"long-chain": "chain"}.get(args.experiment, args.experiment)
-        command = importlib.import_module(f".{module}_command", __package__)
-        params = parse_assignments(args.set, getattr(command, "BASE_BRAIN", None))
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-        if getattr(command, "RESUMABLE", False):
-            save_run_record(args)
-        summary = command.run(args, params)
-        print(command.report(summary))
-        print(f"wrote {Path(args.out) / 'summary.json'} and the files it lists")
-        return 0
-    return 2
+
+def interrupted(args) -> str:
+    """Where an interrupted command left its results."""
+    out = getattr(args, "dir", None) or getattr(args, "out", None)
+    if args.command == "resume" or (args.command == "run" and args.experiment in RESUMABLE):
+        return (f"interrupted: {out} keeps every finished step; continue with `python -m chains resume {out}`")
+    if args.command == "run":
+        return f"interrupted: nothing was written to {out}"
+    return "interrupted"
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["node"]:
+        from .nodes import main as node_main
+
+        return node_main(argv[1:])
+    args = parse(argv)
+    try:
+        return dispatch(args)
+    except KeyboardInterrupt:
+        print(interrupted(args), file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

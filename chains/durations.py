@@ -2,6 +2,9 @@
 from __future__ import annotations
 
 import argparse
+import math
+
+TICK_S = 0.1      # every duration is a whole number of control ticks (chains.pair.tick_counts)
 
 UNITS = {"s": 1.0, "m": 60.0, "min": 60.0, "h": 3600.0}
 
@@ -18,13 +21,20 @@ def seconds(text: str) -> float:
         value = float(number) * factor
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a duration (examples: 90s, 12m, 1h)") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: a duration must be positive")
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"{text!r}: a duration must be positive and finite")
+    if value < TICK_S or abs(round(value / TICK_S) * TICK_S - value) > 1e-6:
+        raise argparse.ArgumentTypeError(f"{text!r}: a duration must be a whole number of 0.1 s control ticks")
     return value
 
 
 def seconds_list(text: str) -> list[float]:
-    return [seconds(part) for part in text.split(",") if part.strip()]
+    values = [seconds(part) for part in text.split(",") if part.strip()]
+    if not values:
+        raise argparse.ArgumentTypeError(f"{text!r}: give at least one duration")
+    if len(set(values)) < len(values):
+        raise argparse.ArgumentTypeError(f"{text!r}: a duration is given twice (its results would share a folder)")
+    return values
 
 
 def label(value_s: float) -> str:

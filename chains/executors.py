@@ -9,8 +9,28 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
+
+PARENT_POLL_S = 0.5
+
+
+def _watch_parent(parent: int) -> None:
+    """In a worker: exit as soon as the process that started it is gone (a SIGKILLed run must not leave
+    workers computing for nobody; once they exit, multiprocessing's resource tracker sees its pipe close
+    and exits too). Polling getppid is portable; the parent's SIGKILL cannot be caught to tell them."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
+
+
+def _init_worker(parent: int) -> None:
+    # Ctrl-C reaches the whole process group: the parent alone handles it (one message, no worker tracebacks)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="parent-watch").start()
 
 
 @contextmanager
@@ -31,10 +51,16 @@ def executor(workers: int = 1, dask: str | None = None):
         finally:
             client.close()
     elif workers > 1:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_init_worker, initargs=(os.getpid(),))
         try:
             yield pool, workers
-        finally:
-            pool.shutdown(cancel_futures=True)
+        except BaseException:
+            # interrupted or failed: stop the workers now rather than wait for their running chunks
+            for process in list(getattr(pool, "_processes", {}).values()):
+                process.terminate()
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown(cancel_futures=True)
     else:
         yield None, 1

@@ -129,7 +129,7 @@ def run(args, params: BrainParams) -> dict:
             n_episodes = round(t_learn / args.t_reset + 0.4999)
             record = [(0, 0), (0, n_episodes - 1)] if args.render else []
             runs, state, recordings = run_condition(seeds, experts, config, params, pool, chunks, update, record,
-                                                    bus=args.bus, lab=args.lab, clock_scale=args.clock_scale)
+                                                    bus=args.bus, lab=args.lab, clock_scale=args.clock_scale or 1.0)
             sub = out if len(args.t_learn) == 1 else out / f"t_learn_{label(t_learn)}"
             header = {**header_base, "config": {
                 "pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},

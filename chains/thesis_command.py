@@ -9,6 +9,8 @@ import json
 import time
 from pathlib import Path
 
+from controller.state_io import atomic_write_bytes
+
 from . import results
 from .durations import label
 from .programme_figures import draw_programmes
@@ -35,7 +37,7 @@ def plan(scale: float) -> list[tuple[str, list[str]]]:
 
 
 def run(args, params) -> dict:
-    from .cli import main as cli_main
+    from .cli import dispatch, parse
 
     out = Path(args.out)
     extra = ["--seed", str(args.seed), "--no-progress"] + (["--workers", str(args.workers)] if args.workers > 1 else []) \
@@ -49,14 +51,14 @@ def run(args, params) -> dict:
             continue
         start = time.perf_counter()
         print(f"[thesis] {name}: python -m chains run {' '.join(argv)}", flush=True)
-        cli_main(["run", *argv, "--out", str(sub), *extra])
+        dispatch(parse(["run", *argv, "--out", str(sub), *extra]))
         timings[name] = time.perf_counter() - start
     summary = {"experiment": "thesis", "command": results.command_line(), "scale": args.scale,
                "versions": results.versions(), "wall_s": timings,
                "total_wall_s": sum(t for t in timings.values() if t is not None)}
     summary["figures"] = draw_programmes([load_programme(out)], out)
     results.write_json(out / "summary.json", summary)
-    (out / "report.md").write_text(report_markdown(out, summary))
+    atomic_write_bytes(out / "report.md", report_markdown(out, summary).encode())
     return summary
 
 

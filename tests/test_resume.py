@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 
 from chains.cli import main
+from controller import state_io
+from controller.state import StateError
 
 ROOT = Path(__file__).resolve().parents[1]
 ARGS = ["run", "chain", "--runs", "2", "--generations", "6", "--t-learn", "2m", "--seed", "7", "--no-progress"]
@@ -17,8 +19,8 @@ ARGS = ["run", "chain", "--runs", "2", "--generations", "6", "--t-learn", "2m", 
 
 def checkpoint_generation(out: Path):
     try:
-        return json.loads((out / "checkpoint.json").read_text())["generation"]
-    except (FileNotFoundError, json.JSONDecodeError):
+        return state_io.load(out / "checkpoint.npz")[3]["generation"]
+    except (FileNotFoundError, StateError):
         return None
 
 

@@ -76,6 +76,7 @@ def test_cli_writes_summary_figure_states_and_is_reproducible(tmp_path, capsys):
     (["--set", "tau_c=-1"], "tau_c must be > 0"),
     (["--minutes", "0.5"], "at least 1"),
 ])
-def test_cli_rejects_bad_input_with_a_clear_message(tmp_path, bad, message):
-    with pytest.raises(SystemExit, match=message):
+def test_cli_rejects_bad_input_with_a_clear_message(tmp_path, bad, message, capsys):
+    with pytest.raises(SystemExit) as stop:
         main(["run", "vat", "--out", str(tmp_path), "--no-progress", *bad])
+    assert stop.value.code == 2 and message in capsys.readouterr().err

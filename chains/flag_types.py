@@ -1,0 +1,171 @@
+"""Values of command-line flags: argparse ``type=`` functions and the checks across flags.
+
+A type function raises ``argparse.ArgumentTypeError``; argparse then prints the usage and
+``error: argument --scale: ...``, naming the flag, and exits with status 2. ``check_run_flags``
+runs after parsing for what one flag alone cannot tell (``--clock-scale`` needs ``--lab``, the
+largest seed a run derives). Every experiment command uses these, so a value is judged the
+same way wherever it is given.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+from controller.params import BrainParams
+
+MAX_SEED = 2 ** 63 - 1            # seeds become int64 generator keys (controller.rng.new_state)
+INFINITE_ALLOWED = ("snr_db",)    # snr_db = inf switches the noise off (docs/model.md); every other float is finite
+TRUE_WORDS = ("true", "yes", "on", "1")
+FALSE_WORDS = ("false", "no", "off", "0")
+
+
+def _number(text: str, kind=float):
+    try:
+        return kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+
+
+def finite_float(text: str) -> float:
+    value = _number(text)
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number")
+    return value
+
+
+def positive_float(text: str) -> float:
+    value = finite_float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be > 0")
+    return value
+
+
+def open_fraction(text: str) -> float:
+    """A share strictly between 0 and 1 (a discovery threshold: 0 is always, 1 never exceeded)."""
+    value = finite_float(text)
+    if not 0 < value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must lie strictly between 0 and 1")
+    return value
+
+
+def positive_int(text: str) -> int:
+    value = _number(text, int)
+    if value < 1:
+        raise argparse.ArgumentTypeError("must be >= 1")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    value = _number(text, int)
+    if value < 0:
+        raise argparse.ArgumentTypeError("must be >= 0")
+    return value
+
+
+def seed(text: str) -> int:
+    value = non_negative_int(text)
+    if value > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be at most 2^63 - 1 = {MAX_SEED}")
+    return value
+
+
+def generation_count(text: str) -> int:
+    value = _number(text, int)
+    if value < 2:
+        raise argparse.ArgumentTypeError("must be >= 2: a chain of N generations is A0 and N - 1 learners")
+    return value
+
+
+def non_empty_path(text: str) -> str:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a path, got an empty string")
+    return text
+
+
+def boolean(text: str) -> bool:
+    word = text.strip().lower()
+    if word in TRUE_WORDS:
+        return True
+    if word in FALSE_WORDS:
+        return False
+    raise argparse.ArgumentTypeError(f"{text!r} is not a boolean: use true or false")
+
+
+def brain_value(name: str, raw: str, kind: type):
+    """One ``--set NAME=VALUE`` value as the type of that brain parameter."""
+    if kind is bool:
+        try:
+            return boolean(raw)
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"{name}={raw!r}: expected a boolean: true or false") from None
+    if kind in (int, float):
+        try:
+            value = kind(raw)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}={raw!r}: expected {'an int' if kind is int else 'a float'}") from None
+        if kind is float and (math.isnan(value) or (math.isinf(value) and name not in INFINITE_ALLOWED)):
+            raise argparse.ArgumentTypeError(f"{name}={raw!r}: must be a finite number")
+        return value
+    return kind(raw)
+
+
+def assignment(text: str) -> str:
+    """A ``--set NAME=VALUE`` of a known brain parameter with a value of its type (kept as text: run.json
+    records the command's own words, and ``parse_assignments`` applies them to the experiment's brain)."""
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expects NAME=VALUE, got {text!r}")
+    name, raw = text.split("=", 1)
+    fields = BrainParams().to_dict()
+    if name not in fields:
+        raise argparse.ArgumentTypeError(f"{name}: unknown brain parameter; known: {', '.join(fields)}")
+    brain_value(name, raw, type(fields[name]))
+    return text
+
+
+def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> BrainParams:
+    """`--set tau_c=3 --set da_shape=tick` -> BrainParams (changes to ``base``); ValueError names the problem."""
+    base = base or BrainParams()
+    fields = base.to_dict()
+    changes = {}
+    for pair in pairs:
+        try:
+            assignment(pair)
+            name, raw = pair.split("=", 1)
+            changes[name] = brain_value(name, raw, type(fields[name]))
+        except argparse.ArgumentTypeError as exc:
+            raise ValueError(f"--set {exc}") from None
+    try:
+        return base.replace(**changes)
+    except ValueError as exc:
+        raise ValueError(f"--set: {exc}") from None
+
+
+def largest_seed(args) -> int:
+    """The largest generator seed a run derives from --seed and --runs (chains.chain.generation_seed,
+    chains.pair.agent_layout)."""
+    if args.experiment == "thesis":
+        from .thesis_command import plan
+        runs = max(int(argv[argv.index("--runs") + 1]) for _, argv in plan(args.scale))
+        return 2 * ((args.seed + runs - 1) * 1009 + 50) + 1
+    last = args.seed + args.runs - 1
+    if args.experiment in ("chain", "long-chain"):
+        return 2 * (last * 1009 + args.generations) + 1
+    return 2 * last + 1
+
+
+def check_run_flags(args, base: BrainParams | None = None) -> str | None:
+    """What is wrong across the flags of ``run EXPERIMENT`` (None: nothing)."""
+    if getattr(args, "lab", None) is not None:
+        if getattr(args, "bus", False):
+            return "--bus and --lab exclude each other: --lab runs over the bus of its lab config already"
+    elif getattr(args, "clock_scale", None) is not None:
+        return "--clock-scale needs --lab (it scales an emulated lab's clock)"
+    if args.experiment == "vat" and args.minutes < 1:
+        return "argument --minutes: must be at least 1 (rates are measured over the last minute)"
+    if largest_seed(args) > MAX_SEED:
+        return f"argument --seed: {args.seed} derives generator seeds beyond 2^63 - 1 for this run; use a smaller --seed"
+    try:
+        parse_assignments(args.set, base)
+    except ValueError as exc:
+        return str(exc)
+    return None
