@@ -35,6 +35,7 @@ class ChainAgent:
     success: float | None       # rate of the chain's initial direction (None without an expert)
     weight_ratio: float         # w_L / w_R, pathway weights (docs/metrics.md)
     state: NeuralState | None = None
+    n_responses: int | None = None   # the learner's responses in its learning role (None: not recorded)
 
 
 @dataclass
@@ -83,8 +84,8 @@ class Chain:
 def chains_from_records(records) -> list[Chain]:
     """Chains (without neural states) from the ``chains`` list of a checkpoint or a summary.json."""
     return [Chain(seed=c["seed"], initial=c["initial"],
-                  agents=[ChainAgent(a["generation"], a["rates"], a["success"], a["weight_ratio"])
-                          for a in c["agents"]])
+                  agents=[ChainAgent(a["generation"], a["rates"], a["success"], a["weight_ratio"],
+                                     n_responses=a.get("n_responses")) for a in c["agents"]])
             for c in records]
 
 
@@ -195,7 +196,7 @@ def advance_chains(chains, teachers, generation: int, config: PairConfig, params
             w_r, w_l = pathway_weights(learner.w[0], network)
             chain.agents.append(ChainAgent(generation=generation, rates=rates,
                                            success=rates[chain.initial] if chain.initial else None,
-                                           weight_ratio=w_l / w_r, state=learner))
+                                           weight_ratio=w_l / w_r, state=learner, n_responses=len(responses[j])))
             teachers[i] = learner
 
 

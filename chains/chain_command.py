@@ -36,7 +36,9 @@ LEGACY_CHECKPOINT = ("checkpoint.json", "checkpoint_states.npz")     # before on
 def chain_records(chains) -> list[dict]:
     return [{"seed": c.seed, "initial": c.initial,
              "agents": [{"generation": a.generation, "rates": a.rates, "success": a.success,
-                         "weight_ratio": a.weight_ratio} for a in c.agents]} for c in chains]
+                         "weight_ratio": a.weight_ratio,
+                         **({} if a.n_responses is None else {"n_responses": a.n_responses})}
+                        for a in c.agents]} for c in chains]
 
 
 def save_checkpoint(out: Path, generation: int, chains, params) -> None:
@@ -113,6 +115,8 @@ def run(args, params) -> dict:
                 archive_outgoing(out, stack)
             save_checkpoint(out, g, chains, params)
             update(per_generation)
+    few = results.few_responses([a.n_responses for c in chains for a in c.agents if a.n_responses is not None],
+                                config.success_window, "the rates of R, L and N")
     summary = {
         "experiment": getattr(args, "experiment", "chain"), "command": getattr(args, "command_line", None) or results.command_line(), "seed": args.seed, "versions": results.versions(),
         "config": {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
@@ -130,6 +134,7 @@ def run(args, params) -> dict:
             "l_rate_categories": metrics.categories(metrics.inheritance_points(chains, lambda a: a.rates["L"])),
         },
         "society_type": metrics.society_type(chains),
+        "warnings": [few] if few else [],
         "chains": [{"seed": c.seed, "initial": c.initial, "emerged_generation": c.emerged_generation,
                     "breakdowns": c.breakdowns, "swaps": c.swaps, "agents": record["agents"]}
                    for c, record in zip(chains, chain_records(chains))],
@@ -203,7 +208,7 @@ def inheritance_figure(chains, path: Path, t_learn: float) -> None:
 
 
 def report(summary: dict) -> str:
-    lines = []
+    lines = [f"warning: {w}" for w in summary.get("warnings", [])]
     fr = summary["fail_rate_by_generation"]
     if fr:
         lines.append("chain fail rate by generation: " + " ".join(f"{x:.2f}" for x in fr))

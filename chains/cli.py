@@ -245,6 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
     pool = sub.add_parser("pool", help="several `run thesis` programmes (other seeds) side by side and pooled")
     pool.add_argument("dirs", nargs="+", metavar="DIR", help="`run thesis --out` directories")
     pool.add_argument("--out", metavar="FILE", type=ft.non_empty_path, help="write the markdown here (default: print it)")
+    pool.add_argument("--allow-mixed", action="store_true",
+                      help="pool programmes of different configurations (scale, brain constants), the "
+                           "differences listed at the top of the report (default: refused)")
 
     bench = sub.add_parser("bench", help="speed of the pair simulation (see docs/performance.md)")
     bench.add_argument("--json", action="store_true", help="one JSON line")

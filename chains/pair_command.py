@@ -57,11 +57,13 @@ def run_condition(seeds, experts, config, params, pool, chunks: int, progress, r
 def summarise(runs, config: PairConfig) -> dict:
     finals = [r.final_success for r in runs if r.final_success is not None]
     n_episodes = round(config.t_learn_s / config.t_reset_s + 0.4999)
+    few = results.few_responses([len(r.responses) for r in runs], config.success_window, "final success")
     return {
         "t_learn_s": config.t_learn_s,
         "mean_final_success": statistics.fmean(finals) if finals else None,
         "std_final_success": statistics.pstdev(finals) if len(finals) > 1 else 0.0,
         "runs_without_responses": len(runs) - len(finals),
+        "warnings": [few] if few else [],
         "runs": [{
             "seed": r.seed,
             "expert": r.expert,
@@ -139,7 +141,8 @@ def run(args, params: BrainParams) -> dict:
             conditions.append(write_condition(sub, runs, state, recordings, config, params, dancer_network(), header))
     if len(conditions) > 1:
         top = {**header_base, "conditions": [
-            {k: c[k] for k in ("t_learn_s", "mean_final_success", "std_final_success")} for c in conditions]}
+            {k: c[k] for k in ("t_learn_s", "mean_final_success", "std_final_success", "warnings")}
+            for c in conditions]}
         results.write_json(out / "summary.json", top)
         pair_figures.success_vs_time_figure(top["conditions"], out / "success_vs_t_learn.png")
         return top
@@ -153,4 +156,5 @@ def report(summary: dict) -> str:
         m = c["mean_final_success"]
         lines.append(f"pair t_learn {label(c['t_learn_s'])}: mean final success "
                      + ("n/a" if m is None else f"{m:.2f} (sd {c['std_final_success']:.2f})"))
+        lines += [f"  warning: {w}" for w in c.get("warnings", [])]
     return "\n".join(lines)

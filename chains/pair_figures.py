@@ -51,9 +51,13 @@ def run_figure(run, network, config, path: Path) -> None:
 def success_vs_time_figure(conditions, path: Path) -> None:
     """Fig. 4.13a: mean final success (± sd) against t_learn, with the thesis's values."""
     fig, ax = plt.subplots(figsize=(6, 4))
-    t = [c["t_learn_s"] / 60 for c in conditions]
-    ax.errorbar(t, [c["mean_final_success"] for c in conditions], yerr=[c["std_final_success"] for c in conditions],
+    measured = [c for c in conditions if c["mean_final_success"] is not None]     # None: no learner responded
+    t = [c["t_learn_s"] / 60 for c in measured]
+    ax.errorbar(t, [c["mean_final_success"] for c in measured], yerr=[c["std_final_success"] for c in measured],
                 marker="o", capsize=3, label="this toolkit")
+    if len(measured) < len(conditions):
+        ax.set_title("no responses (not drawn) at t_learn " + ", ".join(
+            f"{c['t_learn_s'] / 60:g} min" for c in conditions if c["mean_final_success"] is None), fontsize=9)
     tt = sorted(THESIS_SUCCESS)
     ax.errorbar(tt, [THESIS_SUCCESS[x][0] for x in tt], yerr=[THESIS_SUCCESS[x][1] for x in tt],
                 marker="s", ls="--", capsize=3, color="0.4", label="thesis (Fig. 4.13)")

@@ -21,7 +21,8 @@ from . import metrics
 from .chain import chains_from_records
 from .emergence import median_discovery_time
 from .programme_figures import draw_programmes
-from .programmes import ProgrammeError, chain_sets, discovery_times, load_programme, pooled_discovery_times
+from .programmes import (ProgrammeError, chain_sets, discovery_times, load_programme, pooled_discovery_times,
+                         pooling_problems)
 from .stats import binomial_p, sign_test, wilson_interval
 from .thesis_values import (CHAIN_TIMES, LONG_CHAIN_EARLY, PAIR_TIMES, REWARD_CONDITIONS, THESIS_CHAINS,
                             THESIS_EMERGENCE, THESIS_FAILED_BY_9, THESIS_PAIRS, THESIS_TABLE_51, condition_folder)
@@ -196,11 +197,16 @@ def long_chain_rows(programmes) -> list[str]:
     return rows
 
 
-def pool_markdown(programmes, figures=()) -> str:
-    """The pooled report of ``programmes`` (chains.programmes.load_programme), linking ``figures``."""
+def pool_markdown(programmes, figures=(), mixed=()) -> str:
+    """The pooled report of ``programmes`` (chains.programmes.load_programme), linking ``figures``;
+    ``mixed`` lists the configuration differences pooled anyway (--allow-mixed)."""
     seeds = [_seed(p) for p in programmes]
     lines = [f"# Thesis programme pooled over {len(programmes)} seed sets", "",
              "Seed sets (`run thesis --seed`): " + ", ".join(seeds) + ". Per-seed-set values are listed in that order.", ""]
+    if mixed:
+        lines += ["## Warning: mixed configurations", "",
+                  "These programmes were not run with one configuration; the pooled values below mix them "
+                  "(pooled with --allow-mixed):", "", *[f"- {m}" for m in mixed], ""]
     for block in (pair_rows, chain_rows, inheritance_rows, emergence_rows, long_chain_rows):
         lines += block(programmes) + [""]
     if figures:
@@ -213,11 +219,20 @@ def main(args) -> int:
         programmes = [load_programme(Path(p)) for p in args.dirs]
     except ProgrammeError as e:
         raise SystemExit(f"error: {e}") from None
+    twice, mixed = pooling_problems(programmes, args.dirs)
+    if twice:
+        raise SystemExit(f"error: {twice[0]}: pooling would count those runs twice (n doubled, intervals too "
+                         "narrow); pool programmes run with --seed values further apart than their run counts")
+    if mixed and not args.allow_mixed:
+        raise SystemExit(f"error: {mixed[0]}; pooling would mix two models: pool programmes of one configuration, "
+                         "or pass --allow-mixed to pool them with every difference listed in the report")
     if not args.out:
-        print(pool_markdown(programmes))
+        print(pool_markdown(programmes, mixed=mixed))
         return 0
     out = Path(args.out)
+    if out.is_dir():
+        raise SystemExit(f"error: --out {out}: is a directory; give the markdown file to write")
     figures = draw_programmes(programmes, out.parent, prefix=f"{out.stem}_")
-    atomic_write_bytes(out, pool_markdown(programmes, figures).encode())
+    atomic_write_bytes(out, pool_markdown(programmes, figures, mixed).encode())
     print(f"wrote {out} and {len(figures)} figures beside it")
     return 0

@@ -43,5 +43,14 @@ def directions(choice: str, n: int) -> list[str]:
     return [choice] * n
 
 
+def few_responses(counts, needed: int, what: str) -> str | None:
+    """A warning when some of the runs' ``what`` rests on fewer than ``needed`` responses (None: all have enough)."""
+    short = sum(n < needed for n in counts)
+    if not short:
+        return None
+    return (f"{what} of {short} of {len(counts)} learner(s) rest on fewer than {needed} responses (the rolling window "
+            "of thesis §4.2.1): too few to measure it; use a longer --t-learn")
+
+
 def command_line() -> str:
     return " ".join(["python -m chains", *sys.argv[1:]])

@@ -1,37 +1,28 @@
-"""Small exact tests for comparing our counts with the thesis's (no scipy needed)."""
+"""Exact tests for comparing our counts with the thesis's, from scipy.stats."""
 from __future__ import annotations
 
-import math
-
-
-def binomial_pmf(k: int, n: int, p: float) -> float:
-    return math.comb(n, k) * p ** k * (1.0 - p) ** (n - k)
+from scipy.stats import binomtest
 
 
 def binomial_p(k: int, n: int, p: float) -> float:
-    """Two-sided exact binomial test: P(a count at most as probable as k | n, p), the usual definition.
+    """Two-sided exact binomial test: P(a count at most as probable as k | n, p) (scipy.stats.binomtest).
 
     Answers "would a sample of n runs of our model give a count as far from ours as k?", e.g. k the
-    thesis's 4 failed chains of 10 and p our pooled failure rate.
+    thesis's 4 failed chains of 10 and p our pooled failure rate. n = 0: nothing to test, 1.
     """
     if not 0 <= k <= n:
         raise ValueError(f"k must lie in 0..{n}, got {k}")
-    observed = binomial_pmf(k, n, p)
-    tail = sum(q for q in (binomial_pmf(i, n, p) for i in range(n + 1)) if q <= observed * (1 + 1e-9))
-    return min(1.0, tail)
+    return 1.0 if n == 0 else float(binomtest(k, n, p).pvalue)
 
 
 def sign_test(later: int, earlier: int) -> float:
     """Two-sided exact sign test: ``later`` of ``later + earlier`` paired comparisons under p = 1/2 (ties dropped)."""
-    n = later + earlier
-    return 1.0 if n == 0 else binomial_p(min(later, earlier), n, 0.5)
+    return binomial_p(later, later + earlier, 0.5)
 
 
-def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """The Wilson score interval (95% by default) of a proportion k / n."""
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval of a proportion k / n (scipy.stats.binomtest(...).proportion_ci); n = 0: (0, 1)."""
     if n == 0:
         return 0.0, 1.0
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)

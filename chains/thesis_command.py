@@ -70,6 +70,12 @@ def _minutes(s):
     return "–" if s is None else f"{s / 60:.0f} min"
 
 
+def _mean_sd(condition: dict) -> str:
+    """Mean final success (sd) of a pair condition; no learner responded: no value."""
+    m = condition["mean_final_success"]
+    return "– (no responses)" if m is None else f"{m:.2f} ({condition['std_final_success']:.2f})"
+
+
 def _median(summary: dict) -> str:
     """The median discovery time over all pairs; None in a summary means half or more never discovered."""
     return "not reached" if summary["median_s"] is None else _minutes(summary["median_s"])
@@ -83,10 +89,9 @@ def report_markdown(out: Path, summary: dict) -> str:
     lines += ["## Isolated pairs (Figs. 4.12, 4.13)", "", "| t_learn | ours: mean (sd) | thesis |", "|---|---|---|"]
     for c in (pairs or {}).get("conditions", []):
         t = label(c["t_learn_s"])
-        lines.append(f"| {t} | {c['mean_final_success']:.2f} ({c['std_final_success']:.2f}) | {THESIS_PAIRS.get(t, '–')} |")
+        lines.append(f"| {t} | {_mean_sd(c)} | {THESIS_PAIRS.get(t, '–')} |")
     if base:
-        lines.append(f"| no learning (12m) | {base['mean_final_success']:.2f} ({base['std_final_success']:.2f}) "
-                     "| slightly under 0.5 |")
+        lines.append(f"| no learning (12m) | {_mean_sd(base)} | slightly under 0.5 |")
     lines += ["", "![](pairs/success_vs_t_learn.png)", "", "## Transmission chains (Fig. 5.4)", "",
               "| t_learn | ours: cumulative fail rate, generations 1..9 (10 generations: A0 and 9 learners) | thesis |", "|---|---|---|"]
     for t in CHAIN_TIMES:
