@@ -57,11 +57,13 @@ def run_condition(seeds, experts, config, params, pool, chunks: int, progress, r
 def summarise(runs, config: PairConfig) -> dict:
     finals = [r.final_success for r in runs if r.final_success is not None]
     n_episodes = round(config.t_learn_s / config.t_reset_s + 0.4999)
+    few = results.few_responses([len(r.responses) for r in runs], config.success_window, "final success")
     return {
         "t_learn_s": config.t_learn_s,
         "mean_final_success": statistics.fmean(finals) if finals else None,
         "std_final_success": statistics.pstdev(finals) if len(finals) > 1 else 0.0,
         "runs_without_responses": len(runs) - len(finals),
+        "warnings": [few] if few else [],
         "runs": [{
             "seed": r.seed,
             "expert": r.expert,
@@ -129,7 +131,7 @@ def run(args, params: BrainParams) -> dict:
             n_episodes = round(t_learn / args.t_reset + 0.4999)
             record = [(0, 0), (0, n_episodes - 1)] if args.render else []
             runs, state, recordings = run_condition(seeds, experts, config, params, pool, chunks, update, record,
-                                                    bus=args.bus, lab=args.lab, clock_scale=args.clock_scale)
+                                                    bus=args.bus, lab=args.lab, clock_scale=args.clock_scale or 1.0)
             sub = out if len(args.t_learn) == 1 else out / f"t_learn_{label(t_learn)}"
             header = {**header_base, "config": {
                 "pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
@@ -139,7 +141,8 @@ def run(args, params: BrainParams) -> dict:
             conditions.append(write_condition(sub, runs, state, recordings, config, params, dancer_network(), header))
     if len(conditions) > 1:
         top = {**header_base, "conditions": [
-            {k: c[k] for k in ("t_learn_s", "mean_final_success", "std_final_success")} for c in conditions]}
+            {k: c[k] for k in ("t_learn_s", "mean_final_success", "std_final_success", "warnings")}
+            for c in conditions]}
         results.write_json(out / "summary.json", top)
         pair_figures.success_vs_time_figure(top["conditions"], out / "success_vs_t_learn.png")
         return top
@@ -153,4 +156,5 @@ def report(summary: dict) -> str:
         m = c["mean_final_success"]
         lines.append(f"pair t_learn {label(c['t_learn_s'])}: mean final success "
                      + ("n/a" if m is None else f"{m:.2f} (sd {c['std_final_success']:.2f})"))
+        lines += [f"  warning: {w}" for w in c.get("warnings", [])]
     return "\n".join(lines)

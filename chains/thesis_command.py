@@ -9,6 +9,8 @@ import json
 import time
 from pathlib import Path
 
+from controller.state_io import atomic_write_bytes
+
 from . import results
 from .durations import label
 from .programme_figures import draw_programmes
@@ -35,7 +37,7 @@ def plan(scale: float) -> list[tuple[str, list[str]]]:
 
 
 def run(args, params) -> dict:
-    from .cli import main as cli_main
+    from .cli import dispatch, parse
 
     out = Path(args.out)
     extra = ["--seed", str(args.seed), "--no-progress"] + (["--workers", str(args.workers)] if args.workers > 1 else []) \
@@ -49,14 +51,14 @@ def run(args, params) -> dict:
             continue
         start = time.perf_counter()
         print(f"[thesis] {name}: python -m chains run {' '.join(argv)}", flush=True)
-        cli_main(["run", *argv, "--out", str(sub), *extra])
+        dispatch(parse(["run", *argv, "--out", str(sub), *extra]))
         timings[name] = time.perf_counter() - start
     summary = {"experiment": "thesis", "command": results.command_line(), "scale": args.scale,
                "versions": results.versions(), "wall_s": timings,
                "total_wall_s": sum(t for t in timings.values() if t is not None)}
     summary["figures"] = draw_programmes([load_programme(out)], out)
     results.write_json(out / "summary.json", summary)
-    (out / "report.md").write_text(report_markdown(out, summary))
+    atomic_write_bytes(out / "report.md", report_markdown(out, summary).encode())
     return summary
 
 
@@ -66,6 +68,12 @@ def _load(path: Path):
 
 def _minutes(s):
     return "–" if s is None else f"{s / 60:.0f} min"
+
+
+def _mean_sd(condition: dict) -> str:
+    """Mean final success (sd) of a pair condition; no learner responded: no value."""
+    m = condition["mean_final_success"]
+    return "– (no responses)" if m is None else f"{m:.2f} ({condition['std_final_success']:.2f})"
 
 
 def _median(summary: dict) -> str:
@@ -81,10 +89,9 @@ def report_markdown(out: Path, summary: dict) -> str:
     lines += ["## Isolated pairs (Figs. 4.12, 4.13)", "", "| t_learn | ours: mean (sd) | thesis |", "|---|---|---|"]
     for c in (pairs or {}).get("conditions", []):
         t = label(c["t_learn_s"])
-        lines.append(f"| {t} | {c['mean_final_success']:.2f} ({c['std_final_success']:.2f}) | {THESIS_PAIRS.get(t, '–')} |")
+        lines.append(f"| {t} | {_mean_sd(c)} | {THESIS_PAIRS.get(t, '–')} |")
     if base:
-        lines.append(f"| no learning (12m) | {base['mean_final_success']:.2f} ({base['std_final_success']:.2f}) "
-                     "| slightly under 0.5 |")
+        lines.append(f"| no learning (12m) | {_mean_sd(base)} | slightly under 0.5 |")
     lines += ["", "![](pairs/success_vs_t_learn.png)", "", "## Transmission chains (Fig. 5.4)", "",
               "| t_learn | ours: cumulative fail rate, generations 1..9 (10 generations: A0 and 9 learners) | thesis |", "|---|---|---|"]
     for t in CHAIN_TIMES:
