@@ -11,7 +11,7 @@ import numpy as np
 from controller.backend import ADD_REMOVE, DETERMINISTIC, IR_MAX_RAW, N_IR, PLACE, TRUE_POSES, Backend
 
 from .drivers import Driver
-from .link import NO_RECONNECT, Backoff, Epuck1Link, LinkError
+from .link import NO_RECONNECT, QUIET_S, Backoff, Epuck1Link, LinkError
 
 __all__ = ["Backoff", "Epuck1Link", "Epuck2Backend", "HardwareBackend", "LinkError", "NO_RECONNECT"]
 
@@ -36,7 +36,7 @@ class HardwareBackend(Backend):
 
     def __init__(self, ports, ids=None, timeout: float = 1.0, on_close=None, watchdog_s: float | None = 1.0,
                  model: str = "e-puck1", protocol: str = "binary", reconnect: Backoff | None = None,
-                 ir_baseline=None, clock_scale: float = 1.0):
+                 ir_baseline=None, clock_scale: float = 1.0, quiet_s: float = QUIET_S):
         if model not in ("e-puck1", "e-puck2"):
             raise ValueError(f"model must be e-puck1 or e-puck2, got {model!r}")
         self.model = model
@@ -49,7 +49,7 @@ class HardwareBackend(Backend):
         self._links, self._drivers = [], []
         try:
             for port in ports:
-                self._links.append(Epuck1Link(port, timeout, reconnect=reconnect))
+                self._links.append(Epuck1Link(port, timeout, reconnect=reconnect, quiet_s=quiet_s))
                 self._drivers.append(Driver(self._links[-1], model, protocol))
         except (LinkError, ValueError):
             self._close_links()
@@ -110,6 +110,11 @@ class HardwareBackend(Backend):
     @property
     def links(self) -> tuple[Epuck1Link, ...]:
         return tuple(self._links)
+
+    @property
+    def discarded_exchanges(self) -> dict[str, int]:
+        """Per robot, the exchanges thrown away because the reply could not be trusted."""
+        return {rid: link.discarded for rid, link in zip(self._ids, self._links)}
 
     def read_proximity(self) -> np.ndarray:
         with self._lock:

@@ -46,7 +46,7 @@ def probe(port: str, timeout: float, model: str = "e-puck1", protocol: str = "bi
         time.sleep(PROBE_SECONDS)
         driver.stop()
         after = driver.steps()
-        moved = [_int16_delta(b, a) for b, a in zip(before, after)]
+        moved = [p.steps_delta(b, a) for b, a in zip(before, after)]
         ok = moved[0] > 0 and moved[1] < 0
         return {"port": port, "model": model, "protocol": protocol, "firmware": link.firmware,
                 "proximity": proximity,
@@ -54,10 +54,6 @@ def probe(port: str, timeout: float, model: str = "e-puck1", protocol: str = "bi
                                "steps_moved": moved, "ok": ok}}
     finally:
         _stop_and_close(driver, link)
-
-
-def _int16_delta(before: int, after: int) -> int:
-    return (after - before + 32768) % 65536 - 32768
 
 
 def calibrate(config: str, port: str | None, samples: int, timeout: float, protocol: str) -> dict:

@@ -1,7 +1,9 @@
 """What one robot can be asked, in the protocol chosen: binary (default) or ASCII, e-puck1 or e-puck2.
 
 Binary e-puck1: 0xBC speed, 0xB2 proximity, 0xAF steps, 0xB4 LED (epuck.md §1.3).
-Binary e-puck2: sercom v2, 0xF7 actuators and 0xF8 all sensors (§2.2); LEDs with the legacy 0xB4.
+Binary e-puck2: sercom v2, 0xF7 actuators and 0xF8 all sensors (§2.2). Every 0xF7 packet sets
+every LED (Asercom2.c case 0x9), so the driver keeps the LED state and sends it with each wheel
+command; an LED change is a 0xF7 packet with the current speeds.
 ASCII (both models, §1.2 and §2.1): D, N, Q, L, S, K, each reply line read with read_until(b"\\r\\n").
 """
 from __future__ import annotations
@@ -23,6 +25,10 @@ class Driver:
         if protocol not in PROTOCOLS:
             raise ValueError(f"protocol must be one of {', '.join(PROTOCOLS)}, got {protocol!r}")
         self.link, self.model, self.protocol = link, model, protocol
+        self.leds = p.Epuck2Leds()
+        self._speeds = (0, 0)
+        link.expected_model = model           # checked again at every reconnection's handshake
+        link.check_model(link.firmware)
 
     @property
     def firmware(self) -> str:
@@ -39,9 +45,10 @@ class Driver:
         if self.protocol == "ascii":
             self.link.ascii(p.ascii_request("D", left, right), lambda line: p.parse_ascii_ack(line, "D"))
         elif self.model == "e-puck2":
-            self.link.exchange(p.actuators_request(left, right), 0)
+            self.link.exchange(p.actuators_request(left, right, self.leds.bits, self.leds.rgb), 0)
         else:
             self.link.exchange(p.speed_request(left, right), 0)
+        self._speeds = (left, right)
 
     def steps(self) -> tuple[int, int]:
         if self.protocol == "ascii":
@@ -50,9 +57,18 @@ class Driver:
             return p.parse_sensors_steps(self.link.exchange(p.sensors_request(), p.SENSORS_SIZE))
         return p.parse_steps(self.link.exchange(p.steps_request(), 4))
 
+    def tof_mm(self) -> int:
+        """e-puck2's front time-of-flight distance (mm), from the 0xF8 packet."""
+        if self.model != "e-puck2" or self.protocol != "binary":
+            raise ValueError("the time-of-flight sensor is read from e-puck2's binary 0xF8 packet only")
+        return p.parse_sensors_tof(self.link.exchange(p.sensors_request(), p.SENSORS_SIZE))
+
     def set_led(self, led: int, state: int) -> None:
         if self.protocol == "ascii":
             self.link.ascii(p.ascii_request("L", led, state), lambda line: p.parse_ascii_ack(line, "L"))
+        elif self.model == "e-puck2":
+            self.leds.set(led, state)
+            self.set_speed(*self._speeds)
         else:
             self.link.exchange(p.led_request(led, state), 0)
 

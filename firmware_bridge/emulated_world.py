@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from sim_backend import ir
 from sim_backend.backend import SimBackend
 
 
@@ -61,6 +62,14 @@ class EmulatedWorld:
         with self._lock:
             self.catch_up()
             return self.sim.read_proximity()[robot]
+
+    def tof_mm(self, robot: int) -> int:
+        """The front time-of-flight reading (mm); out of range reads 8190, as the VL53L0X API does."""
+        with self._lock:
+            self.catch_up()
+            d = ir.front_distance(self.sim.poses()[None], self.sim.world.arena_size,
+                                  self.sim.geometry.body_radius)[0, robot]
+        return 8190 if not np.isfinite(d) else int(round(d * 1000))
 
     def poses(self) -> tuple[float, np.ndarray]:
         """(world time, true poses (n, 3)) after catching up."""

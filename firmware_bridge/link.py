@@ -1,5 +1,12 @@
 """One robot's serial link: the Bluetooth handshake, binary and ASCII exchanges, reconnection.
 
+Binary replies carry no framing, so a reading is handed on only when nothing else was in the
+buffer: unrequested bytes before a request, a short reply, or bytes beyond the reply make the
+exchange a discarded one (counted in ``discards``), the link is drained until it has been quiet
+for ``quiet_s`` (GCtronic's epuck_driver_cpp waits for 0.5 s of silence) and the request is sent
+again. The handshake first sends zero bytes: a robot left inside an unfinished binary chain
+(a connection dropped mid-exchange) takes them as payload and terminator, an idle one ignores
+them (Asercom.c / Asercom2.c main loop), so no robot needs a power cycle.
 A lost or short reply is retried after a resync. A lost *port* (pyserial's
 SerialException: the rfcomm link dropped, the robot switched off) is reopened
 with exponential backoff, the handshake is redone and the request sent again;
@@ -9,6 +16,7 @@ tries again. Every read has a timeout, so no call can hang.
 from __future__ import annotations
 
 import time
+from collections import Counter
 from dataclasses import dataclass
 
 import serial
@@ -26,6 +34,28 @@ LOST = (serial.SerialException, OSError, _TermiosError)
 
 class LinkError(RuntimeError):
     """The serial link to a robot failed; the robot cannot be driven."""
+
+
+class ModelMismatch(LinkError):
+    """The robot's version reply names another model than the one configured."""
+
+
+def no_version_reply(heard: bytes) -> str:
+    """What the silence (or the noise) in place of a version reply says about the robot's selector."""
+    if not heard:
+        return f"no answer to V: is the robot on and in range, on the right selector? ({SELECTOR_HINT})"
+    return (f"the robot sent {heard[:40]!r} but no sercom version reply: it is probably on a demo selector, "
+            f"not the sercom one ({SELECTOR_HINT})")
+
+
+QUIET_S = 0.5            # GCtronic epuck_driver_cpp clearCommunicationBuffer(): 0.5 s of silence
+MAX_DRAIN_S = 5.0        # a link that never goes quiet is not a robot answering requests
+# The largest binary payload of either firmware is 35 bytes (e-puck1 'w', RGB panel); one more zero
+# terminates the chain. Zeros as payload mean speed 0 / LEDs off.
+UNWIND = bytes(36)
+
+SELECTOR_HINT = ("e-puck1 answers on selector 3 (GCtronic main_c.c); e-puck2 on selector 3 over Bluetooth "
+                 "and 8 over USB (main.c), and on selector 0 it runs the Aseba VM, which answers only on CAN")
 
 
 @dataclass(frozen=True)
@@ -49,9 +79,15 @@ NO_RECONNECT = Backoff(attempts=0)
 class Epuck1Link:
     """Handshake (banner, lost first command), binary and ASCII exchanges, reopening a lost port."""
 
-    def __init__(self, port: str, timeout: float = 1.0, retries: int = 3, reconnect: Backoff | None = None):
+    def __init__(self, port: str, timeout: float = 1.0, retries: int = 3, reconnect: Backoff | None = None,
+                 quiet_s: float = QUIET_S, expected_model: str | None = None):
         self.port = port
         self.timeout = timeout
+        self.quiet_s = quiet_s
+        self.expected_model = expected_model    # refused at every handshake when the robot answers as another
+        self.discards: Counter = Counter()      # exchanges thrown away, by reason
+        self.discarded_bytes = 0
+        self.hw_version = None
         self.retries = retries
         self.reconnect = reconnect if reconnect is not None else Backoff()
         self.reconnections = 0                  # successful reopenings so far
@@ -77,26 +113,45 @@ class Epuck1Link:
         except (serial.SerialException, OSError, ValueError) as exc:
             raise LinkError(f"cannot open {self.port}: {exc}") from None
 
-    def _drain(self, quiet: float = 0.1) -> None:
-        end = time.monotonic() + 2.0
-        while time.monotonic() < end:
-            time.sleep(quiet)
-            if not self.serial.in_waiting:
-                return
-            self.serial.reset_input_buffer()
+    def _drain(self) -> int:
+        """Read and drop everything until the link has been quiet for quiet_s; the bytes dropped."""
+        dropped, end = 0, time.monotonic() + MAX_DRAIN_S
+        self.serial.timeout = self.quiet_s
+        try:
+            while time.monotonic() < end:
+                got = self.serial.read(max(1, self.serial.in_waiting))
+                if not got:
+                    return dropped
+                dropped += len(got)
+        finally:
+            self.serial.timeout = self.timeout
+        raise LinkError(f"{self.port}: the robot kept sending for {MAX_DRAIN_S:.0f} s without being asked; "
+                        f"is another program talking to it, or is it on a demo selector? ({SELECTOR_HINT})")
 
     def _handshake(self) -> str:
-        self._drain()                           # the banner
-        self.serial.write(b"\r")                # the Bluetooth module often loses the first command
+        # zeros end any binary chain left open (the banner, a late reply: drained with the rest);
+        # "\r" ends an unfinished ASCII line and is the throw-away command the Bluetooth module may lose
+        self.serial.write(UNWIND + b"\r")
         self._drain()
+        heard = b""
         for _ in range(3):
             self.serial.write(b"V\r")
             first = self.serial.read_until(b"\r\n")
             if first.startswith(b"v,"):
-                self.serial.read_until(b"\r\n")  # "HW version: ..." (absent on some firmwares: a timeout)
-                return p.parse_version([first])
+                second = self.serial.read_until(b"\r\n")  # "HW version: ..." (absent on some firmwares: a timeout)
+                self.hw_version = second.strip().decode("ascii", "replace") or None
+                firmware = p.parse_version([first])
+                self.check_model(firmware)
+                return firmware
+            heard += first
             self._drain()
-        raise LinkError(f"{self.port}: no version reply from the robot (is it on, selector 3?)")
+        raise LinkError(f"{self.port}: {no_version_reply(heard)}")
+
+    def check_model(self, firmware: str) -> None:
+        detected = p.model_from_version(firmware)
+        if self.expected_model is not None and detected is not None and detected != self.expected_model:
+            raise ModelMismatch(f"{self.port}: the robot is an {detected} (version reply {firmware!r}) but is "
+                                f"configured as an {self.expected_model}; set its model to {detected!r}")
 
     # ---- exchanges ------------------------------------------------------------------
     def exchange(self, request: bytes, reply_size: int) -> bytes:
@@ -113,17 +168,19 @@ class Epuck1Link:
 
     def _binary(self, request: bytes, reply_size: int) -> bytes:
         for _ in range(self.retries + 1):
+            self._discard_unrequested()
             self.serial.write(request)
             reply = self.serial.read(reply_size) if reply_size else b""
-            if len(reply) == reply_size:
+            if len(reply) == reply_size and not self.serial.in_waiting:
                 return reply
-            self._resync()
+            self._discard("short reply" if len(reply) < reply_size else "bytes beyond the reply", len(reply))
         raise LinkError(f"{self.port}: no complete reply after {self.retries + 1} attempts "
                         f"({len(reply)} of {reply_size} bytes); is the robot still in range?")
 
     def _ascii(self, request: bytes, parse, lines: int, last_timeout: float | None):
         error = None
         for _ in range(self.retries + 1):
+            self._discard_unrequested()
             self.serial.write(request)
             got = []
             for i in range(lines):
@@ -137,13 +194,23 @@ class Epuck1Link:
                 return parse(got[0] if lines == 1 else got)
             except p.ProtocolError as exc:
                 error = exc
-                self._resync()
+                self._discard("invalid reply", sum(len(line) for line in got))
         raise LinkError(f"{self.port}: no valid reply to {request!r} after {self.retries + 1} attempts: {error}")
 
-    def _resync(self) -> None:
-        """After a lost reply: let late bytes arrive, then throw them away so replies line up again."""
-        time.sleep(0.02)
-        self.serial.reset_input_buffer()
+    def _discard_unrequested(self) -> None:
+        """Bytes waiting before a request are a late reply to an earlier one: never read as this one's."""
+        if self.serial.in_waiting:
+            self._discard("unrequested bytes before a request", 0)
+
+    def _discard(self, reason: str, nbytes: int) -> None:
+        """Throw away this exchange and everything still coming, so the next reply lines up again."""
+        self.discards[reason] += 1
+        self.discarded_bytes += nbytes + self._drain()
+
+    @property
+    def discarded(self) -> int:
+        """Exchanges thrown away so far (late, short, shifted or invalid replies)."""
+        return sum(self.discards.values())
 
     # ---- losing and regaining the port ------------------------------------------------
     def _on_link(self, attempt):

@@ -212,6 +212,21 @@ def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M):
     return out
 
 
+# e-puck2's VL53L0X time-of-flight sensor looks straight ahead from the front of the body.
+TOF_POSITION, TOF_UNIT = _frozen([(0.035, 0.0)]), _frozen([(1.0, 0.0)])
+TOF_MAX_RANGE_M = 2.0       # VL53L0X default ranging mode, about 2 m
+
+
+def front_distance(poses, arena_size, robot_radius, max_range=TOF_MAX_RANGE_M):
+    """(K, M) distance (m) straight ahead of each robot to the first wall or robot (inf beyond range)."""
+    poses = _checked_poses(poses)
+    k = poses.shape[0]
+    sizes = np.ascontiguousarray(np.broadcast_to(np.asarray(arena_size, dtype=np.float64), (k, 2)))
+    out = np.empty((k, poses.shape[1], 1))
+    _cast(poses, sizes, float(robot_radius), float(max_range), TOF_POSITION, TOF_UNIT, out)
+    return out[..., 0]
+
+
 def read_raw(poses, arena_size, robot_radius, rng_state, max_range=MAX_RANGE_M):
     """Noisy raw counts (K, M, 8) int32 for ``poses`` (K, M, 3).
 

@@ -68,12 +68,12 @@ def test_a_stuck_controller_is_stopped_by_the_watchdog_in_time():
 def test_a_pause_longer_than_the_retries_is_a_link_error_then_the_link_works_again():
     emu = Epuck1Emulator(seed=24)
     try:
-        with HardwareBackend([emu.port], timeout=0.15, watchdog_s=None) as b:
+        with HardwareBackend([emu.port], timeout=0.15, watchdog_s=None, quiet_s=0.1) as b:
             emu.pause(1.5)
             start = time.monotonic()
             with pytest.raises(LinkError, match="no complete reply"):
                 b.read_proximity()
-            assert time.monotonic() - start < 1.5               # 4 timed-out attempts, no hang
+            assert time.monotonic() - start < 1.5               # 4 timed-out attempts and drains, no hang
             time.sleep(max(0.0, start + 1.6 - time.monotonic()))
             assert b.read_proximity().shape == (1, 8)
             assert b.links[0].reconnections == 0                # a silence is not a lost port

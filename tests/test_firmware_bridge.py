@@ -64,7 +64,7 @@ def test_a_silent_robot_is_a_link_error(tmp_path):
     import pty
     master, slave = pty.openpty()                         # a port where nobody answers
     try:
-        with pytest.raises(LinkError, match="no version reply"):
+        with pytest.raises(LinkError, match="no answer to V.*selector 3"):
             HardwareBackend([os.ttyname(slave)], timeout=0.1)
     finally:
         os.close(master)
@@ -100,7 +100,7 @@ def test_epuck2_sercom_v2_bytes_and_emulated_robot():
     emu = Epuck1Emulator(seed=5, model="e-puck2")
     b = HardwareBackend([emu.port], model="e-puck2", on_close=emu.stop)
     try:
-        assert "e-puck2" in b.firmware[0]
+        assert b.firmware[0].startswith("Version 2.")
         b.set_wheel_speeds([[250, 250]])
         assert b.read_proximity().shape == (1, 8)
         assert emu.speeds.tolist() == [250.0, 250.0]
