@@ -19,7 +19,18 @@ From the sources (read, not copied):
 * ``e-puck2/e-puck2_main-processor`` ``src/aseba_vm/``: node id parameter default 42;
   ``aseba_can_interface.c`` ignores extended-id and RTR frames.
 
-Our assumptions are in ``can_transport.VariableMap`` (variable addresses) and here only:
+* Finding a node's variables (``consts.h``, ``vm/vm.c`` ``AsebaVMDebugMessage`` lines 737-750 and
+  875, ``transport/buffer/vm-buffer.c`` ``AsebaSendDescription``, ``common/msg/msg.cpp``): the host
+  sends ListNodes (0xA011, its protocol version), every node answers NodePresent (0x900C, version
+  5); GetNodeDescription (0xA010: dest, version) makes that node send a Description (0x9000: name,
+  protocol version, bytecode, stack and variable sizes, then the counts of named variables, local
+  events and native functions), one NamedVariableDescription (0x9001: size, name) per variable,
+  then the local event (0x9002) and native function (0x9003) descriptions. Strings are a length
+  byte and the bytes. A version-5 node ignores the older GetDescription (0xA000) from a host that
+  says version 5. Variables lie in the order described, each after the previous one
+  (``compiler/compiler.cpp`` lines 70-78: ``freeVariableIndex += namedVariables[i].size``).
+
+Our assumptions are here only:
 frame sequences that can-net.c never produces (a short first or middle frame, an empty last
 frame, a message over 518 bytes) are treated as malformed.
 """
@@ -28,9 +39,18 @@ from __future__ import annotations
 import struct
 from typing import NamedTuple
 
+DESCRIPTION = 0x9000
+NAMED_VARIABLE_DESCRIPTION = 0x9001
+LOCAL_EVENT_DESCRIPTION = 0x9002
+NATIVE_FUNCTION_DESCRIPTION = 0x9003
 VARIABLES = 0x9005
+NODE_PRESENT = 0x900C
+GET_DESCRIPTION = 0xA000
 GET_VARIABLES = 0xA00B
 SET_VARIABLES = 0xA00C
+GET_NODE_DESCRIPTION = 0xA010
+LIST_NODES = 0xA011
+PROTOCOL_VERSION = 5            # ASEBA_PROTOCOL_VERSION at the commit e-puck2_main-processor pins
 
 MAX_MESSAGE_SIZE = 518          # ASEBA_MAX_INNER_PACKET_SIZE: type + 258 words
 MAX_NODE_ID = 0xFF              # node id is the low byte of the 11-bit CAN id
@@ -68,6 +88,35 @@ class Variables(NamedTuple):
     values: tuple[int, ...]
 
 
+class ListNodes(NamedTuple):
+    version: int = PROTOCOL_VERSION
+
+
+class NodePresent(NamedTuple):
+    version: int
+
+
+class GetNodeDescription(NamedTuple):
+    dest: int
+    version: int = PROTOCOL_VERSION
+
+
+class Description(NamedTuple):
+    name: str
+    protocol_version: int
+    bytecode_size: int
+    stack_size: int
+    variables_size: int
+    n_variables: int
+    n_local_events: int
+    n_native_functions: int
+
+
+class NamedVariableDescription(NamedTuple):
+    size: int
+    name: str
+
+
 class OtherMessage(NamedTuple):
     """Any message type this bridge does not interpret (events, descriptions, states...)."""
     type: int
@@ -81,9 +130,32 @@ def _words(fmt: str, *values) -> bytes:
         raise AsebaError(f"value out of range for an Aseba word: {exc}") from None
 
 
+def _string(text: str) -> bytes:
+    data = text.encode("utf-8")
+    if len(data) > 255:
+        raise AsebaError(f"Aseba strings are at most 255 bytes, got {len(data)}")
+    return bytes([len(data)]) + data
+
+
+def _read_string(data: bytes, at: int, what: str) -> tuple[str, int]:
+    if at >= len(data) or at + 1 + data[at] > len(data):
+        raise AsebaError(f"{what}: string runs past the end of the message")
+    end = at + 1 + data[at]
+    return data[at + 1:end].decode("utf-8", "replace"), end
+
+
 def encode(message) -> bytes:
     """The bytes of one Aseba message as it travels on CAN: type then little-endian words."""
-    if isinstance(message, GetVariables):
+    if isinstance(message, (ListNodes, NodePresent)):
+        data = _words("2H", LIST_NODES if isinstance(message, ListNodes) else NODE_PRESENT, message.version)
+    elif isinstance(message, GetNodeDescription):
+        data = _words("3H", GET_NODE_DESCRIPTION, message.dest, message.version)
+    elif isinstance(message, Description):
+        data = (_words("H", DESCRIPTION) + _string(message.name)
+                + _words("7H", *message[1:]))
+    elif isinstance(message, NamedVariableDescription):
+        data = _words("2H", NAMED_VARIABLE_DESCRIPTION, message.size) + _string(message.name)
+    elif isinstance(message, GetVariables):
         data = _words("4H", GET_VARIABLES, message.dest, message.start, message.length)
     elif isinstance(message, SetVariables):
         data = _words(f"3H{len(message.values)}h", SET_VARIABLES, message.dest, message.start, *message.values)
@@ -107,6 +179,11 @@ def decode(data: bytes):
         raise AsebaError(f"message of {len(data)} bytes exceeds Aseba's {MAX_MESSAGE_SIZE}-byte maximum")
     (kind,) = struct.unpack_from("<H", data)
     payload = data[2:]
+    if kind in _DECODERS:
+        try:
+            return _DECODERS[kind](payload)
+        except struct.error:
+            raise AsebaError(f"message 0x{kind:04X} of {len(payload)} payload bytes is too short") from None
     if kind not in (GET_VARIABLES, SET_VARIABLES, VARIABLES):
         return OtherMessage(kind, payload)
     name = {GET_VARIABLES: "GetVariables", SET_VARIABLES: "SetVariables", VARIABLES: "Variables"}[kind]
@@ -126,6 +203,34 @@ def decode(data: bytes):
         raise AsebaError(f"Variables (0x{kind:04X}) needs a start word")
     (start,) = struct.unpack_from("<H", payload)
     return Variables(start, struct.unpack_from(f"<{n_words - 1}h", payload, 2))
+
+
+def _decode_description(payload: bytes) -> Description:
+    name, at = _read_string(payload, 0, "Description")
+    return Description(name, *struct.unpack_from("<7H", payload, at))
+
+
+def _decode_variable(payload: bytes) -> NamedVariableDescription:
+    (size,) = struct.unpack_from("<H", payload)
+    return NamedVariableDescription(size, _read_string(payload, 2, "NamedVariableDescription")[0])
+
+
+_DECODERS = {
+    LIST_NODES: lambda b: ListNodes(*struct.unpack_from("<H", b)),
+    NODE_PRESENT: lambda b: NodePresent(*struct.unpack_from("<H", b)),
+    GET_NODE_DESCRIPTION: lambda b: GetNodeDescription(*struct.unpack_from("<2H", b)),
+    DESCRIPTION: _decode_description,
+    NAMED_VARIABLE_DESCRIPTION: _decode_variable,
+}
+
+
+def variable_addresses(variables) -> dict[str, tuple[int, int]]:
+    """name -> (word address, size) of described variables, laid out in the order described."""
+    addresses, at = {}, 0
+    for variable in variables:
+        addresses[variable.name] = (at, variable.size)
+        at += variable.size
+    return addresses
 
 
 # ---- CAN framing ------------------------------------------------------------------------------

@@ -1,10 +1,17 @@
 """An emulated e-puck2 Aseba node on python-can's ``virtual`` bus: real frames, a simulated body.
 
 The node keeps a VM variable memory (315 words, the size of the e-puck2 main-processor layout:
-59 native words + 256 free), answers GetVariables with Variables frames and applies
-SetVariables silently (no acknowledgement, as the Aseba VM). Proximity words are refreshed
-from a simulated e-puck (``sim_backend``) before each read; the motor targets (steps/s, clipped
-to +-1000) drive it in wall-clock time. Addresses come from ``can_transport.VariableMap``.
+59 described words + 256 free), answers GetVariables with Variables frames and applies
+SetVariables silently (no acknowledgement, as the Aseba VM). It answers ListNodes with
+NodePresent and GetNodeDescription with its description, one message after the other over
+``description_s`` (about 0.4 s on a robot), and ignores GetDescription from a version-5 host
+(aseba ``vm/vm.c`` lines 737-750). ``firmware="stock"`` describes exactly the variables of the
+published firmware (``src/aseba_vm/skel_user.c``: no proximity, no motors: the bridge must refuse
+it); ``"exposed"`` (default) adds ``prox.horizontal[8]``, ``motor.left.target`` and
+``motor.right.target`` after ``gyro``, as the build in docs/firmware-bridge.md does; a list of
+(name, size) pairs describes any other layout. Proximity words are refreshed from a simulated
+e-puck (``sim_backend``) before each read; the motor targets (steps/s, clipped to +-1000) drive it
+in wall-clock time.
 
 Fault switches: ``lose_replies`` and ``garble`` (probability per reply), ``lose_next(n)``
 (the next n replies are lost, for exact tests), ``delay_s`` (a slow node), ``pause(seconds)``
@@ -25,9 +32,21 @@ import numpy as np
 from sim_backend.backend import SimBackend
 
 from . import aseba
-from .can_transport import DEFAULT_NODE_ID, VariableMap
+from .can_transport import DEFAULT_NODE_ID, PROX, MOTOR_LEFT, MOTOR_RIGHT
 
 VM_VARIABLES_SIZE = 59 + 256
+# e-puck2_main-processor src/aseba_vm/skel_user.c vmDescription, in order (NUM_COLOR_LED = NB_AXIS = 3,
+# VM_VARIABLES_ARG_SIZE = 32)
+STOCK_VARIABLES = (("_id", 1), ("event.source", 1), ("event.args", 32), ("_fwversion", 2), ("_productId", 1),
+                   ("led1", 1), ("led2", 3), ("led3", 1), ("led4", 3), ("led5", 1), ("led6", 3), ("led7", 1),
+                   ("led8", 3), ("acc", 3), ("gyro", 3))
+EXPOSED_VARIABLES = STOCK_VARIABLES + ((PROX, 8), (MOTOR_LEFT, 1), (MOTOR_RIGHT, 1))
+LOCAL_EVENTS = ("new_imu", "button")            # skel_user.c localEvents
+NATIVE_FUNCTIONS = ("_system.reboot", "_system.settings.read", "_system.settings.write", "settings.save",
+                    "settings.erase", "clear_all_leds", "math.copy", "math.fill", "math.addscalar", "math.add",
+                    "math.sub", "math.mul", "math.div", "math.min", "math.max", "math.clamp", "math.dot",
+                    "math.stat", "math.argbounds", "math.sort", "math.muldiv", "math.atan2", "math.sin",
+                    "math.cos", "math.rot2", "math.sqrt", "math.rand")   # skel_user.c + ASEBA_NATIVES_STD
 
 
 def unique_channel(prefix: str = "epuck2-can") -> str:
@@ -36,11 +55,14 @@ def unique_channel(prefix: str = "epuck2-can") -> str:
 
 
 class CanEpuck2Emulator:
-    def __init__(self, channel: str, node_id: int = DEFAULT_NODE_ID, seed: int = 0,
-                 variables: VariableMap | None = None, lose_replies: float = 0.0, garble: float = 0.0,
-                 delay_s: float = 0.0):
+    def __init__(self, channel: str, node_id: int = DEFAULT_NODE_ID, seed: int = 0, firmware="exposed",
+                 lose_replies: float = 0.0, garble: float = 0.0, delay_s: float = 0.0,
+                 description_s: float = 0.4):
         self.channel, self.node_id = channel, node_id
-        self.variables = variables or VariableMap()
+        layout = {"stock": STOCK_VARIABLES, "exposed": EXPOSED_VARIABLES}.get(firmware, firmware)
+        self.described = tuple(aseba.NamedVariableDescription(size, name) for name, size in layout)
+        self.addresses = aseba.variable_addresses(self.described)
+        self.description_s = description_s
         self.memory = np.zeros(VM_VARIABLES_SIZE, dtype=np.int16)
         self.memory[0] = node_id                                   # _id
         self.body = SimBackend(n_arenas=1, robots_per_arena=1, arena_size=(1.0, 1.0), seed=seed)
@@ -65,12 +87,16 @@ class CanEpuck2Emulator:
             self.body.advance(dt)
 
     def _apply_motor_targets(self) -> None:
-        v = self.variables
-        self.speeds[:] = np.clip([self.memory[v.motor_left_target], self.memory[v.motor_right_target]], -1000, 1000)
+        if MOTOR_LEFT not in self.addresses or MOTOR_RIGHT not in self.addresses:
+            return                                          # a stock VM: writes land in free memory, nothing moves
+        left, right = self.addresses[MOTOR_LEFT][0], self.addresses[MOTOR_RIGHT][0]
+        self.speeds[:] = np.clip([self.memory[left], self.memory[right]], -1000, 1000)
         self.body.set_wheel_speeds(self.speeds[None, :])
 
     def _refresh_proximity(self) -> None:
-        self.memory[self.variables.prox:self.variables.prox + 8] = self.body.read_proximity()[0]
+        if PROX in self.addresses:
+            at = self.addresses[PROX][0]
+            self.memory[at:at + 8] = self.body.read_proximity()[0]
 
     # ---- protocol -------------------------------------------------------------------------
     def _run(self) -> None:
@@ -98,7 +124,15 @@ class CanEpuck2Emulator:
         return start + length <= VM_VARIABLES_SIZE
 
     def _handle(self, message) -> None:
-        if isinstance(message, aseba.GetVariables) and message.dest == self.node_id:
+        if isinstance(message, aseba.ListNodes):
+            self.received["ListNodes"] += 1
+            self._reply(aseba.NodePresent(aseba.PROTOCOL_VERSION))
+        elif isinstance(message, aseba.GetNodeDescription) and message.dest == self.node_id:
+            self.received["GetNodeDescription"] += 1
+            self._describe()
+        elif isinstance(message, aseba.OtherMessage) and message.type == aseba.GET_DESCRIPTION:
+            self.received["GetDescription"] += 1               # version >= 5 host: ignored (vm.c 737-744)
+        elif isinstance(message, aseba.GetVariables) and message.dest == self.node_id:
             self.received["GetVariables"] += 1
             if not self._in_memory(message.start, message.length):
                 self.received["out of bounds"] += 1                 # the VM would assert; we stay silent
@@ -113,6 +147,19 @@ class CanEpuck2Emulator:
                 return
             self.memory[message.start:message.start + len(message.values)] = message.values
             self._apply_motor_targets()
+
+    def _describe(self) -> None:
+        """AsebaSendDescription: the header, each variable, each local event, each native function."""
+        messages = [aseba.Description("e-puck2", aseba.PROTOCOL_VERSION, 1536, 32, VM_VARIABLES_SIZE,
+                                      len(self.described), len(LOCAL_EVENTS), len(NATIVE_FUNCTIONS)),
+                    *self.described,
+                    *(aseba.OtherMessage(aseba.LOCAL_EVENT_DESCRIPTION, bytes([len(e)]) + e.encode() + b"\0")
+                      for e in LOCAL_EVENTS),
+                    *(aseba.OtherMessage(aseba.NATIVE_FUNCTION_DESCRIPTION, bytes([len(n)]) + n.encode() + b"\0\0\0")
+                      for n in NATIVE_FUNCTIONS)]
+        for message in messages:
+            self._reply(message)
+            time.sleep(self.description_s / len(messages))
 
     def _reply(self, message) -> None:
         frames = aseba.fragment(aseba.encode(message), self.node_id)

@@ -1,16 +1,14 @@
 """CanEpuck2Backend: e-puck2s on a CAN bus, talking to their Aseba VM with python-can.
 
 Each robot is an Aseba node (firmware: ``e-puck2/e-puck2_main-processor``, CAN1 at 1 Mbit/s,
-11-bit ids, node id parameter default 42). The bridge is one more node on the bus (``host_id``)
-and uses two Aseba debug messages (see ``aseba.py`` for their layout and sources):
-GetVariables to read the 8 proximity words, SetVariables to write the two motor targets.
-
-Assumed, not from sources (hence ``VariableMap``): the published firmware's VM description has
-no proximity or motor variables (``src/aseba_vm/skel_user.c`` lists _id, event.source,
-event.args[32], _fwversion[2], _productId, led1..led8, acc[3], gyro[3], then 256 free words), so
-a robot needs a firmware build (or a script) that exposes ``prox[8]``, ``motor.left.target`` and
-``motor.right.target`` in steps/s, copied to and from the hardware. The default addresses are
-the first free words after gyro (59..66, 67, 68); change them to your build's.
+11-bit ids, node id parameter default 42, Aseba VM at selector 0 only: ``src/main.c``). The bridge
+is one more node on the bus (``host_id``). At connect it asks the nodes what they have, as a
+protocol-5 Aseba host does: ListNodes, then GetNodeDescription to each node, and takes the word
+addresses of ``prox.horizontal`` (8 words), ``motor.left.target`` and ``motor.right.target`` from
+the names (the Thymio's names). A node that does not describe them - the published firmware's VM
+describes no proximity or motor variables (``src/aseba_vm/skel_user.c``) - is refused with an
+error naming what is missing, before anything is written to it (its free memory may hold a
+user's script). Then GetVariables reads the proximity words and SetVariables writes the targets.
 
 Because SetVariables is never acknowledged, a wheel command is read back (``verify_writes``)
 and re-sent when the robot does not hold it. Replies lost, malformed or of the wrong size are
@@ -35,14 +33,34 @@ from .backend import HardwareBackend, LinkError, close_robots
 CAN_BITRATE = 1_000_000
 DEFAULT_NODE_ID = 42          # e-puck2_main-processor aseba_node.c: parameter "id", default 42
 DEFAULT_HOST_ID = 1
+PROX, MOTOR_LEFT, MOTOR_RIGHT = "prox.horizontal", "motor.left.target", "motor.right.target"
+REQUIRED = {PROX: N_IR, MOTOR_LEFT: 1, MOTOR_RIGHT: 1}      # name -> words
+DESCRIPTION_TAIL = (aseba.LOCAL_EVENT_DESCRIPTION, aseba.NATIVE_FUNCTION_DESCRIPTION)
+DESCRIBE_S = 2.0              # a description is dozens of messages over about 0.4 s
+NOT_EXPOSED_HELP = ("the published e-puck2 firmware describes none of them; flash a build that adds them "
+                    "(docs/firmware-bridge.md, 'Exposing the variables')")
 
 
 @dataclass(frozen=True)
 class VariableMap:
-    """Word addresses in the robot's Aseba VM (assumed defaults: see the module docstring)."""
-    prox: int = 59                 # prox[0..7], ps0..ps7
-    motor_left_target: int = 67
-    motor_right_target: int = 68
+    """Word addresses in a robot's Aseba VM, from its description (``from_description``)."""
+    prox: int                      # prox.horizontal[0..7], ps0..ps7
+    motor_left_target: int
+    motor_right_target: int
+
+    @classmethod
+    def from_description(cls, variables, where: str) -> "VariableMap":
+        """The addresses of the required names; LinkError naming the missing or mis-sized ones."""
+        addresses = aseba.variable_addresses(variables)
+        missing = [name for name in REQUIRED if name not in addresses]
+        if missing:
+            raise LinkError(f"{where}: the Aseba VM does not expose {', '.join(missing)}; nothing was written; "
+                            f"{NOT_EXPOSED_HELP}")
+        wrong = [f"{name} has {addresses[name][1]} words, not {n}" for name, n in REQUIRED.items()
+                 if addresses[name][1] != n]
+        if wrong:
+            raise LinkError(f"{where}: {'; '.join(wrong)}; nothing was written")
+        return cls(addresses[PROX][0], addresses[MOTOR_LEFT][0], addresses[MOTOR_RIGHT][0])
 
     def __post_init__(self):
         for name in ("prox", "motor_left_target", "motor_right_target"):
@@ -108,6 +126,57 @@ class AsebaCanLink:
                         f"{self.retries + 1} attempts of {self.timeout:g} s ({seen}); is each robot on the bus "
                         f"at {CAN_BITRATE // 1000} kbit/s with that node id?")
 
+    def list_nodes(self, nodes) -> None:
+        """ListNodes until every node in ``nodes`` said NodePresent; LinkError naming the silent ones."""
+        missing = set(nodes)
+        for _ in range(self.retries + 1):
+            self._drain()
+            self.send(aseba.ListNodes())
+            deadline = time.monotonic() + self.timeout
+            while missing and (received := self._next_message(deadline)) is not None:
+                if isinstance(received[1], aseba.NodePresent):
+                    missing.discard(received[0])
+            if not missing:
+                return
+        self.problems.clear()
+        raise LinkError(f"{self.where}: Aseba node(s) {sorted(missing)} did not answer ListNodes after "
+                        f"{self.retries + 1} attempts of {self.timeout:g} s; is each e-puck2 on, on selector 0 "
+                        f"(the Aseba VM runs only there: e-puck2_main-processor src/main.c), with that node id "
+                        f"and the bus at {CAN_BITRATE // 1000} kbit/s?")
+
+    def describe(self, nodes, seconds: float = DESCRIBE_S) -> dict[int, list]:
+        """Each node's named variables, from GetNodeDescription. The description is many messages
+        (vm-buffer.c AsebaSendDescription); we wait for all of them, as the node is busy sending
+        until the last one."""
+        header, variables, others = {}, {node: [] for node in nodes}, dict.fromkeys(nodes, 0)
+        self._drain()
+        for node in nodes:
+            self.send(aseba.GetNodeDescription(node))
+        deadline = time.monotonic() + seconds
+
+        def complete(node):
+            h = header.get(node)
+            return h is not None and len(variables[node]) >= h.n_variables and \
+                others[node] >= h.n_local_events + h.n_native_functions
+        while not all(complete(n) for n in nodes) and (received := self._next_message(deadline)) is not None:
+            node, message = received
+            if node not in variables:
+                continue
+            if isinstance(message, aseba.Description):
+                header[node], variables[node], others[node] = message, [], 0
+            elif isinstance(message, aseba.NamedVariableDescription) and node in header:
+                variables[node].append(message)
+            elif isinstance(message, aseba.OtherMessage) and message.type in DESCRIPTION_TAIL and node in header:
+                others[node] += 1
+        self.problems.clear()
+        unfinished = [n for n in nodes if not complete(n)]
+        if unfinished:
+            got = ", ".join(f"node {n}: {len(variables[n])} of "
+                            f"{header[n].n_variables if n in header else '?'} variables" for n in unfinished)
+            raise LinkError(f"{self.where}: incomplete Aseba description after {seconds:g} s ({got}); "
+                            f"is the bus overloaded or the node busy?")
+        return variables
+
     def _recv(self, timeout: float):
         try:
             return self.bus.recv(timeout=timeout)
@@ -159,7 +228,7 @@ class CanEpuck2Backend(Backend):
 
     def __init__(self, node_ids=(DEFAULT_NODE_ID,), interface: str = "socketcan", channel="can0",
                  bitrate: int | None = CAN_BITRATE, ids=None, host_id: int = DEFAULT_HOST_ID,
-                 variables: VariableMap | dict | None = None, timeout: float = 0.2, retries: int = 3,
+                 timeout: float = 0.2, retries: int = 3, describe_s: float = DESCRIBE_S,
                  watchdog_s: float | None = 1.0, verify_writes: bool = True, on_close=None,
                  ignore_config: bool = False, **bus_kwargs):
         self.node_ids = tuple(int(n) for n in node_ids)
@@ -177,7 +246,6 @@ class CanEpuck2Backend(Backend):
         self._ids = tuple(ids or [f"node{n}" for n in self.node_ids])
         if len(self._ids) != len(self.node_ids):
             raise ValueError(f"{len(self._ids)} ids for {len(self.node_ids)} node ids")
-        self.variables = VariableMap(**variables) if isinstance(variables, dict) else (variables or VariableMap())
         self.verify_writes = verify_writes
         where = f"CAN {interface}:{channel}"
         if bitrate is not None:
@@ -190,6 +258,10 @@ class CanEpuck2Backend(Backend):
         self._closed = False
         self._on_close = on_close
         try:
+            self._link.list_nodes(self.node_ids)
+            described = self._link.describe(self.node_ids, describe_s)
+            self.variables = {node: VariableMap.from_description(described[node], f"{where} node {node}")
+                              for node in self.node_ids}
             self.read_proximity()                      # every node answers, or a LinkError names the silent ones
         except LinkError:
             bus.shutdown()
@@ -219,21 +291,33 @@ class CanEpuck2Backend(Backend):
     def robot_ids(self) -> tuple[str, ...]:
         return self._ids
 
+    def _by_layout(self, nodes):
+        """(VariableMap, nodes) groups: nodes built alike are read in one exchange."""
+        groups: dict[VariableMap, list[int]] = {}
+        for node in nodes:
+            groups.setdefault(self.variables[node], []).append(node)
+        return groups.items()
+
     def read_proximity(self) -> np.ndarray:
+        words = {}
         with self._link.lock:
-            words = self._link.read(self.node_ids, self.variables.prox, N_IR)
+            for v, nodes in self._by_layout(self.node_ids):
+                words.update(self._link.read(nodes, v.prox, N_IR))
         raw = np.array([words[node] for node in self.node_ids], dtype=np.int32)
         return np.clip(raw, 0, IR_MAX_RAW)      # a VM word is signed 16-bit; the contract is 0..4095
 
     def _read_targets(self, nodes) -> dict[int, tuple[int, int]]:
-        v = self.variables
-        if v.motors_contiguous:
-            return self._link.read(nodes, v.motor_left_target, 2)
-        left, right = self._link.read(nodes, v.motor_left_target, 1), self._link.read(nodes, v.motor_right_target, 1)
-        return {node: left[node] + right[node] for node in nodes}
+        held = {}
+        for v, group in self._by_layout(nodes):
+            if v.motors_contiguous:
+                held.update(self._link.read(group, v.motor_left_target, 2))
+                continue
+            left, right = self._link.read(group, v.motor_left_target, 1), self._link.read(group, v.motor_right_target, 1)
+            held.update({node: left[node] + right[node] for node in group})
+        return held
 
     def _write_targets(self, node: int, left: int, right: int) -> None:
-        v = self.variables
+        v = self.variables[node]
         if v.motors_contiguous:
             self._link.write(node, v.motor_left_target, (left, right))
         else:

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from firmware_bridge import aseba
 from firmware_bridge.backend import LinkError
 from firmware_bridge.can_emulator import CanEpuck2Emulator, unique_channel
+from firmware_bridge.can_emulator import STOCK_VARIABLES
 from firmware_bridge.can_transport import CanEpuck2Backend, VariableMap
 
 PROPERTY = {"deadline": None, "database": None, "suppress_health_check": [HealthCheck.too_slow]}
@@ -30,8 +31,22 @@ def test_message_layouts_byte_by_byte():
 
 
 def test_unknown_message_types_pass_through():
-    assert aseba.decode(b"\x0c\x90\x05\x00") == aseba.OtherMessage(0x900C, b"\x05\x00")   # NODE_PRESENT
-    assert aseba.encode(aseba.OtherMessage(0x900C, b"\x05\x00")) == b"\x0c\x90\x05\x00"
+    assert aseba.decode(b"\x0a\x90\x01\x00") == aseba.OtherMessage(0x900A, b"\x01\x00")   # EXECUTION_STATE_CHANGED
+    assert aseba.encode(aseba.OtherMessage(0x900A, b"\x01\x00")) == b"\x0a\x90\x01\x00"
+
+
+def test_discovery_messages_byte_by_byte():
+    assert aseba.encode(aseba.ListNodes()) == bytes.fromhex("11a0 0500")
+    assert aseba.decode(bytes.fromhex("0c90 0500")) == aseba.NodePresent(5)
+    assert aseba.encode(aseba.GetNodeDescription(42)) == bytes.fromhex("10a0 2a00 0500")
+    assert aseba.decode(bytes.fromhex("0190 0800 0f") + b"prox.horizontal") == \
+        aseba.NamedVariableDescription(8, "prox.horizontal")
+    header = aseba.Description("e-puck2", 5, 1536, 32, 315, 18, 2, 27)
+    assert aseba.decode(aseba.encode(header)) == header
+    with pytest.raises(aseba.AsebaError, match="string runs past"):
+        aseba.decode(bytes.fromhex("0190 0800 0f") + b"prox")
+    assert aseba.variable_addresses([aseba.NamedVariableDescription(2, "a"), aseba.NamedVariableDescription(8, "b")]) \
+        == {"a": (0, 2), "b": (2, 8)}
 
 
 @pytest.mark.parametrize("data, problem", [
@@ -235,21 +250,76 @@ def test_wheel_commands_reach_the_motor_targets(rig):
     backend, (a, b) = rig(2)
     backend.set_wheel_speeds([[500, -300], [5000, 12.4]])
     assert a.speeds.tolist() == [500, -300] and b.speeds.tolist() == [1000, 12]
-    assert a.memory[67] == 500 and a.memory[68] == -300                # the default VariableMap
+    assert a.memory[67] == 500 and a.memory[68] == -300                # right after gyro, as described
     backend.set_wheel_speeds([[400, 400], [0, 0]])
     backend.advance(0.5)
     assert a.body.poses()[0, 0] > 0.52 and abs(b.body.poses()[0, 0] - 0.5) < 1e-9
 
 
-def test_variable_addresses_are_configurable(rig):
-    layout = VariableMap(prox=100, motor_left_target=120, motor_right_target=110)     # not contiguous
-    backend, (emu,) = rig(1, emulator_kwargs={"variables": layout}, variables={
-        "prox": 100, "motor_left_target": 120, "motor_right_target": 110})
+def test_variable_addresses_come_from_the_node_description(rig):
+    layout = (*STOCK_VARIABLES, ("motor.right.target", 1), ("user.thing", 4), ("motor.left.target", 1),
+              ("prox.horizontal", 8))                                   # any order, not contiguous
+    backend, (emu,) = rig(1, emulator_kwargs={"firmware": layout})
+    assert backend.variables[42] == VariableMap(prox=65, motor_left_target=64, motor_right_target=59)
     backend.set_wheel_speeds([[250, -250]])
-    assert emu.memory[120] == 250 and emu.memory[110] == -250 and emu.speeds.tolist() == [250, -250]
-    assert emu.memory[67] == 0
+    assert emu.memory[64] == 250 and emu.memory[59] == -250 and emu.speeds.tolist() == [250, -250]
+    assert emu.received["ListNodes"] >= 1 and emu.received["GetNodeDescription"] == 1
     with pytest.raises(ValueError, match="overlap"):
         VariableMap(prox=60, motor_left_target=67, motor_right_target=64)
+
+
+def test_a_stock_robot_is_refused_naming_the_missing_variables_without_a_write():
+    channel = unique_channel()
+    emu = CanEpuck2Emulator(channel, firmware="stock")
+    try:
+        with pytest.raises(LinkError, match="does not expose prox.horizontal, motor.left.target, "
+                                            "motor.right.target; nothing was written"):
+            CanEpuck2Backend(interface="virtual", channel=channel, ignore_config=True, timeout=0.1)
+        assert emu.received["SetVariables"] == 0 and emu.received["GetVariables"] == 0
+    finally:
+        emu.stop()
+
+
+def test_nodes_built_differently_each_get_their_own_addresses():
+    channel = unique_channel()
+    layout = (*STOCK_VARIABLES, ("user.thing", 10), ("prox.horizontal", 8), ("motor.left.target", 1),
+              ("motor.right.target", 1))
+    a, b = CanEpuck2Emulator(channel, node_id=42), CanEpuck2Emulator(channel, node_id=43, firmware=layout, seed=1)
+    backend = CanEpuck2Backend(node_ids=[42, 43], interface="virtual", channel=channel, ignore_config=True,
+                               timeout=0.1)
+    try:
+        b.body.place(0, (0.96, 0.5, 0.0))
+        raw = backend.read_proximity()
+        assert raw[1, 0] > 1000 and raw[0].max() < 300
+        backend.set_wheel_speeds([[100, 100], [-200, 200]])
+        assert a.speeds.tolist() == [100, 100] and b.speeds.tolist() == [-200, 200]
+    finally:
+        backend.close()
+        a.stop()
+        b.stop()
+
+
+def test_the_description_takes_dozens_of_messages_and_get_description_is_ignored():
+    channel = unique_channel()
+    emu = CanEpuck2Emulator(channel)
+    host = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+    try:
+        for message in (aseba.OtherMessage(aseba.GET_DESCRIPTION, bytes([5, 0])), aseba.GetNodeDescription(42)):
+            for i, d in aseba.fragment(aseba.encode(message), 1):
+                host.send(can.Message(arbitration_id=i, data=d, is_extended_id=False))
+        r, messages, start = aseba.Reassembler(), [], time.monotonic()
+        while (frame := host.recv(timeout=0.5)) is not None:
+            if (whole := r.feed(frame.arbitration_id, frame.data)) is not None:
+                messages.append(aseba.decode(whole[1]))
+        took = time.monotonic() - start - 0.5
+        header = messages[0]
+        assert isinstance(header, aseba.Description) and header.n_variables == 18
+        assert len(messages) == 1 + 18 + header.n_local_events + header.n_native_functions > 24
+        assert 0.3 < took < 0.8                                     # spread over about 0.4 s
+        assert emu.received["GetDescription"] == 1 and emu.received["GetNodeDescription"] == 1
+    finally:
+        host.shutdown()
+        emu.stop()
 
 
 def test_a_lost_wheel_command_is_read_back_and_resent(rig):
@@ -307,7 +377,7 @@ def test_a_robot_that_leaves_the_bus_is_a_link_error_and_close_still_works(rig):
 
 def test_opening_without_the_robot_on_the_bus_fails_clearly():
     channel = unique_channel()
-    with pytest.raises(LinkError, match=r"no valid reply from Aseba node\(s\) \[42, 43\]"):
+    with pytest.raises(LinkError, match=r"node\(s\) \[42, 43\] did not answer ListNodes.*selector 0"):
         CanEpuck2Backend(node_ids=[42, 43], interface="virtual", channel=channel, ignore_config=True,
                          timeout=0.05, retries=0)
 
