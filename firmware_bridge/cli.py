@@ -37,7 +37,8 @@ def _stop_and_close(driver: Driver, link: Epuck1Link) -> None:
 def probe(port: str, timeout: float, model: str = "e-puck1", protocol: str = "binary",
           reconnect: Backoff | None = None) -> dict:
     # One reopening only: on Bluetooth, opening an absent robot's port blocks for the page timeout (~5 s).
-    link = Epuck1Link(port, timeout, reconnect=reconnect or Backoff(attempts=1, base_s=0.5, max_s=0.5))
+    link = Epuck1Link(port, timeout, reconnect=reconnect or Backoff(attempts=1, base_s=0.5, max_s=0.5),
+                      expected_model=model)
     driver = Driver(link, model, protocol)
     try:
         proximity = driver.proximity().tolist()
@@ -49,9 +50,10 @@ def probe(port: str, timeout: float, model: str = "e-puck1", protocol: str = "bi
         moved = [p.steps_delta(b, a) for b, a in zip(before, after)]
         ok = moved[0] > 0 and moved[1] < 0
         return {"port": port, "model": model, "protocol": protocol, "firmware": link.firmware,
-                "proximity": proximity,
+                "hw_version": link.hw_version, "proximity": proximity,
                 "motor_test": {"commanded": [PROBE_SPEED, -PROBE_SPEED], "seconds": PROBE_SECONDS,
-                               "steps_moved": moved, "ok": ok}}
+                               "steps_moved": moved, "ok": ok},
+                "discarded_exchanges": dict(link.discards)}
     finally:
         _stop_and_close(driver, link)
 
@@ -63,7 +65,7 @@ def calibrate(config: str, port: str | None, samples: int, timeout: float, proto
         raise ConfigError(f"{robot.path}: transport.port: is 'emulated'; pass --port")
     if robot.transport != "serial":
         raise ConfigError(f"{robot.path}: transport.kind: calibrate needs a serial robot, got {robot.transport!r}")
-    link = Epuck1Link(port, timeout)
+    link = Epuck1Link(port, timeout, expected_model=robot.model)
     driver = Driver(link, robot.model, protocol)
     try:
         driver.stop()
