@@ -1,0 +1,258 @@
+"""One constant set for the vat, pairs and emergence: an Optuna search over the readings the thesis allows.
+
+    pip install -e ".[search]"
+    nice -n 10 python bench/search_one_model.py --trials 20            # continues the study in --journal
+    nice -n 10 python bench/search_one_model.py --trials 500 --stop-file STOP   # until the file STOP appears
+    python bench/search_one_model.py --trials 0 --table                 # the trials so far, as markdown
+
+Each trial draws one reading of every open choice (noise reference and level, dy unit, weight rule, reward
+once / every tick / latched, delay, dance window, crash punishment, start separation; docs/model.md,
+"Readings the thesis allows") and scores the log-likelihood of the thesis's published figures at the
+thesis's own sample sizes, on the search seeds below (never the reported seed sets of docs/reproduction.md):
+
+- vat (§4.1.3, Fig. 4.8): P(at least 9 of 10 runs at 100 % rewarded responses in the last minute), binomial on
+  our share;
+- isolated pairs (Fig. 4.13, 50 runs per learning time): the thesis's mean success at 5/7/10/12 min under the
+  normal law of a 50-run mean of ours;
+- Fig. 6.2 (60 pairs): the multinomial probability of the thesis's counts in [0, 8), [8, 22), [22, 47], (47, 60]
+  min and "never" (0, 30, 30, 0, 0) under our discovery-time distribution (add-half smoothing);
+- Fig. 6.3 (20 pairs per condition): P(20/20 discover within the hour) in each condition, and the probability
+  that a 20-pair sample of ours shows each of the thesis's orderings (lower reward slower; stronger punishment
+  slower), by resampling;
+- the mechanism of §6.1.2 as Optuna constraints (chains/diagnose.py on the naive pairs): crash decrease at
+  least a third of the dance increase, weight ratio in [0.8, 1.25] more than half the pre-discovery time.
+
+The chain terms (Fig. 5.4's 4/10 failed 12-minute chains, Table 5.1) are not in the objective yet: a chain
+programme costs ~10x a trial. The study lives in a text journal (JSON lines) so later sessions continue it.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from calibrate_emergence import CONDITIONS, THESIS_PAIRS, build, pair_config  # noqa: E402
+from calibrate_pair import success_at  # noqa: E402
+from chains.diagnose import pair_mechanism, summarise_mechanism  # noqa: E402
+from chains.emergence import run_emergence  # noqa: E402
+from chains.metrics import response_rates  # noqa: E402
+from chains.pair import run_pairs  # noqa: E402
+from chains.vat import VatConfig, run_vat  # noqa: E402
+
+# Search seeds, disjoint from every seed set reported in docs/reproduction.md (0-4999).
+SEEDS = {"vat": 60_000, "pairs": 61_000, "emergence": 62_000, "conditions": 63_000}
+FIG62_EDGES_MIN = (8.0, 22.0, 47.0, 60.0)
+FIG62_COUNTS = (0, 30, 30, 0, 0)          # thesis Fig. 6.2: first ~8, median 22, last ~47 min, 60/60
+THESIS_N = {"vat": 10, "pairs": 50, "fig63": 20}
+BASE_WINDOW = (0.6, 20.0, 10.0)           # PAIR_TASK's dance window (s) and its bearing / heading thresholds (deg)
+
+
+def suggest(trial) -> dict:
+    """One reading of every open choice, as "group.field" overrides of the experiments' constants."""
+    o = {}
+    ref = trial.suggest_categorical("noise_reference", ["fixed", "signal", "input"])
+    o["brain.noise_reference"] = ref
+    if ref == "fixed":
+        # 0 dBW is MATLAB awgn's literal reference (power 1); PAIR_BRAIN is 0.1
+        o["brain.noise_reference_power"] = trial.suggest_float("noise_reference_power", 0.03, 1.0, log=True)
+    o["brain.snr_db"] = trial.suggest_float("snr_db", 5.0, 25.0)
+    o["brain.noise_correlation_s"] = trial.suggest_categorical("noise_correlation_s", [0.0, 0.5, 1.0])
+    o["brain.dy_time_unit_s"] = trial.suggest_float("dy_time_unit_s", 0.02, 0.07)
+    o["brain.weight_rule"] = trial.suggest_categorical("weight_rule", ["magnitude", "signed"])
+    reward = trial.suggest_categorical("reward", ["once", "every 0.1 s", "every 0.2 s", "latched"])
+    o["task.repeat_dance_s"] = {"once": None, "every 0.1 s": 0.1, "every 0.2 s": 0.2, "latched": None}[reward]
+    o["pair.da_latch"] = reward == "latched"
+    o["pair.da_delay_s"] = trial.suggest_categorical("da_delay_s", [0.0, 1.0, 3.0])
+    window = trial.suggest_float("dance_window_s", 0.6, 3.0, step=0.2)
+    o["task.dance_window_s"] = window
+    o["task.dance_bearing_deg"] = BASE_WINDOW[1] * window / BASE_WINDOW[0]
+    o["task.dance_heading_deg"] = BASE_WINDOW[2] * window / BASE_WINDOW[0]
+    crash = trial.suggest_categorical("crash", ["once", "while touching", "until apart"])
+    o["task.repeat_crash_s"] = None if crash == "once" else 0.1
+    o["task.repeat_crash_until_apart"] = crash == "until apart"
+    o["pair.start_separation"] = trial.suggest_float("start_separation", 0.25, 0.6)
+    return o
+
+
+# ---- log-likelihoods of the thesis's figures ----------------------------------------------------------
+
+def ll_vat(full: int, n: int) -> float:
+    """log P(>= 9 of 10 runs at 100 %) with our share (add-half smoothed)."""
+    p = (full + 0.5) / (n + 1)
+    return float(np.log(stats.binom.sf(8, THESIS_N["vat"], p)))
+
+
+def ll_pairs(values: dict) -> float:
+    """Sum over 5/7/10/12 min of log N(thesis mean; our mean, our sd / sqrt(50)), sd floored at 0.02."""
+    total = 0.0
+    for minute, target in THESIS_PAIRS.items():
+        x = np.asarray(values[minute], dtype=float)
+        sd = max(float(np.std(x, ddof=1)) if len(x) > 1 else 0.0, 0.02)
+        se = sd * math.sqrt(1 / THESIS_N["pairs"] + 1 / len(x))
+        total += float(stats.norm.logpdf(target, float(np.mean(x)), se))
+    return total
+
+
+def ll_fig62(times_s: list, n: int) -> float:
+    """Multinomial log-probability of the thesis's 60 pairs' bin counts under our discovery times."""
+    found = np.asarray([t / 60 for t in times_s if t is not None])
+    edges = (0.0,) + FIG62_EDGES_MIN
+    counts = [np.sum((found >= lo) & (found < hi)) if hi < 60 else np.sum((found >= lo) & (found <= hi))
+              for lo, hi in zip(edges[:-1], edges[1:])] + [n - len(found)]
+    p = (np.asarray(counts, dtype=float) + 0.5) / (n + 0.5 * len(counts))
+    return float(stats.multinomial.logpmf(FIG62_COUNTS, sum(FIG62_COUNTS), p))
+
+
+def ll_fig63(conditions: list[list], n: int, reps: int = 400, seed: int = 0) -> tuple[float, dict]:
+    """Per condition log P(20/20 discover); per thesis ordering log P(a 20-pair sample's median shows it)."""
+    total, parts = 0.0, {}
+    for (r, p), times in zip(CONDITIONS, conditions):
+        share = (sum(t is not None for t in times) + 0.5) / (n + 1)
+        parts[f"all found ({r}, {p})"] = THESIS_N["fig63"] * math.log(share)
+    rng = np.random.default_rng(seed)
+
+    def medians(times):
+        x = np.array([math.inf if t is None else t for t in times])
+        return np.median(rng.choice(x, size=(reps, THESIS_N["fig63"])), axis=1)
+
+    m = [medians(times) for times in conditions]
+    for label, slow, fast in (("lower reward slower at DA_p -0.5", 2, 0), ("lower reward slower at DA_p -1", 3, 1),
+                              ("stronger punishment slower at DA_r 1", 1, 0),
+                              ("stronger punishment slower at DA_r 0.5", 3, 2)):
+        parts[label] = math.log((np.sum(m[slow] > m[fast]) + 1) / (reps + 1))
+    total = sum(parts.values())
+    return total, parts
+
+
+# ---- one trial -------------------------------------------------------------------------------------------
+
+def evaluate(overrides: dict, scale: float = 1.0) -> dict:
+    t0 = time.perf_counter()
+    _, brain, _ = build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
+    n_vat, n_pairs = 10, max(4, round(20 * scale))
+    n_em, n_cond = max(4, round(40 * scale)), max(4, round(20 * scale))
+    out = {}
+    vat_seeds = range(SEEDS["vat"], SEEDS["vat"] + n_vat)
+    vat, _ = run_vat(vat_seeds, ["R"] * n_vat, VatConfig(minutes=10), brain)
+    full = sum(response_rates(r.responses, 540, 600)["R"] == 1.0 for r in vat)
+    t_wmax = [r.t_wmax_s / 60 for r in vat if r.t_wmax_s is not None]
+    out["vat"] = {"full": full, "n": n_vat, "median_t_wmax_min": float(np.median(t_wmax)) if t_wmax else None}
+    seeds = list(range(SEEDS["pairs"], SEEDS["pairs"] + n_pairs))
+    runs, _ = run_pairs(seeds, ["R" if s % 2 == 0 else "L" for s in seeds], pair_config(overrides, t_learn_s=720.0),
+                        brain)
+    pairs = {m: [success_at(r, m * 60) for r in runs] for m in THESIS_PAIRS}
+    pairs = {m: [0.0 if math.isnan(v) else v for v in vals] for m, vals in pairs.items()}
+    out["pairs"] = {m: float(np.mean(v)) for m, v in pairs.items()}
+    hour = pair_config(overrides, t_learn_s=3600.0)
+    kept = []
+    found = run_emergence(range(SEEDS["emergence"], SEEDS["emergence"] + n_em), hour, brain, 0.9, keep_runs=kept)
+    times = [d.discovered_s for d in found]
+    ends = [t for t, _ in kept[0].episode_success]
+    mech = summarise_mechanism([pair_mechanism(r, ends, hour.t_reset_s) for r in kept])
+    got = sorted(t for t in times if t is not None)
+    out["fig62"] = {"found": len(got), "n": n_em, "first": got[0] / 60 if got else None,
+                    "median": float(np.median([math.inf if t is None else t for t in times])) / 60,
+                    "last": got[-1] / 60 if got else None}
+    out["mechanism"] = {"crash_to_dance": mech["crash_to_dance_ratio"],
+                        "band": mech["ratio_band"]["share_of_time"], "no_meeting": mech["no_meeting_share"],
+                        "holds": mech["mechanism"]["holds"]}
+    conditions = []
+    for r, p in CONDITIONS:
+        cond = dataclasses.replace(hour, task=dataclasses.replace(hour.task, da_reward=r, da_punish=p))
+        found = run_emergence(range(SEEDS["conditions"], SEEDS["conditions"] + n_cond), cond, brain, 0.8)
+        conditions.append([d.discovered_s for d in found])
+    out["fig63"] = [{"found": sum(t is not None for t in c), "n": n_cond,
+                     "median": float(np.median([math.inf if t is None else t for t in c])) / 60} for c in conditions]
+    fig63, parts = ll_fig63(conditions, n_cond)
+    out["ll"] = {"vat": ll_vat(full, n_vat), "pairs": ll_pairs(pairs), "fig62": ll_fig62(times, n_em),
+                 "fig63": fig63}
+    out["ll_fig63_parts"] = parts
+    out["ll_total"] = sum(out["ll"].values())
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def constraints(mechanism: dict) -> dict:
+    """The §6.1.2 mechanism as Optuna constraints, each <= 0 when it holds."""
+    ratio, band = mechanism["crash_to_dance"], mechanism["band"]
+    return {"crash decrease >= dance increase / 3": 1 / 3 - (ratio if ratio is not None else -1.0),
+            "ratio in band > half the time": 0.5 - (band if band is not None else 0.0)}
+
+
+def objective(trial, scale: float) -> float:
+    overrides = suggest(trial)
+    result = evaluate(overrides, scale)
+    trial.set_user_attr("overrides", overrides)
+    trial.set_user_attr("result", json.loads(json.dumps(result, default=float)))
+    for key, value in constraints(result["mechanism"]).items():
+        trial.set_constraint(key, value)
+    return result["ll_total"]
+
+
+def table(study) -> str:
+    fmt = lambda x, d=1: "-" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.{d}f}"  # noqa: E731
+    rows = ["| trial | log-lik (vat / pairs / 6.2 / 6.3) | mechanism: crash/dance, band | vat 100 % | pairs 5/7/10/12 "
+            "| Fig. 6.2 found, first/median/last | Fig. 6.3 found (median) | reading |", "|---" * 8 + "|"]
+    for t in sorted(study.trials, key=lambda t: -(t.value if t.value is not None else -math.inf)):
+        r = t.user_attrs.get("result")
+        if r is None:
+            continue
+        ll, m, e = r["ll"], r["mechanism"], r["fig62"]
+        rows.append(
+            f"| {t.number} | {fmt(r['ll_total'])} ({fmt(ll['vat'])} / {fmt(ll['pairs'])} / {fmt(ll['fig62'])} / "
+            f"{fmt(ll['fig63'])}) | {fmt(m['crash_to_dance'], 3)}, {fmt(m['band'], 2)} | {r['vat']['full']}/{r['vat']['n']} "
+            f"| {' / '.join(fmt(r['pairs'][k], 2) for k in sorted(r['pairs'], key=float))} "
+            f"| {e['found']}/{e['n']}, {fmt(e['first'])}/{fmt(e['median'])}/{fmt(e['last'])} "
+            f"| {', '.join('%d (%s)' % (c['found'], fmt(c['median'])) for c in r['fig63'])} "
+            f"| {', '.join(f'{k}={v}' for k, v in t.params.items())} |")
+    return "\n".join(rows)
+
+
+def main() -> None:
+    import optuna
+    from optuna.storages.journal import JournalFileBackend, JournalStorage
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--trials", type=int, default=10, help="trials to add to the study (default 10)")
+    parser.add_argument("--journal", default=str(Path(__file__).with_name("one_model_study.jsonl")))
+    parser.add_argument("--study", default="one-model-1")
+    parser.add_argument("--scale", type=float, default=1.0, help="fraction of the per-trial sample sizes")
+    parser.add_argument("--sampler-seed", type=int, default=13)
+    parser.add_argument("--table", action="store_true", help="print the trials as a markdown table")
+    parser.add_argument("--stop-file", help="stop after the trial during which this file appears")
+    args = parser.parse_args()
+    storage = JournalStorage(JournalFileBackend(args.journal))
+    study = optuna.create_study(study_name=args.study, storage=storage, direction="maximize", load_if_exists=True)
+    # the sampler's random state is not stored: offset its seed by the trials so far, or a continued study
+    # would draw its first trials again
+    study.sampler = optuna.samplers.TPESampler(seed=args.sampler_seed + len(study.trials), multivariate=True,
+                                               n_startup_trials=8)
+    if not study.trials:
+        # the pair constants as they are, so every later trial is compared with today's model
+        study.enqueue_trial({"noise_reference": "fixed", "noise_reference_power": 0.1, "snr_db": 10.0,
+                             "noise_correlation_s": 0.0, "dy_time_unit_s": 0.05, "weight_rule": "magnitude",
+                             "reward": "every 0.1 s", "da_delay_s": 0.0, "dance_window_s": 0.6, "crash": "once",
+                             "start_separation": 0.25})
+    def stop_file(study, _trial):
+        if args.stop_file and Path(args.stop_file).exists():
+            study.stop()
+
+    if args.trials:
+        study.optimize(lambda t: objective(t, args.scale), n_trials=args.trials, callbacks=[stop_file])
+    if args.table:
+        print(table(study))
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    main()
