@@ -17,6 +17,7 @@ from controller.behaviours import ActionParams
 from controller.params import BrainParams
 
 from . import results
+from .cli import non_negative_int, positive_int
 from .durations import seconds
 from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig
 
@@ -69,35 +70,21 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="what", required=True)
     em = sub.add_parser("emergence", help="the mechanism of emergence before discovery (thesis §6.1.2, Fig. 6.1)")
-    em.add_argument("--runs", type=_positive, default=20, help="naive pairs (default 20)")
-    em.add_argument("--seed", type=_non_negative, default=0, help="seed of the first pair; pair i uses seed+i")
+    em.add_argument("--runs", type=positive_int, default=20, help="naive pairs (default 20)")
+    em.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first pair; pair i uses seed+i")
     em.add_argument("--t-learn", type=seconds, default=3600.0, help="interaction time (default 60m)")
     em.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
     em.add_argument("--threshold", type=float, default=0.9, help="discovery threshold (default 0.9, Fig. 6.2)")
     em.add_argument("--da-reward", type=float, default=1.0)
     em.add_argument("--da-punish", type=float, default=-0.5)
     em.add_argument("--out", required=True, help="output directory")
-    em.add_argument("--workers", type=_positive, default=1, help="worker processes (default 1)")
+    em.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
     for group, what in (("pair", "PairConfig"), ("task", "TaskParams"), ("action", "ActionParams"),
                         ("set", "BrainParams")):
         em.add_argument(f"--{group}", action="append", default=[], metavar="NAME=VALUE",
                         help=f"change a field of {what} from the experiments' constants (repeatable)")
     em.add_argument("--no-progress", action="store_true")
     return parser
-
-
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError("must be >= 1")
-    return value
-
-
-def _non_negative(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError("must be >= 0")
-    return value
 
 
 def run(args) -> dict:
