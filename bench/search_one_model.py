@@ -11,7 +11,7 @@ once / every tick / latched, delay, dance window, crash punishment, start separa
 thesis's own sample sizes, on the search seeds below (never the reported seed sets of docs/reproduction.md):
 
 - vat (§4.1.3, Fig. 4.8): P(at least 9 of 10 runs at 100 % rewarded responses in the last minute), binomial on
-  our share;
+  our share, times P(the thesis's one example run reaches w_max within 6.5-9.5 min, "around t = 8 m");
 - isolated pairs (Fig. 4.13, 50 runs per learning time): the thesis's mean success at 5/7/10/12 min under the
   normal law of a 50-run mean of ours;
 - Fig. 6.2 (60 pairs): the multinomial probability of the thesis's counts in [0, 8), [8, 22), [22, 47], (47, 60]
@@ -54,6 +54,7 @@ SEEDS = {"vat": 60_000, "pairs": 61_000, "emergence": 62_000, "conditions": 63_0
 FIG62_EDGES_MIN = (8.0, 22.0, 47.0, 60.0)
 FIG62_COUNTS = (0, 30, 30, 0, 0)          # thesis Fig. 6.2: first ~8, median 22, last ~47 min, 60/60
 THESIS_N = {"vat": 10, "pairs": 50, "fig63": 20}
+VAT_WMAX_MIN = (6.5, 9.5)                 # §4.1.3: the first weight reaches w_max "around t = 8 m"
 BASE_WINDOW = (0.6, 20.0, 10.0)           # PAIR_TASK's dance window (s) and its bearing / heading thresholds (deg)
 
 
@@ -86,10 +87,12 @@ def suggest(trial) -> dict:
 
 # ---- log-likelihoods of the thesis's figures ----------------------------------------------------------
 
-def ll_vat(full: int, n: int) -> float:
-    """log P(>= 9 of 10 runs at 100 %) with our share (add-half smoothed)."""
+def ll_vat(full: int, n: int, t_wmax_min: list) -> float:
+    """log P(>= 9 of 10 runs at 100 %) with our share, plus log P(Fig. 4.8's one run reaches w_max "around
+    t = 8 m", read as 6.5-9.5 min) with our share of runs there (both add-half smoothed)."""
     p = (full + 0.5) / (n + 1)
-    return float(np.log(stats.binom.sf(8, THESIS_N["vat"], p)))
+    near = sum(VAT_WMAX_MIN[0] <= t <= VAT_WMAX_MIN[1] for t in t_wmax_min if t is not None)
+    return float(np.log(stats.binom.sf(8, THESIS_N["vat"], p)) + np.log((near + 0.5) / (n + 1)))
 
 
 def ll_pairs(values: dict) -> float:
@@ -145,8 +148,10 @@ def evaluate(overrides: dict, scale: float = 1.0) -> dict:
     vat_seeds = range(SEEDS["vat"], SEEDS["vat"] + n_vat)
     vat, _ = run_vat(vat_seeds, ["R"] * n_vat, VatConfig(minutes=10), brain)
     full = sum(response_rates(r.responses, 540, 600)["R"] == 1.0 for r in vat)
-    t_wmax = [r.t_wmax_s / 60 for r in vat if r.t_wmax_s is not None]
-    out["vat"] = {"full": full, "n": n_vat, "median_t_wmax_min": float(np.median(t_wmax)) if t_wmax else None}
+    t_wmax = [None if r.t_wmax_s is None else r.t_wmax_s / 60 for r in vat]
+    reached = [t for t in t_wmax if t is not None]
+    out["vat"] = {"full": full, "n": n_vat, "t_wmax_min": t_wmax,
+                  "median_t_wmax_min": float(np.median(reached)) if reached else None}
     seeds = list(range(SEEDS["pairs"], SEEDS["pairs"] + n_pairs))
     runs, _ = run_pairs(seeds, ["R" if s % 2 == 0 else "L" for s in seeds], pair_config(overrides, t_learn_s=720.0),
                         brain)
@@ -174,7 +179,7 @@ def evaluate(overrides: dict, scale: float = 1.0) -> dict:
     out["fig63"] = [{"found": sum(t is not None for t in c), "n": n_cond,
                      "median": float(np.median([math.inf if t is None else t for t in c])) / 60} for c in conditions]
     fig63, parts = ll_fig63(conditions, n_cond)
-    out["ll"] = {"vat": ll_vat(full, n_vat), "pairs": ll_pairs(pairs), "fig62": ll_fig62(times, n_em),
+    out["ll"] = {"vat": ll_vat(full, n_vat, t_wmax), "pairs": ll_pairs(pairs), "fig62": ll_fig62(times, n_em),
                  "fig63": fig63}
     out["ll_fig63_parts"] = parts
     out["ll_total"] = sum(out["ll"].values())
@@ -225,7 +230,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trials", type=int, default=10, help="trials to add to the study (default 10)")
     parser.add_argument("--journal", default=str(Path(__file__).with_name("one_model_study.jsonl")))
-    parser.add_argument("--study", default="one-model-1")
+    parser.add_argument("--study", default="one-model")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the per-trial sample sizes")
     parser.add_argument("--sampler-seed", type=int, default=13)
     parser.add_argument("--table", action="store_true", help="print the trials as a markdown table")
@@ -238,11 +243,13 @@ def main() -> None:
     study.sampler = optuna.samplers.TPESampler(seed=args.sampler_seed + len(study.trials), multivariate=True,
                                                n_startup_trials=8)
     if not study.trials:
-        # the pair constants as they are, so every later trial is compared with today's model
-        study.enqueue_trial({"noise_reference": "fixed", "noise_reference_power": 0.1, "snr_db": 10.0,
-                             "noise_correlation_s": 0.0, "dy_time_unit_s": 0.05, "weight_rule": "magnitude",
-                             "reward": "every 0.1 s", "da_delay_s": 0.0, "dance_window_s": 0.6, "crash": "once",
-                             "start_separation": 0.25})
+        # the pair constants as they are, so every later trial is compared with today's model; and the same
+        # with DA latched, the one reading alone that met the mechanism and still discovered (docs/reproduction.md)
+        today = {"noise_reference": "fixed", "noise_reference_power": 0.1, "snr_db": 10.0, "noise_correlation_s": 0.0,
+                 "dy_time_unit_s": 0.05, "weight_rule": "magnitude", "reward": "every 0.1 s", "da_delay_s": 0.0,
+                 "dance_window_s": 0.6, "crash": "once", "start_separation": 0.25}
+        study.enqueue_trial(today)
+        study.enqueue_trial({**today, "reward": "latched"})
     def stop_file(study, _trial):
         if args.stop_file and Path(args.stop_file).exists():
             study.stop()

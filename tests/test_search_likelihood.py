@@ -38,7 +38,8 @@ def test_fig63_likelihood_rewards_all_discovering_and_the_orderings():
 
 
 def test_vat_and_pair_likelihoods():
-    assert search.ll_vat(10, 10) > search.ll_vat(5, 10)
+    assert search.ll_vat(10, 10, [8.0] * 10) > search.ll_vat(5, 10, [8.0] * 10)
+    assert search.ll_vat(10, 10, [8.0] * 10) > search.ll_vat(10, 10, [4.0] * 9 + [None])
     on_target = {m: [v - 0.01, v + 0.01] * 10 for m, v in search.THESIS_PAIRS.items()}
     off_target = {m: [v - 0.11, v - 0.09] * 10 for m, v in search.THESIS_PAIRS.items()}
     assert search.ll_pairs(on_target) > search.ll_pairs(off_target)
