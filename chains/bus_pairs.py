@@ -154,18 +154,20 @@ def run_pairs_bus(stack, seeds, experts, config: PairConfig = PairConfig(), brai
 
 
 @contextmanager
-def bus_stack(enabled: bool, n_runs: int, config: PairConfig, lab: str | None = None, clock_scale: float = 1.0):
+def bus_stack(enabled: bool, n_runs: int, config: PairConfig, lab: str | None = None, clock_scale: float = 1.0,
+              clients=None):
     """The nodes of a bus run, stopped on exit: a lockstep simulated world for ``n_runs`` pairs if
-    ``enabled``, the lab of ``lab`` (chains.lab_pairs) if given, else None (in-process)."""
+    ``enabled``, the lab of ``lab`` (chains.lab_pairs) if given, else None (in-process). ``clients``:
+    over a secured router, the folder of the users' client configs (chains.bus_stack)."""
     if lab:
         from .lab_pairs import lab_stack
-        with lab_stack(lab, clock_scale) as stack:
+        with lab_stack(lab, clock_scale, clients=clients) as stack:
             yield stack
         return
     if not enabled:
         yield None
         return
     from .bus_stack import BusStack
-    with BusStack.simulated(n_runs, config.arena_size) as stack:
+    with BusStack.simulated(n_runs, config.arena_size, clients=clients) as stack:
         yield stack
 

@@ -5,6 +5,10 @@ multicast scouting off); the world node, the observer node and one controller no
 are spawned processes (spawn start method: never fork after zenoh.open) connecting to it as
 clients, which the hub routes for. They are all stopped at the end, also on Ctrl-C or failure:
 SIGTERM first, then SIGKILL for anything still alive; a node also exits when its parent dies.
+
+Over a secured router (``clients``: a folder of one Zenoh client config per user, written by
+``python -m controller.bus_security lab-files``; docs/bus-security.md) there is no hub: the
+experiment and every node are clients of that router, each logged in as its own user.
 """
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ import multiprocessing
 import os
 import socket
 import time
+from pathlib import Path
 
 from controller import messages as m
 from controller import state_io
@@ -31,6 +36,28 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
+def user_of(alive: str) -> str:
+    """The bus user of the node holding liveliness token ``alive``: a robot node's user is its node name
+    (``epuck/alive/world/<name>``), any other node's its role (observer, tracker, controller)."""
+    role, name = alive.split("/")[2:4]
+    return name if role == "world" else role
+
+
+def secured_clients(folder, users) -> Path:
+    """The folder of client configs, checked to hold one for the experiment, the controllers and ``users``."""
+    folder = Path(folder)
+    missing = [f"{u}.json5" for u in ("experiment", "controller", *users) if not (folder / f"{u}.json5").is_file()]
+    if missing:
+        raise ValueError(f"{folder}: no client config {', '.join(missing)} (write them with "
+                         "python -m controller.bus_security lab-files; docs/bus-security.md)")
+    return folder
+
+
+def client_file_config(folder: Path, user: str):
+    from controller.bus_security import load_config
+    return load_config(folder / f"{user}.json5")
+
+
 class BusStack:
     """The processes of a bus run and the experiment's handle on them.
 
@@ -41,14 +68,19 @@ class BusStack:
     """
 
     def __init__(self, nodes, robot_node: str = "world", controller_options: dict | None = None,
-                 timeout: float = 30.0):
+                 timeout: float = 30.0, clients=None):
         import zenoh
 
         from controller.bus import session_config
 
         self.timeout, self.robot_node = timeout, robot_node
-        self.endpoint = free_endpoint()
-        self.session = zenoh.open(session_config(mode="peer", listen=[self.endpoint]))
+        self.clients = secured_clients(clients, [user_of(spec[4]) for spec in nodes]) if clients else None
+        if self.clients:
+            self.endpoint = None
+            self.session = zenoh.open(client_file_config(self.clients, "experiment"))
+        else:
+            self.endpoint = free_endpoint()
+            self.session = zenoh.open(session_config(mode="peer", listen=[self.endpoint]))
         self._ctx = multiprocessing.get_context("spawn")
         self.processes: dict[str, multiprocessing.Process] = {}
         self._specs: dict = {}
@@ -60,15 +92,15 @@ class BusStack:
             "epuck/alive/**", self._on_alive, history=True)
         self._token = self.session.liveliness().declare_token(alive_key("experiment", "experiment"))
         try:
-            for label, target, args, kwargs, _ in nodes:
-                self._spawn(label, target, [self.endpoint], *args, **kwargs)
+            for label, target, args, kwargs, key in nodes:
+                self._spawn(label, target, user_of(key), *args, **kwargs)
             self._wait_alive(self._start_keys)
             self.world = BusBackend(self.session, robot_node, timeout=timeout)
             self.prefixes = json.loads(request(self.session, node_key(robot_node, "robots"), None, timeout,
                                                BusError))["prefixes"]
             for prefix in self.prefixes:
                 robot = prefix[len("epuck/"):]
-                self._spawn(f"controller {robot}", nodes_module.controller_main, [self.endpoint], robot,
+                self._spawn(f"controller {robot}", nodes_module.controller_main, "controller", robot,
                             **(controller_options or {}))
             self._wait_alive(self._expected())
         except BaseException:
@@ -76,13 +108,14 @@ class BusStack:
             raise
 
     @classmethod
-    def simulated(cls, n_arenas: int, arena_size=(2.0, 2.0), timeout: float = 30.0, step_timeout: float = 10.0):
+    def simulated(cls, n_arenas: int, arena_size=(2.0, 2.0), timeout: float = 30.0, step_timeout: float = 10.0,
+                  clients=None):
         """A lockstep simulated world of ``n_arenas`` pairs, the observer and the controllers."""
         return cls([("world", nodes_module.world_main, ("world", list(range(n_arenas)),
                                                         {"arena_size": list(arena_size)}),
                      {"step_timeout": step_timeout}, alive_key("world", "world")),
                     ("observer", nodes_module.observer_main, ("observer",), {}, alive_key("observer", "observer"))],
-                   timeout=timeout)
+                   timeout=timeout, clients=clients)
 
     def _on_alive(self, sample) -> None:
         import zenoh
@@ -90,7 +123,15 @@ class BusStack:
         key = str(sample.key_expr)
         (self._alive.add if sample.kind == zenoh.SampleKind.PUT else self._alive.discard)(key)
 
-    def _spawn(self, label: str, target, *args, **kwargs) -> None:
+    def _spawn(self, label: str, target, user: str, *args, **kwargs) -> None:
+        """Start node ``label``: a client of the hub, or (secured) of the router, logged in as ``user``."""
+        if self.clients:
+            args, kwargs = ([], *args), {**kwargs, "zenoh_config": str(self.clients / f"{user}.json5")}
+        else:
+            args = ([self.endpoint], *args)
+        self._launch(label, target, args, kwargs)
+
+    def _launch(self, label: str, target, args, kwargs) -> None:
         self._specs[label] = (target, args, kwargs)
         process = self._ctx.Process(target=target, args=args, kwargs={"parent": os.getpid(), **kwargs},
                                     name=label, daemon=True)
@@ -133,8 +174,7 @@ class BusStack:
         for label, process in list(self.processes.items()):
             if not process.is_alive():
                 process.join(timeout=1)
-                target, args, kwargs = self._specs[label]
-                self._spawn(label, target, *args, **kwargs)
+                self._launch(label, *self._specs[label])
                 restarted.append(label)
         saved, self.timeout = self.timeout, timeout or self.timeout
         try:

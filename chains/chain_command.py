@@ -82,7 +82,7 @@ def run(args, params) -> dict:
     per_generation = round(args.t_learn / 0.1)
     with executor(args.workers, getattr(args, "dask", None)) as (pool, chunks), \
             bus_stack(getattr(args, "bus", False), args.runs, config, getattr(args, "lab", None),
-                      getattr(args, "clock_scale", 1.0)) as stack, \
+                      getattr(args, "clock_scale", 1.0), getattr(args, "zenoh_clients", None)) as stack, \
             progress_bar(per_generation * (args.generations - 1), f"{args.experiment} x{args.runs}",
                          enabled=not args.no_progress) as update:
         update(per_generation * done)

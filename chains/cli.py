@@ -44,6 +44,10 @@ def add_bus_flag(parser, lab: bool = False) -> None:
                                  "tracker, homing resets (hw_configs/emulated_lab/lab.toml: a dry run; docs/lab.md)")
         parser.add_argument("--clock-scale", type=float, default=1.0, metavar="K",
                             help="with an emulated lab: run its clock K times faster than real time (default 1)")
+        parser.add_argument("--zenoh-clients", metavar="DIR",
+                            help="with --bus or --lab: run over a secured router (TLS, passwords, access control); "
+                                 "DIR holds each user's client config, written by "
+                                 "`python -m controller.bus_security lab-files` (docs/bus-security.md)")
 
 
 RUN_RECORD = "run.json"
@@ -96,6 +100,22 @@ def check_lab_config(path) -> None:
             load_runnable_lab(path, episodes=True)
         except ConfigError as exc:
             raise SystemExit(f"error: --lab {exc}") from None
+
+
+def check_zenoh_clients(args) -> None:
+    """`--zenoh-clients DIR` must come with --bus or --lab and hold a client config for every node's user."""
+    folder = getattr(args, "zenoh_clients", None)
+    if folder is None:
+        return
+    lab = getattr(args, "lab", None)
+    if not (lab or getattr(args, "bus", False)):
+        raise SystemExit("error: --zenoh-clients needs --bus or --lab (it names the users' client configs of a "
+                         "secured router)")
+    from .bus_stack import secured_clients
+    try:
+        secured_clients(folder, ["lab", "tracker", "observer"] if lab else ["world", "observer"])
+    except ValueError as exc:
+        raise SystemExit(f"error: --zenoh-clients {exc}") from None
 
 
 def brain_command(args) -> int:
@@ -326,6 +346,7 @@ def main(argv=None) -> int:
         command = importlib.import_module(f".{module}_command", __package__)
         params = parse_assignments(args.set, getattr(command, "BASE_BRAIN", None))
         check_lab_config(getattr(args, "lab", None))
+        check_zenoh_clients(args)
         Path(args.out).mkdir(parents=True, exist_ok=True)
         if getattr(command, "RESUMABLE", False):
             save_run_record(args)

@@ -44,7 +44,8 @@ class LabError(RuntimeError):
     """The lab cannot go on by itself (a robot needs a hand)."""
 
 
-def lab_stack(lab_path, clock_scale: float = 1.0, stale_s: float = 2.0) -> BusStack:
+def lab_stack(lab_path, clock_scale: float = 1.0, stale_s: float = 2.0, clients=None) -> BusStack:
+    """``clients``: over a secured router, the folder of the users' client configs (chains.bus_stack)."""
     from firmware_bridge.lab import load_runnable_lab
 
     lab = load_runnable_lab(lab_path, episodes=True)
@@ -52,7 +53,7 @@ def lab_stack(lab_path, clock_scale: float = 1.0, stale_s: float = 2.0) -> BusSt
         ("lab", nodes.lab_main, (str(lab_path),), {"clock_scale": clock_scale}, alive_key("world", "lab")),
         ("tracker", nodes.tracker_main, (str(lab_path),), {}, alive_key("tracker", lab.name)),
         ("observer", nodes.observer_main, ("observer",), {}, alive_key("observer", "observer")),
-    ], robot_node="lab", controller_options={"lockstep": False, "stale_s": stale_s, "hold": True})
+    ], robot_node="lab", controller_options={"lockstep": False, "stale_s": stale_s, "hold": True}, clients=clients)
     stack.lab, stack.clock_scale = lab, clock_scale
     stack.run_pairs = run_pairs_lab
     stack.poses = _Poses(stack.session, stack.prefixes, clock_scale)

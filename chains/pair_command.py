@@ -24,14 +24,16 @@ def _chunk_job(seeds, experts, config, params, record):
 
 
 def run_condition(seeds, experts, config, params, pool, chunks: int, progress, record,
-                  bus: bool = False, lab: str | None = None, clock_scale: float = 1.0) -> tuple[list, object, list]:
+                  bus: bool = False, lab: str | None = None, clock_scale: float = 1.0,
+                  clients=None) -> tuple[list, object, list]:
     """All runs of one t_learn, in this process or split over an executor (same numbers either way).
 
     ``bus``: every component runs as a separate process over Zenoh (chains.bus_stack); no renderings.
+    ``clients``: over a secured router, the folder of the users' client configs.
     """
     if bus or lab:
         from .bus_pairs import bus_stack, run_pairs_bus
-        with bus_stack(True, len(seeds), config, lab, clock_scale) as stack:
+        with bus_stack(True, len(seeds), config, lab, clock_scale, clients) as stack:
             run = getattr(stack, "run_pairs", run_pairs_bus)
             runs, state = run(stack, seeds, experts, config, params, progress=progress)
         return runs, state, []
@@ -129,7 +131,8 @@ def run(args, params: BrainParams) -> dict:
             n_episodes = round(t_learn / args.t_reset + 0.4999)
             record = [(0, 0), (0, n_episodes - 1)] if args.render else []
             runs, state, recordings = run_condition(seeds, experts, config, params, pool, chunks, update, record,
-                                                    bus=args.bus, lab=args.lab, clock_scale=args.clock_scale)
+                                                    bus=args.bus, lab=args.lab, clock_scale=args.clock_scale,
+                                                    clients=args.zenoh_clients)
             sub = out if len(args.t_learn) == 1 else out / f"t_learn_{label(t_learn)}"
             header = {**header_base, "config": {
                 "pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},

@@ -21,10 +21,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
+import secrets
 import signal
 import sys
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 
 import zenoh
@@ -49,63 +52,135 @@ def _name(kind: str, value: str) -> str:
     return value
 
 
+# What each thing a node does asks of the router's access control, seen from the router: *ingress*
+# = a message the client sends in, *egress* = a message the router sends out to it (zenoh's ACL message
+# kinds: put, delete, declare_subscriber, query, reply, declare_queryable, liveliness_token,
+# declare_liveliness_subscriber, liveliness_query). Each entry was measured with zenoh 1.10 by taking
+# it out of a running bus (docs/bus-security.md): a declared publisher sends only while it knows of a
+# matching subscriber, so it must be told of them (egress declare_subscriber: without it no IR and no
+# WHEELS flow at all); a liveliness subscriber, history included, needs only the tokens themselves.
+OPERATIONS = {
+    "publish": (("ingress", ("put",)),),
+    "subscribe": (("ingress", ("declare_subscriber",)), ("egress", ("put",))),
+    "serve": (("ingress", ("declare_queryable", "reply")), ("egress", ("query",))),
+    "query": (("ingress", ("query",)), ("egress", ("reply",))),
+    "token": (("ingress", ("liveliness_token",)),),
+    "watch": (("ingress", ("declare_liveliness_subscriber",)), ("egress", ("liveliness_token",))),
+    # who subscribes to what: tells a publisher where its samples may go, grants no data
+    "discover": (("egress", ("declare_subscriber",)),),
+}
+
+
 def _rule(rule_id, messages, flow, keys):
     return {"id": rule_id, "messages": list(messages), "flows": [flow], "permission": "allow", "key_exprs": list(keys)}
 
 
-def lab_acl(arena: str, robots, experiment_user: str = "experiment", controller_user: str = "controller",
-            observer_user: str = "observer") -> dict:
-    """The ``access_control`` section for one arena: default deny, one user per robot node.
+@dataclass(frozen=True)
+class RobotNodeUser:
+    """A robot node's user; its node name is the same (``epuck/node/<name>/...``).
 
-    Rule flows are seen from the router: *ingress* = a message the client sends,
-    *egress* = a message the router forwards to the client. Data reach a
-    subscriber only if the publisher may ``put`` (ingress) and the subscriber may
-    receive it (egress ``put``) and declare its subscriber (ingress).
+    ``robots``: the ``arena/robot`` ids it serves: it may publish only their ``ir`` (and, with
+    ``true_poses``, a simulated world, their ``pose``) and hear only their ``wheels``. ``camera``:
+    it also publishes its arenas' detection frames (the emulated lab's simulated overhead camera).
     """
-    arena = _name("arena", arena)
-    robots = [_name("robot id", r) for r in robots]
-    users = [_name("user", u) for u in (experiment_user, controller_user, observer_user, *robots)]
+    name: str
+    robots: tuple
+    true_poses: bool = False
+    camera: bool = False
+
+
+def bus_acl(robot_nodes, experiment_user: str = "experiment", controller_user: str = "controller",
+            observer_user: str = "observer", tracker_user: str = "tracker", camera_user: str = "camera",
+            observer_node: str = "observer") -> dict:
+    """The ``access_control`` section for the robots of ``robot_nodes`` (RobotNodeUser, ...): default deny.
+
+    Each user may do what its node does on the bus, on its own keys, and nothing else:
+
+    - experiment: query the node services, every robot's ``control`` and ``brain`` (get and set:
+      Zenoh ACL cannot tell a query with payload from one without), watch everything in its arenas,
+      drive the wheels while homing, watch who is alive;
+    - controller: serve ``brain`` and ``control``, hear ``ir`` and ``da``, publish ``wheels``,
+      ``event`` and ``status``, watch its robot's token;
+    - observer: hear poses, publish ``da``, serve its control; tracker: hear detection frames,
+      publish ``pose`` and ``tracking``; camera: publish detection frames;
+    - a robot node: serve its node services, publish its robots' ``ir``, hear their ``wheels``.
+    """
+    nodes = [RobotNodeUser(_name("robot node", n.name), tuple(n.robots), n.true_poses, n.camera) for n in robot_nodes]
+    if not nodes or not all(n.robots for n in nodes):
+        raise SecurityConfigError("a lab needs at least one robot node serving at least one robot")
+    robots = [r for n in nodes for r in n.robots]
+    for robot in robots:
+        parts = robot.split("/") if isinstance(robot, str) else [None]
+        if len(parts) != 2:
+            raise SecurityConfigError(f"robot {robot!r}: give robots as arena/robot, e.g. lab/epuck-3")
+        for part in parts:
+            _name("arena or robot id", part)
+    if len(set(robots)) != len(robots):
+        raise SecurityConfigError(f"a robot is served by two robot nodes: {robots}")
+    users = [_name("user", u) for u in (experiment_user, controller_user, observer_user, tracker_user,
+                                         camera_user, *(n.name for n in nodes))]
     if len(set(users)) != len(users):
         raise SecurityConfigError(f"user names must be distinct: {users}")
+    arenas = sorted({r.split("/")[0] for r in robots})
+
+    def per_arena(*tails):
+        return [f"epuck/{a}/{t}" for a in arenas for t in tails]
+
+    grants = {u: {} for u in users}                      # user -> {operation: keys}
+
+    def grant(user, **ops):
+        for op, keys in ops.items():
+            grants[user].setdefault(op, []).extend(keys)
+
+    grant(experiment_user, query=["epuck/node/**", *per_arena("*/control", "*/brain")], subscribe=per_arena("**"),
+          publish=per_arena("*/wheels"), token=[f"epuck/alive/experiment/{experiment_user}"],
+          watch=["epuck/alive/**"])
+    grant(controller_user, serve=per_arena("*/brain", "*/control"), subscribe=per_arena("*/ir", "*/da"),
+          publish=per_arena("*/wheels", "*/event", "*/status"),
+          token=[f"epuck/alive/controller/{a}/*" for a in arenas], watch=[f"epuck/alive/robot/{a}/*" for a in arenas])
+    grant(observer_user, subscribe=["epuck/*/*/pose"],        # what ObserverNode subscribes (any arena)
+          publish=per_arena("*/da"), serve=[f"epuck/node/{_name('observer node', observer_node)}/control"],
+          token=[f"epuck/alive/observer/{observer_node}"])
+    grant(tracker_user, subscribe=per_arena("tracker/detections"), publish=per_arena("*/pose", "*/tracking"),
+          token=[f"epuck/alive/tracker/{a}" for a in arenas])
+    grant(camera_user, publish=per_arena("tracker/detections"))
+    for n in nodes:
+        own = [f"epuck/{r}" for r in n.robots]
+        grant(n.name, serve=[f"epuck/node/{n.name}/*"], publish=[f"{p}/ir" for p in own],
+              subscribe=[f"{p}/wheels" for p in own],
+              token=[f"epuck/alive/robot/{r}" for r in n.robots] + [f"epuck/alive/world/{n.name}"])
+        if n.true_poses:
+            grant(n.name, publish=[f"{p}/pose" for p in own])
+        if n.camera:
+            grant(n.name, publish=sorted({f"epuck/{r.split('/')[0]}/tracker/detections" for r in n.robots}))
+    rules, subjects, policies = [], [], []
+    for user, ops in grants.items():
+        ids = []
+        for op, keys in [*ops.items(), ("discover", ["epuck/**"])]:
+            for flow, messages in OPERATIONS[op]:
+                ids.append(f"{user}_{op}_{flow}")
+                rules.append(_rule(ids[-1], messages, flow, keys))
+        subjects.append({"id": user, "usernames": [user]})
+        policies.append({"id": user, "rules": ids, "subjects": [user]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+
+
+def lab_acl(arena: str, robots, robot_node: str = "lab", camera: bool = False, **users) -> dict:
+    """The ACL of a lab (hw_configs/<lab>/lab.toml): its robots served by one robot node, as
+    ``python -m chains node robots`` serves them (``camera``: with the emulated lab's simulated
+    camera); ``users`` as for bus_acl."""
+    arena = _name("arena", arena)
+    robots = [_name("robot id", r) for r in robots]
     if not robots:
         raise SecurityConfigError("a lab needs at least one robot")
-    k = f"epuck/{arena}/*"
-    rules = [
-        # experiment: the only user that may query the brains (get and set), and it may watch everything
-        _rule("brain_query", ["query"], "ingress", [f"{k}/brain"]),
-        _rule("brain_reply_out", ["reply"], "egress", [f"{k}/brain"]),
-        _rule("watch_all", ["declare_subscriber"], "ingress", [f"epuck/{arena}/**"]),
-        _rule("receive_all", ["put", "delete"], "egress", [f"epuck/{arena}/**"]),
-        # controller: serves the brains, reads ir and da, drives wheels, reports events
-        _rule("brain_serve", ["declare_queryable"], "ingress", [f"{k}/brain"]),
-        _rule("brain_query_in", ["query"], "egress", [f"{k}/brain"]),
-        _rule("brain_reply_in", ["reply"], "ingress", [f"{k}/brain"]),
-        _rule("controller_subscribe", ["declare_subscriber"], "ingress", [f"{k}/ir", f"{k}/da"]),
-        _rule("controller_receive", ["put"], "egress", [f"{k}/ir", f"{k}/da"]),
-        _rule("controller_publish", ["put"], "ingress", [f"{k}/wheels", f"{k}/event"]),
-        # observer: reads poses (world or tracker), publishes poses and dopamine
-        _rule("observer_subscribe", ["declare_subscriber"], "ingress", [f"{k}/pose"]),
-        _rule("observer_receive", ["put"], "egress", [f"{k}/pose"]),
-        _rule("observer_publish", ["put"], "ingress", [f"{k}/pose", f"{k}/da"]),
-    ]
-    subjects = [{"id": u, "usernames": [u]} for u in (experiment_user, controller_user, observer_user)]
-    policies = [
-        {"id": "experiment", "rules": ["brain_query", "brain_reply_out", "watch_all", "receive_all"],
-         "subjects": [experiment_user]},
-        {"id": "controller", "rules": ["brain_serve", "brain_query_in", "brain_reply_in", "controller_subscribe",
-                                       "controller_receive", "controller_publish"], "subjects": [controller_user]},
-        {"id": "observer", "rules": ["observer_subscribe", "observer_receive", "observer_publish"],
-         "subjects": [observer_user]},
-    ]
-    for robot in robots:           # a robot node publishes its own IR and listens to its own wheels, nothing else
-        own = f"epuck/{arena}/{robot}"
-        rules += [_rule(f"{robot}_publish", ["put"], "ingress", [f"{own}/ir"]),
-                  _rule(f"{robot}_subscribe", ["declare_subscriber"], "ingress", [f"{own}/wheels"]),
-                  _rule(f"{robot}_receive", ["put"], "egress", [f"{own}/wheels"])]
-        subjects.append({"id": robot, "usernames": [robot]})
-        policies.append({"id": robot, "rules": [f"{robot}_publish", f"{robot}_subscribe", f"{robot}_receive"],
-                         "subjects": [robot]})
-    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+    return bus_acl([RobotNodeUser(robot_node, tuple(f"{arena}/{r}" for r in robots), camera=camera)], **users)
+
+
+def world_acl(n_arenas: int, robots_per_arena: int = 2, node: str = "world", **users) -> dict:
+    """The ACL of a simulated world of arenas a0, a1, ... (``run pair|chain --bus``): its robot node
+    publishes the robots' true poses."""
+    robots = tuple(f"a{i}/r{j}" for i in range(n_arenas) for j in range(robots_per_arena))
+    return bus_acl([RobotNodeUser(node, robots, true_poses=True)], **users)
 
 
 def _insert(config: zenoh.Config, key: str, value) -> None:
@@ -176,10 +251,9 @@ def load_config(path, listen=None) -> zenoh.Config:
     return c
 
 
-def write_router_config(path, arena: str, robots, experiment_user: str = "experiment", listen=("tls/[::]:7447",),
-                        certificate="certs/router.crt", private_key="certs/router.key",
-                        dictionary_file="credentials.txt") -> Path:
-    """Write a router config (JSON, which is JSON5) for a lab; relative paths are relative to the written file."""
+def write_router_config(path, acl: dict, listen=("tls/[::]:7447",), certificate="certs/router.crt",
+                        private_key="certs/router.key", dictionary_file="credentials.txt") -> Path:
+    """Write a router config (JSON, which is JSON5) enforcing ``acl``; relative paths are relative to the file."""
     config = {
         "mode": "router",
         "listen": {"endpoints": list(listen)},
@@ -187,11 +261,47 @@ def write_router_config(path, arena: str, robots, experiment_user: str = "experi
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "transport": {"link": {"tls": {"listen_certificate": str(certificate), "listen_private_key": str(private_key)}},
                       "auth": {"usrpwd": {"dictionary_file": str(dictionary_file)}}},
-        "access_control": lab_acl(arena, robots, experiment_user),
+        "access_control": acl,
     }
     path = Path(path)
     path.write_text(json.dumps(config, indent=2) + "\n")
     return path
+
+
+def client_config_dict(connect, user: str, password: str, root_ca) -> dict:
+    """A node's client config as a JSON5 document (what client_config builds, without client certificates)."""
+    return {"mode": "client", "connect": {"endpoints": list(connect)}, "listen": {"endpoints": []},
+            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}, "delay": 0},
+            "transport": {"link": {"tls": {"root_ca_certificate": str(root_ca), "verify_name_on_connect": True}},
+                          "auth": {"usrpwd": {"user": _name("user", user), "password": password}}}}
+
+
+def _write_secret(path: Path, text: str) -> None:
+    """Readable by its owner only (a password inside), written whole."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.chmod(path, 0o600)
+
+
+def write_lab_files(folder, acl: dict, connect, listen=("tls/[::]:7447",)) -> dict:
+    """A secured lab's files in ``folder``: ``router.json5`` enforcing ``acl``, ``credentials.txt`` with a
+    fresh random password per user of the ACL, and ``clients/<user>.json5``, each user's client config
+    (connecting to ``connect``, trusting ``certs/ca.crt``). Secrets are written mode 600. The
+    certificates (``certs/ca.crt``, ``certs/router.crt``, ``certs/router.key``) are made separately
+    (openssl, docs/bus-security.md). Returns {user: password}."""
+    folder = Path(folder)
+    users = [u for subject in acl["subjects"] for u in subject["usernames"]]
+    if not connect or any(not str(e).startswith(("tls/", "quic/")) for e in connect):
+        raise SecurityConfigError(f"clients of a secured router connect to tls/ (or quic/) endpoints, got {list(connect)}")
+    (folder / "clients").mkdir(parents=True, exist_ok=True)
+    write_router_config(folder / "router.json5", acl, listen)
+    passwords = {u: secrets.token_urlsafe(24) for u in users}
+    _write_secret(folder / "credentials.txt", "".join(f"{u}:{p}\n" for u, p in passwords.items()))
+    for user, password in passwords.items():
+        _write_secret(folder / "clients" / f"{user}.json5",
+                      json.dumps(client_config_dict(connect, user, password, "../certs/ca.crt"), indent=2) + "\n")
+    return passwords
 
 
 def run_router(config: zenoh.Config, stop: threading.Event | None = None) -> None:
@@ -218,10 +328,33 @@ def main(argv=None) -> int:
     write.add_argument("--robot", action="append", required=True, help="robot id (repeat)")
     write.add_argument("--experiment-user", default="experiment")
     write.add_argument("--out", required=True)
+    files = sub.add_parser("lab-files", help="write a secured lab's router config, credentials and one client "
+                                             "config per user (certificates: see docs/bus-security.md)")
+    what = files.add_mutually_exclusive_group(required=True)
+    what.add_argument("--arena", help="the lab's name ([lab] name of its lab.toml); give its robots with --robot")
+    what.add_argument("--world", type=int, metavar="N", help="a simulated world of N arenas (run pair|chain --bus)")
+    files.add_argument("--robot", action="append", default=[], help="with --arena: robot id (repeat)")
+    files.add_argument("--emulated-camera", action="store_true",
+                       help="with --arena: the robot node also runs the simulated camera (an emulated lab's dry run)")
+    files.add_argument("--connect", action="append", required=True, metavar="ENDPOINT",
+                       help="the router's address as the nodes dial it, e.g. tls/192.0.2.10:7447")
+    files.add_argument("--listen", action="append", metavar="ENDPOINT", help="router listen endpoint (default tls/[::]:7447)")
+    files.add_argument("--out", required=True, metavar="DIR")
     args = parser.parse_args(argv)
     try:
         if args.command == "config":
-            print(write_router_config(args.out, args.arena, args.robot, args.experiment_user))
+            print(write_router_config(args.out, lab_acl(args.arena, args.robot, experiment_user=args.experiment_user)))
+            return 0
+        if args.command == "lab-files":
+            if args.arena:
+                acl = lab_acl(args.arena, args.robot, camera=args.emulated_camera)
+            elif args.world < 1:
+                raise SecurityConfigError(f"--world must be at least 1 arena, got {args.world}")
+            else:
+                acl = world_acl(args.world)
+            users = write_lab_files(args.out, acl, args.connect, args.listen or ("tls/[::]:7447",))
+            print(f"wrote {Path(args.out) / 'router.json5'}, credentials.txt and clients/<user>.json5 for "
+                  f"{', '.join(users)}; put the certificates in {Path(args.out) / 'certs'}")
             return 0
         config = load_config(args.config, args.listen)
         for key in PATH_KEYS:
