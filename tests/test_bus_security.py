@@ -24,14 +24,16 @@ zenoh = pytest.importorskip("zenoh")
 from controller.brain import Brain  # noqa: E402
 from controller.bus import BrainService, BrainServiceError, brain_key, get_brain, session_config, set_brain  # noqa: E402
 from controller.bus_security import (  # noqa: E402
-    SecurityConfigError, client_config, lab_acl, load_config, router_config, write_router_config)
+    RobotNodeUser, SecurityConfigError, bus_acl, client_config, lab_acl, load_config, router_config,
+    write_router_config)
 from controller.state_io import from_bytes  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "hw_configs" / "zenoh"
 OPENSSL = shutil.which("openssl")
 needs_openssl = pytest.mark.skipif(OPENSSL is None, reason="the openssl CLI is not installed: it makes the test certificates")
-USERS = ("experiment", "controller", "observer", "epuck-3", "epuck-7")
+USERS = ("experiment", "controller", "observer", "tracker", "camera", "lab")
+OTHER_NODE = "bench"      # a second robot node's user (not in the shipped ACL: a router of its own below)
 BRAIN = brain_key("lab", "epuck-3")
 
 
@@ -70,8 +72,8 @@ def lab(tmp_path_factory):
     make_ca(certs, "ca")
     make_ca(certs, "other-ca")                       # a CA the router does not use
     make_cert(certs, "router", "ca", "localhost", "subjectAltName=DNS:localhost,IP:127.0.0.1")
-    make_cert(certs, "client", "ca", "epuck-3", "basicConstraints=CA:FALSE")   # for mutual TLS
-    passwords = {u: secrets.token_urlsafe(16) for u in USERS}
+    make_cert(certs, "client", "ca", "lab", "basicConstraints=CA:FALSE")   # for mutual TLS
+    passwords = {u: secrets.token_urlsafe(16) for u in (*USERS, OTHER_NODE)}
     (d / "credentials.txt").write_text("".join(f"{u}:{p}\n" for u, p in passwords.items()))
     shutil.copy(EXAMPLE / "router.json5", d / "router.json5")
     endpoint = f"tls/127.0.0.1:{free_port()}"
@@ -168,7 +170,7 @@ def test_only_the_experiment_user_may_set_a_brain(lab, open_client, controller):
     time.sleep(0.3)          # a query first_reply re-sent while the route came up may still be answered now
     before, served = controller.brain.snapshot(), controller.served
     data = donor_state()
-    for intruder in ("epuck-7", "epuck-3", "observer"):               # authenticated, but not allowed to query brains
+    for intruder in ("lab", "observer", "tracker", "camera", "controller"):   # logged in, but may not query brains
         session = open_client(intruder)
         with pytest.raises(BrainServiceError):
             set_brain(session, BRAIN, data, timeout=0.5)
@@ -184,7 +186,7 @@ def test_only_the_experiment_user_may_set_a_brain(lab, open_client, controller):
 
 
 def test_nobody_but_the_controller_can_serve_a_brain(lab, open_client, controller):
-    impostor = open_client("epuck-7")
+    impostor = open_client("lab")
     fake = impostor.declare_queryable(BRAIN, lambda q: (q.reply(BRAIN, b"fake state"), q.drop()))
     try:
         experiment = open_client("experiment")
@@ -224,64 +226,90 @@ def test_the_right_login_opens(lab, open_client):
     assert len(list(session.info.routers_zid())) == 1
 
 
-def test_only_a_robots_own_node_publishes_its_ir(lab, open_client):
+def collect(session, key, into):
+    return session.declare_subscriber(key, lambda s: into.append((str(s.key_expr), s.payload.to_bytes())))
+
+
+def wait_for(received, wanted, deadline, what):
+    while not set(wanted) <= set(received):
+        assert time.monotonic() < deadline, f"{what} never arrived: {received}"
+        time.sleep(0.02)
+
+
+def test_only_the_robot_node_publishes_ir(lab, open_client):
     controller = open_client("controller")
     received = []
-    def keep(sample):
-        received.append((str(sample.key_expr), sample.payload.to_bytes()))
-    subs = [controller.declare_subscriber("epuck/lab/*/ir", keep),     # what the controller may subscribe to
-            controller.declare_subscriber("epuck/lab/*/da", keep)]
+    subs = [collect(controller, "epuck/lab/*/ir", received),      # what the controller may subscribe to
+            collect(controller, "epuck/lab/*/da", received)]
     try:
-        owner, other, observer = open_client("epuck-3"), open_client("epuck-7"), open_client("observer")
+        node, observer = open_client("lab"), open_client("observer")
+        forgers = [open_client(u) for u in ("observer", "tracker", "camera", "experiment", "controller")]
         deadline = time.monotonic() + 5
-        while ("epuck/lab/epuck-3/ir", b"own ir 3") not in received:   # the owner's IR reaches the controller
-            assert time.monotonic() < deadline, f"the owner's IR never arrived: {received}"
-            owner.put("epuck/lab/epuck-3/ir", b"own ir 3")
+        while ("epuck/lab/epuck-3/ir", b"own ir 3") not in received:   # the robot node's IR reaches the controller
+            assert time.monotonic() < deadline, f"the robot node's IR never arrived: {received}"
+            node.put("epuck/lab/epuck-3/ir", b"own ir 3")
             time.sleep(0.05)
-        other.put("epuck/lab/epuck-3/ir", b"spoofed by epuck-7")
-        other.put("epuck/lab/epuck-7/ir", b"own ir 7")                # same link, sent after the spoof: a marker
-        observer.put("epuck/lab/epuck-3/ir", b"spoofed by observer")
+        for forger in forgers:
+            forger.put("epuck/lab/epuck-3/ir", b"forged")
         observer.put("epuck/lab/epuck-3/da", b"observer da")          # the observer may publish dopamine
-        owner.put("epuck/lab/epuck-3/ir", b"last")
-        while not {("epuck/lab/epuck-7/ir", b"own ir 7"), ("epuck/lab/epuck-3/da", b"observer da"),
-                   ("epuck/lab/epuck-3/ir", b"last")} <= set(received):
-            assert time.monotonic() < deadline, f"a legitimate message never arrived: {received}"
-            time.sleep(0.02)
+        node.put("epuck/lab/epuck-7/ir", b"last")
+        wait_for(received, [("epuck/lab/epuck-3/da", b"observer da"), ("epuck/lab/epuck-7/ir", b"last")], deadline,
+                 "a legitimate message")
         time.sleep(0.1)
-        payloads = {p for _, p in received}
-        assert not payloads & {b"spoofed by epuck-7", b"spoofed by observer"}, received
+        assert b"forged" not in {p for _, p in received}, received
     finally:
         for sub in subs:
             sub.undeclare()
 
 
-def test_a_robot_node_gets_only_its_own_wheels_from_the_controller(lab, open_client):
-    robot3, robot7, wide7, controller = (open_client(u) for u in ("epuck-3", "epuck-7", "epuck-7", "controller"))
-    got3, got7, got_wide = [], [], []
-    subs = [robot3.declare_subscriber("epuck/lab/epuck-3/wheels", lambda s: got3.append(s.payload.to_bytes())),
-            robot7.declare_subscriber("epuck/lab/epuck-7/wheels", lambda s: got7.append(s.payload.to_bytes())),
-            # wider than its own wheels: the router refuses this declaration as a whole
-            wide7.declare_subscriber("epuck/lab/**", lambda s: got_wide.append(s.payload.to_bytes()))]
+def test_only_the_controller_and_the_experiment_drive_wheels(lab, open_client):
+    node, wide, controller, experiment = (open_client(u) for u in ("lab", "lab", "controller", "experiment"))
+    got, got_wide = [], []
+    subs = [collect(node, "epuck/lab/epuck-7/wheels", got),
+            collect(wide, "epuck/lab/**", got_wide)]      # wider than its robots' wheels: refused as a whole
     try:
         deadline = time.monotonic() + 5
-        while not (got3 and got7):
-            assert time.monotonic() < deadline, f"the controller's wheels never arrived: {got3} {got7}"
-            controller.put("epuck/lab/epuck-3/wheels", b"w3")
+        while ("epuck/lab/epuck-7/wheels", b"w7") not in got:
+            assert time.monotonic() < deadline, f"the controller's wheels never arrived: {got}"
             controller.put("epuck/lab/epuck-7/wheels", b"w7")
             time.sleep(0.05)
-        robot3.put("epuck/lab/epuck-7/wheels", b"forged by epuck-3")  # only the controller publishes wheels
-        robot3.put("epuck/lab/epuck-3/ir", b"ir 3")
-        time.sleep(0.2)
-        controller.put("epuck/lab/epuck-7/wheels", b"w7 last")
-        while b"w7 last" not in got7:
-            assert time.monotonic() < deadline, f"the controller's last wheels never arrived: {got7}"
-            time.sleep(0.02)
+        for forger in ("lab", "observer", "tracker", "camera"):
+            open_client(forger).put("epuck/lab/epuck-7/wheels", b"forged")
+        node.put("epuck/lab/epuck-3/ir", b"ir 3")
+        experiment.put("epuck/lab/epuck-7/wheels", b"homing")       # the experiment drives the robots home
+        wait_for(got, [("epuck/lab/epuck-7/wheels", b"homing")], deadline, "the experiment's homing wheels")
         time.sleep(0.1)
-        assert b"forged by epuck-3" not in got7 and set(got3) == {b"w3"}
-        assert got_wide == []                 # neither wheels nor IR reach a too-wide subscription
+        assert b"forged" not in {p for _, p in got} and got_wide == [], (got, got_wide)
     finally:
         for s in subs:
             s.undeclare()
+
+
+def test_a_robot_node_publishes_only_the_ir_of_the_robots_it_serves(lab, open_client):
+    """Two robot nodes (one robot each, e.g. one Bluetooth PC per robot): neither can forge the other's IR
+    nor hear the other's wheels."""
+    d, certs = lab["dir"], lab["certs"]
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    acl = bus_acl([RobotNodeUser("lab", ("lab/epuck-3",)), RobotNodeUser(OTHER_NODE, ("lab/epuck-7",))])
+    with zenoh.open(router_config([endpoint], certs / "router.crt", certs / "router.key", d / "credentials.txt", acl)):
+        controller, node3, node7 = (open_client(u, endpoint=endpoint) for u in ("controller", "lab", OTHER_NODE))
+        ir, wheels7 = [], []
+        subs = [collect(controller, "epuck/lab/*/ir", ir), collect(node7, "epuck/lab/epuck-3/wheels", wheels7)]
+        try:
+            deadline = time.monotonic() + 5
+            while ("epuck/lab/epuck-7/ir", b"own 7") not in ir:
+                assert time.monotonic() < deadline, f"node 7's own IR never arrived: {ir}"
+                node7.put("epuck/lab/epuck-7/ir", b"own 7")
+                time.sleep(0.05)
+            node7.put("epuck/lab/epuck-3/ir", b"forged by node 7")
+            controller.put("epuck/lab/epuck-3/wheels", b"w3")
+            node3.put("epuck/lab/epuck-3/ir", b"own 3")
+            wait_for(ir, [("epuck/lab/epuck-3/ir", b"own 3")], deadline, "node 3's own IR")
+            time.sleep(0.1)
+            assert b"forged by node 7" not in {p for _, p in ir} and wheels7 == [], (ir, wheels7)
+        finally:
+            for sub in subs:
+                sub.undeclare()
 
 
 def test_without_access_control_the_intruder_would_succeed(lab, open_client):
@@ -292,7 +320,7 @@ def test_without_access_control_the_intruder_would_succeed(lab, open_client):
                                   acl=None)):
         c = Controller(open_client("controller", endpoint=endpoint))
         try:
-            answer = set_brain(open_client("epuck-7", endpoint=endpoint), BRAIN, donor_state())
+            answer = set_brain(open_client("lab", endpoint=endpoint), BRAIN, donor_state())
             assert answer["ok"] and c.service.replaced == 1
         finally:
             c.close()
@@ -301,12 +329,12 @@ def test_without_access_control_the_intruder_would_succeed(lab, open_client):
 def test_mutual_tls_requires_a_client_certificate(lab):
     d, certs = lab["dir"], lab["certs"]
     endpoint = f"tls/127.0.0.1:{free_port()}"
-    password = lab["passwords"]["epuck-3"]
+    password = lab["passwords"]["lab"]
     with zenoh.open(router_config([endpoint], certs / "router.crt", certs / "router.key", d / "credentials.txt",
                                   acl=lab_acl("lab", ["epuck-3", "epuck-7"]), client_ca=certs / "ca.crt")):
         with pytest.raises(zenoh.ZError, match="Unable to connect"):
-            zenoh.open(client_config([endpoint], "epuck-3", password, certs / "ca.crt")).close()
-        with zenoh.open(client_config([endpoint], "epuck-3", password, certs / "ca.crt",
+            zenoh.open(client_config([endpoint], "lab", password, certs / "ca.crt")).close()
+        with zenoh.open(client_config([endpoint], "lab", password, certs / "ca.crt",
                                       certificate=certs / "client.crt", private_key=certs / "client.key")) as s:
             assert len(list(s.info.routers_zid())) == 1
 
@@ -327,21 +355,23 @@ def test_the_example_configs_parse_and_match_the_generator(tmp_path):
     assert json.loads(router.get_json("scouting/multicast/enabled")) is False
     client = zenoh.Config.from_file(str(EXAMPLE / "client.json5"))
     assert json.loads(client.get_json("mode")) == "client"
-    assert json.loads(client.get_json("transport/auth/usrpwd/user")) == "epuck-3"
+    assert json.loads(client.get_json("transport/auth/usrpwd/user")) == "lab"
     users = [line.split(":", 1)[0] for line in (EXAMPLE / "credentials.example.txt").read_text().splitlines() if line]
     assert sorted(users) == sorted(USERS)
     # the loader takes relative paths relative to the file; the writer makes loadable configs for other labs
     loaded = load_config(EXAMPLE / "router.json5", listen=["tls/127.0.0.1:7999"])
     assert json.loads(loaded.get_json("transport/link/tls/listen_certificate")) == str(EXAMPLE / "certs" / "router.crt")
     assert json.loads(loaded.get_json("listen/endpoints")) == ["tls/127.0.0.1:7999"]
-    written = load_config(write_router_config(tmp_path / "r.json5", "arena2", ["r1", "r2", "r3"]))
-    assert len(json.loads(written.get_json("access_control"))["subjects"]) == 6
+    written = load_config(write_router_config(tmp_path / "r.json5", lab_acl("arena2", ["r1", "r2", "r3"])))
+    assert len(json.loads(written.get_json("access_control"))["subjects"]) == len(USERS)
 
 
 @pytest.mark.parametrize("call, why", [
     (lambda: lab_acl("lab", ["epuck/3"]), "robot id"),
-    (lambda: lab_acl("lab", ["experiment"]), "distinct"),
+    (lambda: lab_acl("lab", ["r1"], robot_node="experiment"), "distinct"),
     (lambda: lab_acl("lab", []), "at least one robot"),
+    (lambda: bus_acl([RobotNodeUser("n", ("r1",))]), "arena/robot"),
+    (lambda: bus_acl([RobotNodeUser("n", ("a/r1",)), RobotNodeUser("m", ("a/r1",))]), "served by two robot nodes"),
     (lambda: router_config(["tcp/127.0.0.1:7447"], "x", "y", "z", None), "tls/"),
     (lambda: router_config(["tls/127.0.0.1:7447"], "/nonexistent.crt", "y", "z", None), "no such file"),
 ])
