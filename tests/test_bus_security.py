@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -77,9 +78,16 @@ def lab(tmp_path_factory):
     (d / "credentials.txt").write_text("".join(f"{u}:{p}\n" for u, p in passwords.items()))
     shutil.copy(EXAMPLE / "router.json5", d / "router.json5")
     endpoint = f"tls/127.0.0.1:{free_port()}"
-    router = subprocess.Popen([sys.executable, "-m", "controller.bus_security", "router", "--config",
-                               str(d / "router.json5"), "--listen", endpoint],
-                              cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    with router_process(d / "router.json5", "--listen", endpoint) as log:
+        yield {"dir": d, "certs": certs, "endpoint": endpoint, "passwords": passwords, "log": log}
+
+
+@contextmanager
+def router_process(config, *args):
+    """``python -m controller.bus_security router --config CONFIG ARGS`` in its own process while the block
+    runs (yields its log); then SIGTERM, and it must exit 0 (it closes its session)."""
+    router = subprocess.Popen([sys.executable, "-m", "controller.bus_security", "router", "--config", str(config),
+                               *args], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ready, log = threading.Event(), []
 
     def drain():                                     # read all its output (zenoh logs to stdout) so it never blocks
@@ -92,14 +100,11 @@ def lab(tmp_path_factory):
     reader.start()
     try:
         if not ready.wait(20):
-            router.kill()
-            router.wait(timeout=5)
-            reader.join(timeout=5)
             pytest.fail(f"the router did not start: {''.join(log)[-2000:]}")
-        yield {"dir": d, "certs": certs, "endpoint": endpoint, "passwords": passwords, "log": log}
+        yield log
     finally:
         if router.poll() is None:
-            router.terminate()                       # SIGTERM: the router closes its session and exits 0
+            router.terminate()
             try:
                 router.wait(timeout=10)
             except subprocess.TimeoutExpired:
@@ -230,6 +235,14 @@ def collect(session, key, into):
     return session.declare_subscriber(key, lambda s: into.append((str(s.key_expr), s.payload.to_bytes())))
 
 
+def send_until_received(sender, key, payload, received, deadline, what):
+    """Put ``payload`` on ``key`` again and again until it is in ``received`` (the route comes up)."""
+    while (key, payload) not in received:
+        assert time.monotonic() < deadline, f"{what} never arrived: {received}"
+        sender.put(key, payload)
+        time.sleep(0.05)
+
+
 def wait_for(received, wanted, deadline, what):
     while not set(wanted) <= set(received):
         assert time.monotonic() < deadline, f"{what} never arrived: {received}"
@@ -245,10 +258,7 @@ def test_only_the_robot_node_publishes_ir(lab, open_client):
         node, observer = open_client("lab"), open_client("observer")
         forgers = [open_client(u) for u in ("observer", "tracker", "camera", "experiment", "controller")]
         deadline = time.monotonic() + 5
-        while ("epuck/lab/epuck-3/ir", b"own ir 3") not in received:   # the robot node's IR reaches the controller
-            assert time.monotonic() < deadline, f"the robot node's IR never arrived: {received}"
-            node.put("epuck/lab/epuck-3/ir", b"own ir 3")
-            time.sleep(0.05)
+        send_until_received(node, "epuck/lab/epuck-3/ir", b"own ir 3", received, deadline, "the robot node's IR")
         for forger in forgers:
             forger.put("epuck/lab/epuck-3/ir", b"forged")
         observer.put("epuck/lab/epuck-3/da", b"observer da")          # the observer may publish dopamine
@@ -269,10 +279,7 @@ def test_only_the_controller_and_the_experiment_drive_wheels(lab, open_client):
             collect(wide, "epuck/lab/**", got_wide)]      # wider than its robots' wheels: refused as a whole
     try:
         deadline = time.monotonic() + 5
-        while ("epuck/lab/epuck-7/wheels", b"w7") not in got:
-            assert time.monotonic() < deadline, f"the controller's wheels never arrived: {got}"
-            controller.put("epuck/lab/epuck-7/wheels", b"w7")
-            time.sleep(0.05)
+        send_until_received(controller, "epuck/lab/epuck-7/wheels", b"w7", got, deadline, "the controller's wheels")
         for forger in ("lab", "observer", "tracker", "camera"):
             open_client(forger).put("epuck/lab/epuck-7/wheels", b"forged")
         node.put("epuck/lab/epuck-3/ir", b"ir 3")
@@ -297,10 +304,7 @@ def test_a_robot_node_publishes_only_the_ir_of_the_robots_it_serves(lab, open_cl
         subs = [collect(controller, "epuck/lab/*/ir", ir), collect(node7, "epuck/lab/epuck-3/wheels", wheels7)]
         try:
             deadline = time.monotonic() + 5
-            while ("epuck/lab/epuck-7/ir", b"own 7") not in ir:
-                assert time.monotonic() < deadline, f"node 7's own IR never arrived: {ir}"
-                node7.put("epuck/lab/epuck-7/ir", b"own 7")
-                time.sleep(0.05)
+            send_until_received(node7, "epuck/lab/epuck-7/ir", b"own 7", ir, deadline, "node 7's own IR")
             node7.put("epuck/lab/epuck-3/ir", b"forged by node 7")
             controller.put("epuck/lab/epuck-3/wheels", b"w3")
             node3.put("epuck/lab/epuck-3/ir", b"own 3")

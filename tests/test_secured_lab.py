@@ -7,9 +7,6 @@ The router is ``python -m controller.bus_security router`` in its own process wi
 per user) and test certificates made with openssl; only loopback, multicast scouting off.
 """
 import json
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
@@ -23,7 +20,7 @@ from chains.pair import PairConfig  # noqa: E402
 from controller.bus import publisher  # noqa: E402
 from controller.bus_security import (  # noqa: E402
     OPERATIONS, RobotNodeUser, bus_acl, load_config, router_config, write_lab_files)
-from tests.test_bus_security import OPENSSL, free_port, make_ca, make_cert  # noqa: E402
+from tests.test_bus_security import OPENSSL, free_port, make_ca, make_cert, router_process  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 LAB = REPO / "hw_configs" / "emulated_lab" / "lab.toml"
@@ -31,21 +28,6 @@ CLOCK_SCALE = 2.0
 # one router for both: the simulated world of `run pair --bus --runs 2` and the emulated lab
 ROBOT_NODES = [RobotNodeUser("world", ("a0/r0", "a0/r1", "a1/r0", "a1/r1"), true_poses=True),
                RobotNodeUser("lab", ("emulated-lab/emu-0", "emulated-lab/emu-1"), camera=True)]
-
-
-def start_router(config: Path):
-    router = subprocess.Popen([sys.executable, "-m", "controller.bus_security", "router", "--config", str(config)],
-                              cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    ready, log = threading.Event(), []
-
-    def drain():
-        for line in router.stdout:
-            log.append(line)
-            if line.startswith("router "):
-                ready.set()
-    reader = threading.Thread(target=drain, daemon=True)
-    reader.start()
-    return router, reader, ready, log
 
 
 @pytest.fixture(scope="module")
@@ -58,20 +40,8 @@ def secured(tmp_path_factory):
     make_cert(d / "certs", "router", "ca", "localhost", "subjectAltName=DNS:localhost,IP:127.0.0.1")
     endpoint = f"tls/127.0.0.1:{free_port()}"
     write_lab_files(d, bus_acl(ROBOT_NODES), connect=[endpoint], listen=[endpoint])
-    router, reader, ready, log = start_router(d / "router.json5")
-    try:
-        if not ready.wait(20):
-            pytest.fail(f"the router did not start: {''.join(log)[-2000:]}")
+    with router_process(d / "router.json5"):
         yield {"dir": d, "clients": d / "clients", "endpoint": endpoint}
-    finally:
-        router.terminate()
-        try:
-            router.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            router.kill()
-            router.wait(timeout=5)
-        reader.join(timeout=5)
-        router.stdout.close()
 
 
 def test_the_written_lab_files_are_secrets_and_load(secured):
