@@ -7,15 +7,16 @@ Every lab node is a Zenoh *client* of one router; the router enforces
   lab's CA; ``verify_name_on_connect`` stays on);
 - user/password authentication (``transport/auth/usrpwd``): the router holds
   a dictionary of ``user:password`` lines, each node its own user;
-- access control (``access_control``, default deny) by user name: only the
-  experiment user may query ``epuck/<arena>/*/brain`` (Zenoh ACL cannot tell a
-  query with payload, a *set*, from one without, a *get*, so both are reserved
-  to it), only the controller may serve that queryable, and each robot node may
-  publish only its own ``epuck/<arena>/<robot>/ir``.
+- access control (``access_control``, default deny) by user name, generated from
+  what each node does on the bus (bus_acl): only the experiment user may query
+  ``epuck/<arena>/*/brain`` (Zenoh ACL cannot tell a query with payload, a *set*,
+  from one without, a *get*, so both are reserved to it), only the controller
+  may serve it, and a robot node may publish only the ``ir`` of the robots it serves.
 
 Run the router: ``python -m controller.bus_security router --config hw_configs/zenoh/router.json5``.
-Write a router config for another lab:
-``python -m controller.bus_security config --arena lab --robot epuck-3 --robot epuck-7 --out router.json5``.
+Write a lab's router config, credentials and one client config per user:
+``python -m controller.bus_security lab-files --arena lab --robot epuck-3 --robot epuck-7
+--connect tls/192.0.2.10:7447 --out DIR``.
 """
 from __future__ import annotations
 
