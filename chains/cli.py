@@ -111,11 +111,20 @@ def check_zenoh_clients(args) -> None:
     if not (lab or getattr(args, "bus", False)):
         raise SystemExit("error: --zenoh-clients needs --bus or --lab (it names the users' client configs of a "
                          "secured router)")
-    from .bus_stack import secured_clients
+    import zenoh
+
+    from controller.bus_security import SecurityConfigError
+
+    from .bus_stack import client_file_config, secured_clients
     try:
-        secured_clients(folder, ["lab", "tracker", "observer"] if lab else ["world", "observer"])
-    except ValueError as exc:
+        folder = secured_clients(folder, ["lab", "tracker", "observer"] if lab else ["world", "observer"])
+        zenoh.open(client_file_config(folder, "experiment")).close()     # the router is there and lets us in
+    except (ValueError, SecurityConfigError) as exc:
         raise SystemExit(f"error: --zenoh-clients {exc}") from None
+    except zenoh.ZError as exc:
+        why = str(exc).split(" at /", 1)[0]
+        raise SystemExit(f"error: --zenoh-clients {folder}: the router does not let experiment in: {why} "
+                         "(router running? certificates, password: docs/bus-security.md)") from None
 
 
 def brain_command(args) -> int:

@@ -49,3 +49,34 @@ def test_a_bad_lab_config_is_one_line_and_leaves_no_folder(tmp_path, experiment,
     assert len(lines) == 1 and lines[0].startswith("error: --lab ") and expected in lines[0], done.stderr
     assert "Traceback" not in done.stderr + done.stdout
     assert not out.exists()
+
+
+@pytest.mark.parametrize("flags, expected", [
+    (["--zenoh-clients", "{dir}"], "--zenoh-clients needs --bus or --lab"),
+    (["--bus", "--zenoh-clients", "{dir}"], "no client config experiment.json5, controller.json5, world.json5, "
+                                            "observer.json5 (write them with python -m controller.bus_security lab-files"),
+    (["--lab", str(EMULATED / "lab.toml"), "--zenoh-clients", "{dir}"], "no client config experiment.json5, "
+                                                                        "controller.json5, lab.json5, tracker.json5"),
+])
+def test_a_bad_zenoh_clients_folder_is_one_line_and_leaves_no_folder(tmp_path, flags, expected):
+    from chains.cli import main
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as err:
+        main(["run", "pair", "--runs", "1", "--t-learn", "15s", "--no-progress", "--out", str(out),
+              *[f.format(dir=tmp_path) for f in flags]])
+    assert expected in str(err.value.code) and "\n" not in str(err.value.code)
+    assert not out.exists()
+
+
+def test_an_unreachable_secured_router_is_one_line(tmp_path):
+    """Client configs that load, but no router answers: refused before any node is started."""
+    from chains.cli import main
+    from controller.bus_security import client_config_dict
+    (tmp_path / "ca.crt").write_text("")
+    for user in ("experiment", "controller", "world", "observer"):
+        (tmp_path / f"{user}.json5").write_text(__import__("json").dumps(
+            client_config_dict(["tls/127.0.0.1:9"], user, "pw", "ca.crt")))
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as err:
+        main(["run", "pair", "--runs", "1", "--bus", "--zenoh-clients", str(tmp_path), "--out", str(out)])
+    assert "the router does not let experiment in" in str(err.value.code) and not out.exists()
