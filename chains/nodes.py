@@ -179,7 +179,26 @@ def main(argv) -> int:
     args = parser.parse_args(argv)
     if not args.connect and not args.zenoh_config:
         parser.error("give the router's endpoint with --connect, or a Zenoh config with --zenoh-config")
+    import zenoh
+
+    from controller.bus_security import SecurityConfigError
+    from firmware_bridge.config import ConfigError
+    try:
+        _run_node(args)
+    except (ConfigError, SecurityConfigError) as exc:           # a bad lab file or Zenoh config: one line
+        raise SystemExit(f"error: {exc}") from None
+    except zenoh.ZError as exc:
+        why = str(exc).split(" at /", 1)[0]                      # zenoh appends its own source path
+        raise SystemExit(f"error: {args.zenoh_config or ', '.join(args.connect)}: {why}") from None
+    print(json.dumps({"node": args.kind, "stopped": True}))
+    return 0
+
+
+def _run_node(args) -> None:
     secured = {"zenoh_config": args.zenoh_config}
+    if args.kind in ("robots", "tracker"):
+        from firmware_bridge.lab import load_runnable_lab
+        load_runnable_lab(args.lab)                              # before any session is opened
     if args.kind == "world":
         world_main(args.connect, args.name, [int(s) for s in args.seeds.split(",")],
                    stream_period_s=args.stream, **secured)
@@ -192,5 +211,3 @@ def main(argv) -> int:
         tracker_main(args.connect, args.lab, **secured)
     else:
         observer_main(args.connect, args.name, **secured)
-    print(json.dumps({"node": args.kind, "stopped": True}))
-    return 0

@@ -370,6 +370,9 @@ def main(argv=None) -> int:
     except SecurityConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:                       # lab-files / config: the output cannot be written
+        print(f"error: {exc.filename or getattr(args, 'out', None)}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -95,6 +95,7 @@ class LabFile(_Table):
 
 
 # ---- what the rest of the toolkit reads ---------------------------------------------------------
+# A new key is one line in its table above and (for [robot] and [calibration]) one field here.
 @dataclass(frozen=True)
 class RobotConfig:
     path: Path
@@ -132,10 +133,8 @@ def load_robot(path) -> RobotConfig:
         raise ConfigError(f"{path}: calibration.ir_offsets: renamed to calibration.ir_baseline "
                           "(rerun python -m firmware_bridge calibrate, or rename the key)")
     f = _convert(path, data, RobotFile)
-    return RobotConfig(path=path, id=f.robot.id, model=f.robot.model, marker_id=f.robot.marker_id,
-                       transport=f.transport.kind, port=f.transport.port,
-                       wheel_radius_m=f.calibration.wheel_radius_m, axle_m=f.calibration.axle_m,
-                       ir_baseline=f.calibration.ir_baseline)
+    return RobotConfig(path=path, **msgspec.structs.asdict(f.robot), transport=f.transport.kind,
+                       port=f.transport.port, **msgspec.structs.asdict(f.calibration))
 
 
 def load_lab(path) -> LabConfig:

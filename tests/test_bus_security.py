@@ -382,3 +382,27 @@ def test_the_example_configs_parse_and_match_the_generator(tmp_path):
 def test_unusable_settings_are_refused_clearly(call, why):
     with pytest.raises(SecurityConfigError, match=why):
         call()
+
+
+def test_lab_files_writes_a_loadable_router_config_and_a_client_config_per_user(tmp_path, capsys):
+    from controller.bus_security import main, world_acl
+    out = tmp_path / "sim"
+    assert main(["lab-files", "--world", "2", "--connect", "tls/127.0.0.1:7447", "--out", str(out)]) == 0
+    router = load_config(out / "router.json5")
+    assert json.loads(router.get_json("access_control")) == normalized_acl(world_acl(2))
+    users = sorted(p.stem for p in (out / "clients").iterdir())
+    assert users == sorted(["experiment", "controller", "observer", "tracker", "camera", "world"])
+    passwords = dict(line.split(":", 1) for line in (out / "credentials.txt").read_text().splitlines())
+    client = load_config(out / "clients" / "world.json5")
+    assert json.loads(client.get_json("transport/auth/usrpwd/password")) == passwords["world"]
+    assert len(set(passwords.values())) == len(users)                  # a password of its own per user
+    for argv, why in ((["--world", "1", "--connect", "tcp/127.0.0.1:7447"], "tls/ (or quic/) endpoints"),
+                      (["--world", "0", "--connect", "tls/127.0.0.1:7447"], "--world must be at least 1"),
+                      (["--arena", "lab", "--robot", "a/b", "--connect", "tls/h:1"], "robot id 'a/b'"),
+                      (["--arena", "lab", "--robot", "r", "--connect", "tls/h:1", "--out", str(tmp_path / "f" / "x")],
+                       "Not a directory")):
+        (tmp_path / "f").write_text("")
+        capsys.readouterr()
+        assert main(["lab-files", "--out", str(tmp_path / "o"), *argv]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and why in err and err.count("\n") == 1, err

@@ -80,3 +80,16 @@ def test_an_unreachable_secured_router_is_one_line(tmp_path):
     with pytest.raises(SystemExit) as err:
         main(["run", "pair", "--runs", "1", "--bus", "--zenoh-clients", str(tmp_path), "--out", str(out)])
     assert "the router does not let experiment in" in str(err.value.code) and not out.exists()
+
+
+def test_a_node_given_a_bad_lab_or_zenoh_config_says_so_in_one_line(tmp_path):
+    from chains.cli import main
+    lab = broken_lab(tmp_path, robot_edit=lambda t: t.replace("marker_id = 1", "marker_id = 0"))
+    for kind in ("robots", "tracker"):
+        with pytest.raises(SystemExit) as err:
+            main(["node", kind, "--lab", str(lab), "--connect", "tcp/127.0.0.1:9"])
+        assert "same marker_id (0)" in str(err.value.code) and str(err.value.code).startswith("error: ")
+    with pytest.raises(SystemExit) as err:
+        main(["node", "observer", "--zenoh-config", str(tmp_path / "missing.json5")])
+    message = str(err.value.code)
+    assert message.startswith("error: ") and "missing.json5" in message and "\n" not in message
