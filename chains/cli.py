@@ -25,6 +25,10 @@ def add_bus_flag(parser, lab: bool = False) -> None:
                                  "tracker, homing resets (hw_configs/emulated_lab/lab.toml: a dry run; docs/lab.md)")
         parser.add_argument("--clock-scale", type=ft.positive_float, default=None, metavar="K",
                             help="with an emulated lab: run its clock K times faster than real time (default 1)")
+        parser.add_argument("--zenoh-clients", metavar="DIR",
+                            help="with --bus or --lab: run over a secured router (TLS, passwords, access control); "
+                                 "DIR holds each user's client config, written by "
+                                 "`python -m controller.bus_security lab-files` (docs/bus-security.md)")
 
 
 RESUMABLE = ("chain", "long-chain", "thesis")
@@ -56,6 +60,7 @@ def run_experiment(args) -> int:
 
     out = Path(args.out)
     check_lab_config(getattr(args, "lab", None))
+    check_zenoh_clients(args)
     try:
         check_writable(out)
         command = experiment_module(args.experiment)
@@ -102,6 +107,31 @@ def check_lab_config(path) -> None:
             load_runnable_lab(path, episodes=True)
         except ConfigError as exc:
             raise SystemExit(f"error: --lab {exc}") from None
+
+
+def check_zenoh_clients(args) -> None:
+    """`--zenoh-clients DIR` must come with --bus or --lab and hold a client config for every node's user."""
+    folder = getattr(args, "zenoh_clients", None)
+    if folder is None:
+        return
+    lab = getattr(args, "lab", None)
+    if not (lab or getattr(args, "bus", False)):
+        raise SystemExit("error: --zenoh-clients needs --bus or --lab (it names the users' client configs of a "
+                         "secured router)")
+    import zenoh
+
+    from controller.bus_security import SecurityConfigError
+
+    from .bus_stack import client_file_config, secured_clients
+    try:
+        folder = secured_clients(folder, ["lab", "tracker", "observer"] if lab else ["world", "observer"])
+        zenoh.open(client_file_config(folder, "experiment")).close()     # the router is there and lets us in
+    except (ValueError, SecurityConfigError) as exc:
+        raise SystemExit(f"error: --zenoh-clients {exc}") from None
+    except zenoh.ZError as exc:
+        why = str(exc).split(" at /", 1)[0]
+        raise SystemExit(f"error: --zenoh-clients {folder}: the router does not let experiment in: {why} "
+                         "(router running? certificates, password: docs/bus-security.md)") from None
 
 
 def brain_command(args) -> int:
