@@ -223,9 +223,7 @@ def tiny_plan(scale):
             ("chain_1m", ["chain", "--runs", "1", "--generations", "2", "--t-learn", "1s"])]
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-@given(argv=command_lines())
-def test_every_command_line_is_a_completed_run_or_a_one_line_error(argv):
+def check_command_line(argv):
     with tempfile.TemporaryDirectory() as tmp, pytest.MonkeyPatch.context() as patch:
         patch.setattr(thesis_command, "plan", tiny_plan)      # the thesis's own plan runs for hours
         out = Path(tmp) / "out"
@@ -239,3 +237,9 @@ def test_every_command_line_is_a_completed_run_or_a_one_line_error(argv):
             assert code == 2, (code, err)
             error_line(err)
             assert not out.exists() or not any(out.iterdir())
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(argv=command_lines())
+def test_every_command_line_is_a_completed_run_or_a_one_line_error(argv):
+    check_command_line(argv)
