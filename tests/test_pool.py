@@ -82,3 +82,27 @@ def test_pool_writes_its_report_and_the_pooled_figures(tmp_path):
                  "pooled_fig6_3_reward_conditions.png"):
         assert (out.parent / name).stat().st_size > 10_000 and f"![]({name})" in text
     assert not (out.parent / "pooled_fig6_2_emergence.png").exists()
+
+
+def test_pool_refuses_the_same_programme_twice_and_overlapping_seed_sets(tmp_path, capsys):
+    a = programme(tmp_path / "a", 0, failing=1, times=[300.0, 600.0])
+    overlapping = programme(tmp_path / "b", 2, failing=1, times=[300.0, 600.0])     # chains 2..5 against 0..3
+    for dirs in ([a, a], [a, overlapping]):
+        with pytest.raises(SystemExit, match=r"repeats .* run\(s\) of .*counted twice|count those runs twice"):
+            main(["pool", *map(str, dirs)])
+    assert capsys.readouterr().out == ""
+
+
+def test_pool_refuses_mixed_configurations_unless_allowed_and_then_labels_them(tmp_path, capsys):
+    a = programme(tmp_path / "a", 0, failing=1, times=[300.0, 600.0])
+    b = programme(tmp_path / "b", 100, failing=2, times=[900.0, None])
+    for root, w_max, runs in ((a, 10.0, 4), (b, 5.0, 8)):
+        path = root / "chain_12m" / "summary.json"
+        summary = json.loads(path.read_text())
+        summary["config"] = {"brain": {"w_max": w_max}, "runs": runs, "workers": runs}
+        path.write_text(json.dumps(summary))
+    with pytest.raises(SystemExit, match=r"differ in chain_12m: brain.w_max: 10.0 / 5.0; runs: 4 / 8.*--allow-mixed"):
+        main(["pool", str(a), str(b)])
+    assert main(["pool", str(a), str(b), "--allow-mixed"]) == 0
+    md = capsys.readouterr().out
+    assert "## Warning: mixed configurations" in md and "brain.w_max: 10.0 / 5.0" in md and "workers" not in md
