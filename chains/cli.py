@@ -10,7 +10,7 @@ from controller.params import BrainParams
 from . import flag_types as ft
 from .durations import seconds, seconds_list
 from .flag_types import generation_count, non_negative_int, positive_int
-from .run_folders import RUN_RECORD, RunFolderError, check_writable, claim, read_record, staged
+from .run_folders import RUN_RECORD, RunFolderError, check_writable, claimed, read_record, staged
 
 EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence", "thesis")
 
@@ -60,9 +60,8 @@ def run_experiment(args) -> int:
         command = experiment_module(args.experiment)
         params = ft.parse_assignments(args.set, getattr(command, "BASE_BRAIN", None))
         if getattr(command, "RESUMABLE", False):
-            out.mkdir(parents=True, exist_ok=True)
-            claim(out, run_record(args))
-            return finish(command, command.run(args, params), out)
+            with claimed(out, run_record(args)):
+                return finish(command, command.run(args, params), out)
         with staged(out) as work:
             summary = command.run(Namespace(**{**vars(args), "out": str(work)}), params)
     except RunFolderError as exc:

@@ -82,6 +82,21 @@ def _comparable(run_args: dict) -> dict:
     return {k: v for k, v in run_args.items() if not (k == "clock_scale" and v in (None, 1.0))}
 
 
+@contextmanager
+def claimed(out: Path, record: dict):
+    """A resumable run works in ``out`` (``claim``); if it fails before writing anything but its record (a bad
+    lab config, say), the folder it created goes again. An interrupt keeps it: `resume` can start it."""
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    claim(out, record)
+    try:
+        yield out
+    except (Exception, SystemExit):
+        if created and [p.name for p in out.iterdir()] == [RUN_RECORD]:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
 def claim(out: Path, record: dict) -> None:
     """Let a resumable run work in ``out``: empty (the record is written), or holding this very run."""
     if (out / RUN_RECORD).exists():

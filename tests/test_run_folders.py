@@ -209,3 +209,11 @@ def test_ctrl_c_stops_cleanly_says_where_to_resume_and_leaves_no_half_written_fi
             assert sorted(p.name for p in out.iterdir()) == ["run.json"]
     finally:
         _stop(proc)
+
+
+def test_a_resumable_run_that_fails_before_its_first_step_leaves_no_folder(tmp_path):
+    out = tmp_path / "lab"
+    with pytest.raises((SystemExit, Exception)):        # the lab config's own error (firmware_bridge.config)
+        main(["run", "chain", "--runs", "1", "--generations", "2", "--t-learn", "1s", "--no-progress",
+              "--lab", str(tmp_path / "missing.toml"), "--out", str(out)])
+    assert not out.exists()
