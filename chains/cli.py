@@ -5,11 +5,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from controller.params import BrainParams
-
 from . import flag_types as ft
 from .durations import seconds, seconds_list
-from .flag_types import generation_count, non_negative_int, positive_int
+from .flag_types import generation_count, positive_int
 from .run_folders import RUN_RECORD, RunFolderError, check_writable, claimed, read_record, staged
 
 EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence", "thesis")
