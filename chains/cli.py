@@ -140,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     exp = run.add_subparsers(dest="experiment", required=True)
 
     vat = exp.add_parser("vat", help="brain-in-a-vat learning test (thesis §4.1.3)")
-    vat.add_argument("--runs", type=positive_int, default=10, help="independent runs (default 10)")
+    vat.add_argument("--runs", type=ft.run_count, default=10, help="independent runs (default 10)")
     vat.add_argument("--seed", type=ft.seed, default=0, help="seed of the first run; run i uses seed+i")
     vat.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
     vat.add_argument("--rewarded", choices=("R", "L", "both"), default="R",
@@ -152,7 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     vat.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     pair = exp.add_parser("pair", help="isolated learner-expert pairs (thesis §4.2)")
-    pair.add_argument("--runs", type=positive_int, default=10, help="independent pairs (default 10)")
+    pair.add_argument("--runs", type=ft.run_count, default=10, help="independent pairs (default 10)")
     pair.add_argument("--t-learn", type=seconds_list, default=[12 * 60.0],
                       help="learning time(s), e.g. 12m or 5m,7m,10m,12m (default 12m)")
     pair.add_argument("--seed", type=ft.seed, default=0, help="seed of the first run; run i uses seed+i")
@@ -175,7 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
             ("chain", "transmission chains (thesis Chapter 5)", 10, 12 * 60.0),
             ("long-chain", "long chains without an expert (thesis §6.2)", 50, 15 * 60.0)):
         chain = exp.add_parser(name, help=help_text)
-        chain.add_argument("--runs", type=positive_int, default=10 if name == "chain" else 4,
+        chain.add_argument("--runs", type=ft.run_count, default=10 if name == "chain" else 4,
                            help="independent chains")
         chain.add_argument("--generations", type=generation_count, default=generations,
                            help="generations per chain, counted as the thesis does: agents A0..A(N-1), "
@@ -200,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
         chain.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     emergence = exp.add_parser("emergence", help="two naive learners discover dancing (thesis §6.1)")
-    emergence.add_argument("--runs", type=positive_int, default=20, help="pairs (default 20)")
+    emergence.add_argument("--runs", type=ft.run_count, default=20, help="pairs (default 20)")
     emergence.add_argument("--t-learn", type=seconds, default=3600.0, help="interaction time (default 60m)")
     emergence.add_argument("--seed", type=ft.seed, default=0)
     emergence.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
@@ -219,7 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     thesis = exp.add_parser("thesis", help="every experiment of Chapters 4-6 and report.md")
     thesis.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
     thesis.add_argument("--seed", type=ft.seed, default=0)
-    thesis.add_argument("--scale", type=ft.positive_float, default=1.0, help="fraction of the thesis's run counts (default 1)")
+    thesis.add_argument("--scale", type=ft.thesis_scale, default=1.0, help="fraction of the thesis's run counts (default 1)")
     thesis.add_argument("--workers", type=positive_int, default=1)
     thesis.add_argument("--dask", metavar="ADDRESS")
     thesis.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE")

@@ -14,6 +14,8 @@ import math
 from controller.params import BrainParams
 
 MAX_SEED = 2 ** 63 - 1            # seeds become int64 generator keys (controller.rng.new_state)
+MAX_RUNS = 100_000                # one batch of runs lives in memory at once: beyond this, split it over --seed
+MAX_SCALE = 1000.0                # `run thesis --scale`: 1000 x the thesis's 60 naive pairs stays within MAX_RUNS
 INFINITE_ALLOWED = ("snr_db",)    # snr_db = inf switches the noise off (docs/model.md); every other float is finite
 TRUE_WORDS = ("true", "yes", "on", "1")
 FALSE_WORDS = ("false", "no", "off", "0")
@@ -52,6 +54,21 @@ def positive_int(text: str) -> int:
     value = _number(text, int)
     if value < 1:
         raise argparse.ArgumentTypeError("must be >= 1")
+    return value
+
+
+def run_count(text: str) -> int:
+    value = positive_int(text)
+    if value > MAX_RUNS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_RUNS} (the runs of one command are one batch "
+                                         "in memory): split the work over several --seed values")
+    return value
+
+
+def thesis_scale(text: str) -> float:
+    value = positive_float(text)
+    if value > MAX_SCALE:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be at most {MAX_SCALE:g}")
     return value
 
 

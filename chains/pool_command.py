@@ -21,6 +21,7 @@ from . import metrics
 from .chain import chains_from_records
 from .emergence import median_discovery_time
 from .programme_figures import draw_programmes
+from .run_folders import RunFolderError, check_writable
 from .programmes import (ProgrammeError, chain_sets, discovery_times, load_programme, pooled_discovery_times,
                          pooling_problems)
 from .stats import binomial_p, sign_test, wilson_interval
@@ -230,8 +231,12 @@ def main(args) -> int:
         print(pool_markdown(programmes, mixed=mixed))
         return 0
     out = Path(args.out)
-    if out.is_dir():
-        raise SystemExit(f"error: --out {out}: is a directory; give the markdown file to write")
+    try:
+        if out.is_dir():
+            raise RunFolderError(f"--out {out}: is a directory; give the markdown file to write")
+        check_writable(out.parent, label=f"--out {out}")
+    except RunFolderError as exc:
+        raise SystemExit(f"error: {exc}") from None
     figures = draw_programmes(programmes, out.parent, prefix=f"{out.stem}_")
     atomic_write_bytes(out, pool_markdown(programmes, figures, mixed).encode())
     print(f"wrote {out} and {len(figures)} figures beside it")

@@ -27,17 +27,19 @@ class RunFolderError(Exception):
     """An output folder that cannot take this run; the message says why and what to do."""
 
 
-def check_writable(out: Path) -> None:
-    """Refuse, before any computation, an --out that is a file or lies where nothing can be written."""
+def check_writable(out: Path, label: str | None = None) -> None:
+    """Refuse, before any computation, an --out folder that is a file or lies where nothing can be written
+    (``label`` names it in the error; default ``--out OUT``)."""
+    label = label or f"--out {out}"
     if out.exists() and not out.is_dir():
-        raise RunFolderError(f"--out {out}: is a file, not a directory")
+        raise RunFolderError(f"{label}: {out} is a file, not a directory")
     ancestor = out
     while not ancestor.exists():
         ancestor = ancestor.parent
     if not ancestor.is_dir():
-        raise RunFolderError(f"--out {out}: {ancestor} is a file, not a directory")
+        raise RunFolderError(f"{label}: {ancestor} is a file, not a directory")
     if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise RunFolderError(f"--out {out}: cannot write in {ancestor} (permission denied)")
+        raise RunFolderError(f"{label}: cannot write in {ancestor} (permission denied)")
 
 
 def _field(path: Path, *keys):

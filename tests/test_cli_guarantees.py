@@ -71,6 +71,8 @@ BAD_FLAGS = [
     ("thesis", ["--seed", str(2 ** 63 - 1)], "--seed", "beyond 2^63"),
     ("pair", ["--runs", "0"], "--runs", ">= 1"),
     ("pair", ["--runs", "two"], "--runs", "not an integer"),
+    ("pair", ["--runs", "100001"], "--runs", "at most 100000"),
+    ("thesis", ["--scale", "1e6"], "--scale", "at most 1000"),
     ("chain", ["--generations", "1"], "--generations", ">= 2"),
 ]
 

@@ -106,3 +106,13 @@ def test_pool_refuses_mixed_configurations_unless_allowed_and_then_labels_them(t
     assert main(["pool", str(a), str(b), "--allow-mixed"]) == 0
     md = capsys.readouterr().out
     assert "## Warning: mixed configurations" in md and "brain.w_max: 10.0 / 5.0" in md and "workers" not in md
+
+
+def test_pool_refuses_an_out_it_cannot_write_before_drawing(tmp_path):
+    a = programme(tmp_path / "a", 0, failing=1, times=[300.0, 600.0])
+    b = programme(tmp_path / "b", 100, failing=2, times=[900.0, None])
+    (tmp_path / "file").write_text("x")
+    for out, words in ((tmp_path / "file" / "pooled.md", "is a file"), (tmp_path, "is a directory")):
+        with pytest.raises(SystemExit, match=f"^error: --out .*{words}"):
+            main(["pool", str(a), str(b), "--out", str(out)])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "file"]
