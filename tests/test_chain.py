@@ -153,7 +153,7 @@ def test_chain_cli_outputs_and_workers_agree(tmp_path):
     assert a["chains"] == b["chains"]
     c = a["chains"][0]
     assert set(c) == {"seed", "initial", "emerged_generation", "breakdowns", "swaps", "agents"}
-    assert set(c["agents"][0]) == {"generation", "rates", "success", "weight_ratio"}
+    assert set(c["agents"][0]) == {"generation", "rates", "success", "weight_ratio", "n_responses"}
     assert (tmp_path / "a" / "chains.png").stat().st_size > 5000
     assert len((tmp_path / "a" / "agents.csv").read_text().splitlines()) == 1 + 2 * 2
     from controller import state_io
