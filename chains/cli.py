@@ -52,6 +52,8 @@ def run_experiment(args) -> int:
     """``run EXPERIMENT`` with checked flags: into a claimed folder (resumable) or a staged one (the rest)."""
     from argparse import Namespace
 
+    from controller.state import StateError
+
     out = Path(args.out)
     try:
         check_writable(out)
@@ -64,6 +66,9 @@ def run_experiment(args) -> int:
             summary = command.run(Namespace(**{**vars(args), "out": str(work)}), params)
     except RunFolderError as exc:
         raise SystemExit(f"error: {exc}") from None
+    except StateError as exc:       # saving refuses a state that is no longer finite
+        raise SystemExit(f"error: the run's neural states are invalid ({exc}): the brain constants "
+                         f"{' '.join(args.set) or '(defaults)'} make the network diverge") from None
     return finish(command, summary, out)
 
 
@@ -76,9 +81,11 @@ def resume(args) -> int:
                          "thesis runs resume)")
     try:
         record = read_record(out)
-        run_args = Namespace(**record["args"])
-        if getattr(run_args, "experiment", None) not in RESUMABLE:
+        experiment = record["args"].get("experiment")
+        if experiment not in RESUMABLE:
             raise RunFolderError(f"{out / RUN_RECORD}: not a chain, long-chain or thesis run")
+        # a flag added since the run started takes its default
+        run_args = Namespace(**{**vars(parse(["run", experiment, "--out", str(out)])), **record["args"]})
         run_args.out = args.dir
         run_args.no_progress = args.no_progress or run_args.no_progress
         run_args.command_line = record["command_line"]

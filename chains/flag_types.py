@@ -15,8 +15,10 @@ from controller.params import BrainParams
 
 MAX_SEED = 2 ** 63 - 1            # seeds become int64 generator keys (controller.rng.new_state)
 MAX_RUNS = 100_000                # one batch of runs lives in memory at once: beyond this, split it over --seed
+CONTROL_TICK_S = 0.1              # every experiment steps its world and brains in 0.1 s ticks (chains.pair.TICK_S)
 MAX_SCALE = 1000.0                # `run thesis --scale`: 1000 x the thesis's 60 naive pairs stays within MAX_RUNS
 INFINITE_ALLOWED = ("snr_db",)    # snr_db = inf switches the noise off (docs/model.md); every other float is finite
+SNR_DB_RANGE = (-300.0, 300.0)    # finite SNRs beyond overflow 10^(SNR/10) (BrainParams.noise_std)
 TRUE_WORDS = ("true", "yes", "on", "1")
 FALSE_WORDS = ("false", "no", "off", "0")
 
@@ -122,6 +124,9 @@ def brain_value(name: str, raw: str, kind: type):
             raise argparse.ArgumentTypeError(f"{name}={raw!r}: expected {'an int' if kind is int else 'a float'}") from None
         if kind is float and (math.isnan(value) or (math.isinf(value) and name not in INFINITE_ALLOWED)):
             raise argparse.ArgumentTypeError(f"{name}={raw!r}: must be a finite number")
+        if name == "snr_db" and math.isfinite(value) and not SNR_DB_RANGE[0] <= value <= SNR_DB_RANGE[1]:
+            raise argparse.ArgumentTypeError(f"{name}={raw!r}: must lie in {SNR_DB_RANGE[0]:g}..{SNR_DB_RANGE[1]:g} dB, "
+                                             "or be inf (no noise)")
         return value
     return kind(raw)
 
@@ -152,9 +157,16 @@ def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> Brai
         except argparse.ArgumentTypeError as exc:
             raise ValueError(f"--set {exc}") from None
     try:
-        return base.replace(**changes)
+        params = base.replace(**changes)
     except ValueError as exc:
         raise ValueError(f"--set: {exc}") from None
+    if abs(params.tick_s - CONTROL_TICK_S) > 1e-9:
+        raise ValueError(f"--set: h x steps_per_tick = {params.tick_s:g} s; it must stay {CONTROL_TICK_S} s, the "
+                         "control tick of every experiment")
+    if params.h > params.tau:
+        raise ValueError(f"--set: h = {params.h:g} s exceeds tau = {params.tau:g} s; the Euler step of Eq. 4.1 "
+                         "then overshoots and the network diverges: keep h <= tau")
+    return params
 
 
 def largest_seed(args) -> int:

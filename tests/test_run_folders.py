@@ -217,3 +217,14 @@ def test_a_resumable_run_that_fails_before_its_first_step_leaves_no_folder(tmp_p
         main(["run", "chain", "--runs", "1", "--generations", "2", "--t-learn", "1s", "--no-progress",
               "--lab", str(tmp_path / "missing.toml"), "--out", str(out)])
     assert not out.exists()
+
+
+def test_resume_gives_a_flag_the_record_does_not_know_its_default(tmp_path):
+    out = tmp_path / "c"
+    assert main(CHAIN + ["--out", str(out)]) == 0
+    whole = json.loads((out / "summary.json").read_text())
+    record = json.loads((out / "run.json").read_text())
+    del record["args"]["clock_scale"], record["args"]["t_reset"]          # as a record from an older version
+    (out / "run.json").write_text(json.dumps(record))
+    assert main(["resume", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "summary.json").read_text())["chains"] == whole["chains"]
