@@ -5,12 +5,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from controller.params import BrainParams
-
 from . import flag_types as ft
 from .durations import seconds, seconds_list
-from .flag_types import generation_count, non_negative_int, positive_int
-from .run_folders import RUN_RECORD, RunFolderError, check_writable, claim, read_record, staged
+from .flag_types import generation_count, positive_int
+from .run_folders import RUN_RECORD, RunFolderError, check_writable, claimed, read_record, staged
 
 EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence", "thesis")
 
@@ -58,6 +56,8 @@ def run_experiment(args) -> int:
     """``run EXPERIMENT`` with checked flags: into a claimed folder (resumable) or a staged one (the rest)."""
     from argparse import Namespace
 
+    from controller.state import StateError
+
     out = Path(args.out)
     check_lab_config(getattr(args, "lab", None))
     check_zenoh_clients(args)
@@ -66,13 +66,15 @@ def run_experiment(args) -> int:
         command = experiment_module(args.experiment)
         params = ft.parse_assignments(args.set, getattr(command, "BASE_BRAIN", None))
         if getattr(command, "RESUMABLE", False):
-            out.mkdir(parents=True, exist_ok=True)
-            claim(out, run_record(args))
-            return finish(command, command.run(args, params), out)
+            with claimed(out, run_record(args)):
+                return finish(command, command.run(args, params), out)
         with staged(out) as work:
             summary = command.run(Namespace(**{**vars(args), "out": str(work)}), params)
     except RunFolderError as exc:
         raise SystemExit(f"error: {exc}") from None
+    except StateError as exc:       # saving refuses a state that is no longer finite
+        raise SystemExit(f"error: the run's neural states are invalid ({exc}): the brain constants "
+                         f"{' '.join(args.set) or '(defaults)'} make the network diverge") from None
     return finish(command, summary, out)
 
 
@@ -85,9 +87,11 @@ def resume(args) -> int:
                          "thesis runs resume)")
     try:
         record = read_record(out)
-        run_args = Namespace(**record["args"])
-        if getattr(run_args, "experiment", None) not in RESUMABLE:
+        experiment = record["args"].get("experiment")
+        if experiment not in RESUMABLE:
             raise RunFolderError(f"{out / RUN_RECORD}: not a chain, long-chain or thesis run")
+        # a flag added since the run started takes its default
+        run_args = Namespace(**{**vars(parse(["run", experiment, "--out", str(out)])), **record["args"]})
         run_args.out = args.dir
         run_args.no_progress = args.no_progress or run_args.no_progress
         run_args.command_line = record["command_line"]
@@ -201,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     exp = run.add_subparsers(dest="experiment", required=True)
 
     vat = exp.add_parser("vat", help="brain-in-a-vat learning test (thesis §4.1.3)")
-    vat.add_argument("--runs", type=positive_int, default=10, help="independent runs (default 10)")
+    vat.add_argument("--runs", type=ft.run_count, default=10, help="independent runs (default 10)")
     vat.add_argument("--seed", type=ft.seed, default=0, help="seed of the first run; run i uses seed+i")
     vat.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
     vat.add_argument("--rewarded", choices=("R", "L", "both"), default="R",
@@ -213,7 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
     vat.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     pair = exp.add_parser("pair", help="isolated learner-expert pairs (thesis §4.2)")
-    pair.add_argument("--runs", type=positive_int, default=10, help="independent pairs (default 10)")
+    pair.add_argument("--runs", type=ft.run_count, default=10, help="independent pairs (default 10)")
     pair.add_argument("--t-learn", type=seconds_list, default=[12 * 60.0],
                       help="learning time(s), e.g. 12m or 5m,7m,10m,12m (default 12m)")
     pair.add_argument("--seed", type=ft.seed, default=0, help="seed of the first run; run i uses seed+i")
@@ -236,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
             ("chain", "transmission chains (thesis Chapter 5)", 10, 12 * 60.0),
             ("long-chain", "long chains without an expert (thesis §6.2)", 50, 15 * 60.0)):
         chain = exp.add_parser(name, help=help_text)
-        chain.add_argument("--runs", type=positive_int, default=10 if name == "chain" else 4,
+        chain.add_argument("--runs", type=ft.run_count, default=10 if name == "chain" else 4,
                            help="independent chains")
         chain.add_argument("--generations", type=generation_count, default=generations,
                            help="generations per chain, counted as the thesis does: agents A0..A(N-1), "
@@ -261,7 +265,7 @@ def build_parser() -> argparse.ArgumentParser:
         chain.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     emergence = exp.add_parser("emergence", help="two naive learners discover dancing (thesis §6.1)")
-    emergence.add_argument("--runs", type=positive_int, default=20, help="pairs (default 20)")
+    emergence.add_argument("--runs", type=ft.run_count, default=20, help="pairs (default 20)")
     emergence.add_argument("--t-learn", type=seconds, default=3600.0, help="interaction time (default 60m)")
     emergence.add_argument("--seed", type=ft.seed, default=0)
     emergence.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
@@ -280,7 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
     thesis = exp.add_parser("thesis", help="every experiment of Chapters 4-6 and report.md")
     thesis.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
     thesis.add_argument("--seed", type=ft.seed, default=0)
-    thesis.add_argument("--scale", type=ft.positive_float, default=1.0, help="fraction of the thesis's run counts (default 1)")
+    thesis.add_argument("--scale", type=ft.thesis_scale, default=1.0, help="fraction of the thesis's run counts (default 1)")
     thesis.add_argument("--workers", type=positive_int, default=1)
     thesis.add_argument("--dask", metavar="ADDRESS")
     thesis.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE")

@@ -27,17 +27,19 @@ class RunFolderError(Exception):
     """An output folder that cannot take this run; the message says why and what to do."""
 
 
-def check_writable(out: Path) -> None:
-    """Refuse, before any computation, an --out that is a file or lies where nothing can be written."""
+def check_writable(out: Path, label: str | None = None) -> None:
+    """Refuse, before any computation, an --out folder that is a file or lies where nothing can be written
+    (``label`` names it in the error; default ``--out OUT``)."""
+    label = label or f"--out {out}"
     if out.exists() and not out.is_dir():
-        raise RunFolderError(f"--out {out}: is a file, not a directory")
+        raise RunFolderError(f"{label}: {out} is a file, not a directory")
     ancestor = out
     while not ancestor.exists():
         ancestor = ancestor.parent
     if not ancestor.is_dir():
-        raise RunFolderError(f"--out {out}: {ancestor} is a file, not a directory")
+        raise RunFolderError(f"{label}: {ancestor} is a file, not a directory")
     if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise RunFolderError(f"--out {out}: cannot write in {ancestor} (permission denied)")
+        raise RunFolderError(f"{label}: cannot write in {ancestor} (permission denied)")
 
 
 def _field(path: Path, *keys):
@@ -80,6 +82,21 @@ def read_record(out: Path) -> dict:
 def _comparable(run_args: dict) -> dict:
     """Arguments as compared between a run and the run a folder holds (--clock-scale once defaulted to 1)."""
     return {k: v for k, v in run_args.items() if not (k == "clock_scale" and v in (None, 1.0))}
+
+
+@contextmanager
+def claimed(out: Path, record: dict):
+    """A resumable run works in ``out`` (``claim``); if it fails before writing anything but its record (a bad
+    lab config, say), the folder it created goes again. An interrupt keeps it: `resume` can start it."""
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    claim(out, record)
+    try:
+        yield out
+    except (Exception, SystemExit):
+        if created and [p.name for p in out.iterdir()] == [RUN_RECORD]:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
 
 
 def claim(out: Path, record: dict) -> None:

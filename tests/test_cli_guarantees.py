@@ -71,6 +71,8 @@ BAD_FLAGS = [
     ("thesis", ["--seed", str(2 ** 63 - 1)], "--seed", "beyond 2^63"),
     ("pair", ["--runs", "0"], "--runs", ">= 1"),
     ("pair", ["--runs", "two"], "--runs", "not an integer"),
+    ("pair", ["--runs", "100001"], "--runs", "at most 100000"),
+    ("thesis", ["--scale", "1e6"], "--scale", "at most 1000"),
     ("chain", ["--generations", "1"], "--generations", ">= 2"),
 ]
 
@@ -223,9 +225,7 @@ def tiny_plan(scale):
             ("chain_1m", ["chain", "--runs", "1", "--generations", "2", "--t-learn", "1s"])]
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-@given(argv=command_lines())
-def test_every_command_line_is_a_completed_run_or_a_one_line_error(argv):
+def check_command_line(argv):
     with tempfile.TemporaryDirectory() as tmp, pytest.MonkeyPatch.context() as patch:
         patch.setattr(thesis_command, "plan", tiny_plan)      # the thesis's own plan runs for hours
         out = Path(tmp) / "out"
@@ -239,3 +239,9 @@ def test_every_command_line_is_a_completed_run_or_a_one_line_error(argv):
             assert code == 2, (code, err)
             error_line(err)
             assert not out.exists() or not any(out.iterdir())
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(argv=command_lines())
+def test_every_command_line_is_a_completed_run_or_a_one_line_error(argv):
+    check_command_line(argv)
