@@ -75,13 +75,14 @@ def lab_main(connect, lab_path: str, clock_scale: float = 1.0, camera_seed: int 
     from controller.topics import alive_key
     from firmware_bridge.config import load_lab
     from firmware_bridge.detections import encode_frame
-    from firmware_bridge.lab import open_lab
+    from firmware_bridge.lab import open_lab, watch_tracked_poses
     from firmware_bridge.tracker_node import detections_key
 
     lab = load_lab(lab_path)
     should_stop = _stopper(parent)
     with _session(connect, zenoh_config=zenoh_config) as session:
         backend = open_lab(lab, clock_scale=clock_scale)
+        watch_tracked_poses(session, backend, lab)
         node = RobotNode(session, backend, "lab", arena=lab.name, stream_period_s=0.1 / clock_scale)
         token = session.liveliness().declare_token(alive_key("world", "lab"))
         try:

@@ -11,6 +11,7 @@ import numpy as np
 from controller.backend import ADD_REMOVE, DETERMINISTIC, IR_MAX_RAW, N_IR, PLACE, TRUE_POSES, Backend
 
 from .drivers import Driver
+from .perception import SOURCES, tof_counts
 from .link import NO_RECONNECT, QUIET_S, Backoff, Epuck1Link, LinkError
 
 __all__ = ["Backoff", "Epuck1Link", "Epuck2Backend", "HardwareBackend", "LinkError", "NO_RECONNECT"]
@@ -36,7 +37,8 @@ class HardwareBackend(Backend):
 
     def __init__(self, ports, ids=None, timeout: float = 1.0, on_close=None, watchdog_s: float | None = 1.0,
                  model: str = "e-puck1", protocol: str = "binary", reconnect: Backoff | None = None,
-                 ir_baseline=None, clock_scale: float = 1.0, quiet_s: float = QUIET_S):
+                 ir_baseline=None, clock_scale: float = 1.0, quiet_s: float = QUIET_S, perception=None,
+                 ir_gain=None):
         if model not in ("e-puck1", "e-puck2"):
             raise ValueError(f"model must be e-puck1 or e-puck2, got {model!r}")
         self.model = model
@@ -46,6 +48,15 @@ class HardwareBackend(Backend):
             raise ValueError("HardwareBackend needs at least one port")
         self._ids = tuple(ids or [f"epuck{i}" for i in range(len(ports))])
         self._baseline = self._check_baseline(ir_baseline, len(ports))
+        self.perception = tuple(perception or ["ir"] * len(ports))
+        if len(self.perception) != len(ports) or not set(self.perception) <= set(SOURCES):
+            raise ValueError(f"perception must give one of {', '.join(SOURCES)} per robot, got {self.perception}")
+        if "tof" in self.perception and (model != "e-puck2" or protocol != "binary"):
+            raise ValueError("perception 'tof' needs e-puck2s on the binary protocol (the 0xF8 packet)")
+        self._gain = np.asarray([1.0 if g is None else float(g) for g in (ir_gain or [None] * len(ports))])
+        if self._gain.shape != (len(ports),) or not np.all(self._gain > 0):
+            raise ValueError(f"ir_gain must give None or a factor > 0 per robot, got {ir_gain!r}")
+        self.tracked = None                        # a perception.TrackedProximity, for 'tracker' robots
         self._links, self._drivers = [], []
         try:
             for port in ports:
@@ -117,10 +128,31 @@ class HardwareBackend(Backend):
         return {rid: link.discarded for rid, link in zip(self._ids, self._links)}
 
     def read_proximity(self) -> np.ndarray:
+        """Every robot's 8 counts from its perception source (firmware_bridge.perception).
+
+        The robot's own IR is read whatever the source: the exchange also shows the link is alive."""
+        tof = {}
         with self._lock:
-            raw = np.stack([driver.proximity() for driver in self._drivers]).astype(np.int32)
+            rows = []
+            for i, driver in enumerate(self._drivers):
+                if self.perception[i] == "tof":
+                    row, tof[i] = driver.proximity_and_tof()
+                else:
+                    row = driver.proximity()
+                rows.append(row)
+        raw = np.stack(rows).astype(np.int32)
         if self._baseline is not None:
             raw = np.clip(raw - self._baseline, 0, IR_MAX_RAW).astype(np.int32)
+        if np.any(self._gain != 1.0):
+            raw = np.clip(np.rint(raw * self._gain[:, None]), 0, IR_MAX_RAW).astype(np.int32)
+        for i, source in enumerate(self.perception):
+            if source == "tof":
+                raw[i] = np.rint(tof_counts(tof[i]))
+            elif source == "tracker":
+                if self.tracked is None:
+                    raise RuntimeError("perception 'tracker' needs tracked poses: set backend.tracked "
+                                       "(the lab node does, from the tracker's pose topics)")
+                raw[i] = np.rint(self.tracked.counts(i))
         return raw
 
     def _send_speeds(self, speeds: np.ndarray) -> None:

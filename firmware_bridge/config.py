@@ -8,6 +8,8 @@ from pathlib import Path
 
 MODELS = ("e-puck1", "e-puck2")
 TRANSPORTS = ("serial", "can")
+PERCEPTIONS = ("ir", "tof", "tracker")     # where a robot's proximity input comes from (firmware_bridge.perception)
+SHELLS = ("clear", "skirt")                # what the robot shows the others' IR (sim_backend.ir.REFLECTANCE)
 
 
 class ConfigError(ValueError):
@@ -25,6 +27,10 @@ class RobotConfig:
     wheel_radius_m: float
     axle_m: float
     ir_baseline: tuple | None     # 8 counts read with nothing in range (calibrate); None: not calibrated
+    perception: str = "ir"        # [perception] source
+    shell: str = "clear"          # [perception] shell
+    ir_partner_curve: tuple | None = None     # ((gap_m, counts), ...) from calibrate --partner
+    ir_partner_threshold: int | None = None   # counts at the simulator's detection gap (calibrate --partner)
 
     @property
     def ir_offsets(self) -> tuple:
@@ -111,11 +117,23 @@ def load_robot(path) -> RobotConfig:
     robot_id = r.get("robot.id", str)
     if not robot_id or "/" in robot_id:
         raise r.fail("robot.id", f"must be a non-empty name without '/', got {robot_id!r}")
+    curve = r.get("calibration.ir_partner_curve", list, None)
+    if curve is not None and (len(curve) < 2 or not all(
+            isinstance(c, list) and len(c) == 2 and all(_is_number(v) for v in c) and 0 <= c[0] < 1 and 0 <= c[1] <= 4095
+            for c in curve)):
+        raise r.fail("calibration.ir_partner_curve", f"must be at least 2 [gap_m, counts] pairs, gap 0..1 m, "
+                     f"counts 0..4095, got {curve!r}")
+    threshold = r.get("calibration.ir_partner_threshold", int, None)
+    if threshold is not None and not 0 < threshold <= 4095:
+        raise r.fail("calibration.ir_partner_threshold", f"must be 1..4095, got {threshold}")
     return RobotConfig(
         path=r.path, id=robot_id, model=r.choice("robot.model", MODELS), marker_id=marker,
         transport=r.choice("transport.kind", TRANSPORTS), port=r.get("transport.port", str),
         wheel_radius_m=r.number("calibration.wheel_radius_m", 0.01, 0.03, 0.0205),
-        axle_m=r.number("calibration.axle_m", 0.03, 0.08, 0.053), ir_baseline=baseline)
+        axle_m=r.number("calibration.axle_m", 0.03, 0.08, 0.053), ir_baseline=baseline,
+        perception=r.choice("perception.source", PERCEPTIONS, "ir"), shell=r.choice("perception.shell", SHELLS, "clear"),
+        ir_partner_curve=None if curve is None else tuple((float(g), float(c)) for g, c in curve),
+        ir_partner_threshold=threshold)
 
 
 def load_lab(path) -> LabConfig:

@@ -59,9 +59,14 @@ class Driver:
 
     def tof_mm(self) -> int:
         """e-puck2's front time-of-flight distance (mm), from the 0xF8 packet."""
+        return self.proximity_and_tof()[1]
+
+    def proximity_and_tof(self) -> tuple[np.ndarray, int]:
+        """Both from one 0xF8 packet (e-puck2, binary)."""
         if self.model != "e-puck2" or self.protocol != "binary":
             raise ValueError("the time-of-flight sensor is read from e-puck2's binary 0xF8 packet only")
-        return p.parse_sensors_tof(self.link.exchange(p.sensors_request(), p.SENSORS_SIZE))
+        reply = self.link.exchange(p.sensors_request(), p.SENSORS_SIZE)
+        return p.parse_sensors_proximity(reply), p.parse_sensors_tof(reply)
 
     def set_led(self, led: int, state: int) -> None:
         if self.protocol == "ascii":

@@ -25,11 +25,11 @@ PHYSICS_DT_S = 0.01
 
 class EmulatedWorld:
     def __init__(self, n_robots: int, arena_size=(1.0, 1.0), start_poses=None, seed: int = 0,
-                 clock_scale: float = 1.0):
+                 clock_scale: float = 1.0, reflectance=1.0):
         if not clock_scale > 0:
             raise ValueError(f"clock_scale must be > 0, got {clock_scale!r}")
         self.sim = SimBackend(n_arenas=1, robots_per_arena=n_robots, arena_size=tuple(arena_size), seed=seed,
-                              physics_dt=PHYSICS_DT_S)
+                              physics_dt=PHYSICS_DT_S, robot_reflectance=reflectance)
         w, h = arena_size
         poses = start_poses or [((i + 1) * w / (n_robots + 1), h / 2, 0.0) for i in range(n_robots)]
         for i, pose in enumerate(poses):

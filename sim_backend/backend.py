@@ -30,8 +30,12 @@ class SimBackend(Backend):
     })
 
     def __init__(self, n_arenas: int = 1, robots_per_arena: int = 2, arena_size=(1.0, 1.0), seed: int = 0,
-                 arena_seeds=None, geometry: EpuckGeometry = EpuckGeometry(), physics_dt: float = 0.05):
+                 arena_seeds=None, geometry: EpuckGeometry = EpuckGeometry(), physics_dt: float = 0.05,
+                 robot_reflectance=1.0):
+        """``robot_reflectance``: how each robot reflects the others' IR (sim_backend.ir.REFLECTANCE;
+        a number, or one per robot): 1 reflects as a wall, 0.2 is a bare e-puck's clear shell."""
         self.world = World(n_arenas, robots_per_arena, arena_size, geometry, physics_dt)
+        self.robot_reflectance = ir.reflectance_array(robot_reflectance, n_arenas, robots_per_arena)
         seeds = arena_seeds if arena_seeds is not None else [seed * 1_000_003 + k for k in range(n_arenas)]
         if len(seeds) != n_arenas:
             raise ValueError(f"arena_seeds must give {n_arenas} seeds")
@@ -48,7 +52,8 @@ class SimBackend(Backend):
         return self.world.geometry
 
     def read_proximity(self) -> np.ndarray:
-        raw = ir.read_raw(self.world.poses(), self._arena_sizes, self.geometry.body_radius, self._ir_rng)
+        raw = ir.read_raw(self.world.poses(), self._arena_sizes, self.geometry.body_radius, self._ir_rng,
+                          reflectance=self.robot_reflectance)
         return raw.reshape(self.n_robots, N_IR)
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:

@@ -12,8 +12,12 @@ Model (Webots e-puck, see the shared reference ``epuck.md`` section 1.5):
   own body is ignored) or where it leaves the arena rectangle [0, W] x [0, H]
   (walls are its border lines). Nothing within ``max_range`` -> ``inf``.
   A sensor inside another robot, or outside the rectangle (its robot pushed
-  into a wall), reads distance 0. All objects reflect equally (Webots'
-  red-level reflection factor is 1).
+  into a wall), reads distance 0. Walls reflect as the table's obstacle
+  (Webots' reflection factor 1). Another robot reflects as its *kind* says
+  (``REFLECTANCE``, per robot, default 1 = as a wall): Webots' infra-red
+  model divides the distance by the target's reflection factor before the
+  lookup (DistanceSensor documentation; shared reference epuck.md §1.5), so a
+  robot of factor f at distance d reads as a wall at d / f.
 * Response. The Webots ``E-puckDistanceSensor.proto`` lookup table
   ("the outcome of calibrations performed on the real robot"), linearly
   interpolated; beyond the last row (7 cm) the reading stays at the last
@@ -67,6 +71,15 @@ LOOKUP_NOISE_FRACTION = _frozen(
      0.04897])
 MAX_RANGE_M = 0.07          # the table's last row
 
+# Reflection factor of a robot seen by another robot's IR. Webots: f = 0.2 + 0.8 * red_level *
+# (1 - 0.5 * roughness) * (1 - 0.5 * occlusion), so 0.2 for a surface that returns no red/IR light.
+# "clear": a bare e-puck, whose clear plastic shell returns little IR (thesis §7.7.4: they "cannot
+# reliably see each other"); 0.2 is that formula's floor, an assumption, not a measurement: measure
+# the real curve with `python -m firmware_bridge calibrate --partner`. "skirt": an e-puck wearing a
+# reflective skirt (the route of Longchamp et al. 2007, cited in §7.7.4): reflects as the table's
+# obstacle.
+REFLECTANCE = {"skirt": 1.0, "clear": 0.2}
+
 assert SENSOR_POSITIONS.shape == (N_IR, 2) and SENSOR_HEADINGS.shape == (N_IR,)
 assert np.all(np.diff(LOOKUP_VALUE) < 0)    # monotone, so invertible
 
@@ -115,12 +128,12 @@ def sensor_rays(poses):
 
 
 @njit(cache=True, error_model="numpy")
-def _cast(poses, sizes, radius, max_range, positions, units, out):
+def _cast(poses, sizes, radius, max_range, positions, units, reflect, out):
     """Compiled ray casting: out[k, m, s] = distance from sensor s of robot m in arena k to its first hit.
 
     Walls: where the ray leaves [0, W] x [0, H] (a sensor outside the rectangle is inside the wall: 0).
     Other robots of the arena: circles (a sensor inside one: 0); the robot's own body is ignored.
-    Beyond max_range: inf.
+    A robot hit is at distance / reflect[k, o] (its reflection factor). Beyond max_range: inf.
     """
     n_arenas, n_robots = poses.shape[0], poses.shape[1]
     r2 = radius * radius
@@ -142,6 +155,7 @@ def _cast(poses, sizes, radius, max_range, positions, units, out):
                         t = ((0.0 if dx < 0.0 else width) - ox) / dx
                     if dy != 0.0:
                         t = min(t, ((0.0 if dy < 0.0 else height) - oy) / dy)
+                factor = 1.0
                 for o in range(n_robots):
                     if o == m:
                         continue
@@ -149,13 +163,13 @@ def _cast(poses, sizes, radius, max_range, positions, units, out):
                     b = fx * dx + fy * dy
                     cc = fx * fx + fy * fy - r2
                     if cc <= 0.0:
-                        t = 0.0
+                        t, factor = 0.0, 1.0
                     else:
                         disc = b * b - cc
                         if disc >= 0.0:
                             hit = -b - math.sqrt(disc)
-                            if 0.0 <= hit < t:
-                                t = hit
+                            if 0.0 <= hit < t * factor:      # t * factor: the true distance
+                                t, factor = hit / reflect[k, o], reflect[k, o]
                 out[k, m, s] = math.inf if t > max_range else t
 
 
@@ -195,12 +209,33 @@ def _checked_poses(poses) -> np.ndarray:
     return poses
 
 
-def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M):
-    """Distance (m) from every sensor to what its ray hits first.
+def reflectance_array(reflectance, n_arenas: int, n_robots: int) -> np.ndarray:
+    """(K, M) reflection factors from None (all 1), a number, one per robot (K*M, arena-major) or (K, M)."""
+    shape = (n_arenas, n_robots)
+    if reflectance is None:
+        return np.ones(shape)
+    r = np.asarray(reflectance, dtype=np.float64)
+    if r.ndim == 1 and r.size == n_arenas * n_robots:
+        r = r.reshape(shape)
+    try:
+        r = np.ascontiguousarray(np.broadcast_to(r, shape))
+    except ValueError:
+        raise ValueError(f"robot reflectance must be a number, {n_arenas * n_robots} numbers or {shape}, "
+                         f"got shape {r.shape}") from None
+    if not np.all((r > 0) & (r <= 1)):
+        raise ValueError(f"robot reflectance must be in (0, 1], got {np.unique(r)}")
+    return r
+
+
+def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M, reflectance=None):
+    """Distance (m) from every sensor to what its ray hits first, as the IR sees it.
 
     ``poses`` (K, M, 3): (x, y, heading) of M robots in each of K arenas, in
     the arena's own frame. ``arena_size`` = (W, H), or (K, 2) per arena.
-    Returns (K, M, 8) float64; ``inf`` where nothing is within ``max_range``.
+    ``reflectance``: None (every robot reflects as a wall) or the reflection
+    factor of each robot, broadcast to (K, M); a robot hit at distance d
+    counts as d / factor. Returns (K, M, 8) float64; ``inf`` where nothing is
+    within ``max_range``.
     """
     poses = _checked_poses(poses)
     k = poses.shape[0]
@@ -208,7 +243,8 @@ def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M):
     if sizes.shape != (k, 2) or not sizes.flags.c_contiguous:
         sizes = np.ascontiguousarray(np.broadcast_to(sizes, (k, 2)))
     out = np.empty((k, poses.shape[1], N_IR))
-    _cast(poses, sizes, float(robot_radius), float(max_range), SENSOR_POSITIONS, _UNIT_HEADINGS, out)
+    _cast(poses, sizes, float(robot_radius), float(max_range), SENSOR_POSITIONS, _UNIT_HEADINGS,
+          reflectance_array(reflectance, *poses.shape[:2]), out)
     return out
 
 
@@ -223,17 +259,17 @@ def front_distance(poses, arena_size, robot_radius, max_range=TOF_MAX_RANGE_M):
     k = poses.shape[0]
     sizes = np.ascontiguousarray(np.broadcast_to(np.asarray(arena_size, dtype=np.float64), (k, 2)))
     out = np.empty((k, poses.shape[1], 1))
-    _cast(poses, sizes, float(robot_radius), float(max_range), TOF_POSITION, TOF_UNIT, out)
+    _cast(poses, sizes, float(robot_radius), float(max_range), TOF_POSITION, TOF_UNIT, np.ones(poses.shape[:2]), out)
     return out[..., 0]
 
 
-def read_raw(poses, arena_size, robot_radius, rng_state, max_range=MAX_RANGE_M):
+def read_raw(poses, arena_size, robot_radius, rng_state, max_range=MAX_RANGE_M, reflectance=None):
     """Noisy raw counts (K, M, 8) int32 for ``poses`` (K, M, 3).
 
     ``rng_state`` (K, 2) uint64 (``controller.rng.new_state``), one row per
-    arena, advanced in place by K x (M*8) normals.
+    arena, advanced in place by K x (M*8) normals. ``reflectance``: as ray_distances.
     """
-    t = ray_distances(poses, arena_size, robot_radius, max_range)
+    t = ray_distances(poses, arena_size, robot_radius, max_range, reflectance)
     if rng_state.shape != (t.shape[0], 2) or rng_state.dtype != np.uint64:
         raise ValueError(f"rng_state must be ({t.shape[0]}, 2) uint64, "
                          f"got {rng_state.shape} {rng_state.dtype}")

@@ -17,8 +17,16 @@ def test_the_example_lab_loads():
 
 
 def test_the_emulated_lab_opens_as_a_backend():
+    from firmware_bridge.perception import TrackedProximity
+
     with open_lab(CONFIGS / "emulated_lab" / "lab.toml") as backend:
-        assert backend.robot_ids == ("emu-0", "emu-1")
+        assert backend.robot_ids == ("emu-0", "emu-1") and backend.perception == ("tracker", "tracker")
+        with pytest.raises(RuntimeError, match="perception 'tracker' needs tracked poses"):
+            backend.read_proximity()
+        backend.tracked = TrackedProximity(2, (2.0, 2.0))          # the lab node feeds it from the bus
+        t, poses = backend.emulated_world.poses()
+        for i, pose in enumerate(poses):
+            backend.tracked.update(i, t, pose)
         assert backend.read_proximity().shape == (2, 8)
 
 
@@ -37,6 +45,10 @@ ROBOT = """[robot]\nid = "r1"\nmodel = "e-puck1"\nmarker_id = 1\n[transport]\nki
     (ROBOT.replace('port = "/dev/x"\n', ""), "transport.port", "missing"),
     (ROBOT + "[calibration]\naxle_m = 0.5\n", "calibration.axle_m", "between"),
     (ROBOT + "[calibration]\nir_baseline = [1, 2]\n", "calibration.ir_baseline", "8 integers"),
+    (ROBOT + "[perception]\nsource = \"camera\"\n", "perception.source", "must be one of ir, tof, tracker"),
+    (ROBOT + "[perception]\nshell = \"mirror\"\n", "perception.shell", "must be one of clear, skirt"),
+    (ROBOT + "[calibration]\nir_partner_curve = [[0.01, 300]]\n", "calibration.ir_partner_curve", "at least 2"),
+    (ROBOT + "[calibration]\nir_partner_threshold = 0\n", "calibration.ir_partner_threshold", "1..4095"),
     (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 4096]\n", "calibration.ir_baseline", "0..4095"),
     (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, -1]\n", "calibration.ir_baseline", "0..4095"),
     (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 1.5]\n", "calibration.ir_baseline", "integers"),

@@ -1,0 +1,104 @@
+"""Where each robot's proximity input comes from: ``ir``, ``tof`` or ``tracker`` (docs/lab.md, "Perception").
+
+The controller sees 8 IR counts per robot whatever the source, judged against the simulator's
+threshold, so each source is turned into the counts the simulator would give:
+
+* ``ir``: the robot's own IR (minus its ``ir_baseline``), times ``ir_gain`` when
+  ``calibrate --partner`` found the counts at which this robot sees another one at the
+  simulator's detection gap (gain = simulator threshold / those counts).
+* ``tof``: e-puck2's front time-of-flight distance, read from the 0xF8 packet; the two front
+  sensors (ps0, ps7) read the simulator's table at that distance, the others read nothing.
+* ``tracker``: the overhead tracker's poses of every robot, through the simulator's own ray
+  casting and table (sim_backend.ir), noise-free, walls as the arena rectangle.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import numpy as np
+
+from controller.backend import IR_MAX_RAW, N_IR
+from controller.proximity import DEFAULT_THRESHOLD
+from sim_backend import ir
+from sim_backend.epuck import EpuckGeometry
+
+SOURCES = ("ir", "tof", "tracker")
+NOTHING = float(ir.raw_from_distance(np.inf, 0.0))       # the table's floor: what a sensor reads with nothing near
+FRONT = (0, 7)                                           # ps0 and ps7 look 17 degrees either side of the ToF axis
+TOF_OUT_OF_RANGE_MM = 8000
+
+
+def tof_counts(tof_mm: int) -> np.ndarray:
+    """8 counts from one ToF distance: the front pair at that distance, the rest at the floor."""
+    counts = np.full(N_IR, NOTHING)
+    if 0 < tof_mm < TOF_OUT_OF_RANGE_MM:
+        counts[list(FRONT)] = ir.raw_from_distance(tof_mm / 1000.0, 0.0)
+    return counts
+
+
+def partner_gain(threshold: int | None) -> float:
+    """The factor that puts a robot's partner-detection counts on the simulator's threshold."""
+    return 1.0 if threshold is None else DEFAULT_THRESHOLD / float(threshold)
+
+
+class TrackedProximity:
+    """The latest tracked pose of every robot -> the simulator's IR counts for each of them.
+
+    ``update`` is called from a bus callback thread, ``counts`` from the robot node's reads.
+    ``latencies_s``: for each computed row, the age of the robot's own pose used: ``clock()`` minus
+    its capture time when ``clock`` runs on the tracker's clock (the emulated world's), else the wall
+    seconds since it arrived (the bus and this node only, not the camera and the tracker).
+    """
+
+    def __init__(self, n_robots: int, arena_size, clock=None, geometry: EpuckGeometry = EpuckGeometry(),
+                 keep: int = 10_000):
+        self.arena_size = tuple(float(v) for v in arena_size)
+        self.radius = geometry.body_radius
+        self._clock = clock
+        self._poses = np.full((n_robots, 3), np.nan)
+        self._t = np.full(n_robots, -np.inf)
+        self._arrived = np.full(n_robots, -np.inf)
+        self._lock = threading.Lock()
+        self.latencies_s: deque = deque(maxlen=keep)
+        self.unknown = 0                       # rows asked for before the robot's first tracked pose
+
+    def update(self, robot: int, t: float, pose) -> None:
+        with self._lock:
+            if t > self._t[robot]:
+                self._t[robot], self._poses[robot], self._arrived[robot] = t, pose, time.monotonic()
+
+    def counts(self, robot: int) -> np.ndarray:
+        with self._lock:
+            poses, t, arrived = self._poses.copy(), self._t[robot], self._arrived[robot]
+        if not np.isfinite(poses[robot]).all():
+            self.unknown += 1
+            return np.full(N_IR, NOTHING)
+        seen = np.isfinite(poses).all(axis=1)             # a robot never tracked is no obstacle
+        order = [robot] + [i for i in np.flatnonzero(seen) if i != robot]
+        d = ir.ray_distances(poses[order][None], self.arena_size, self.radius)[0, 0]
+        self.latencies_s.append(self._clock() - t if self._clock is not None else time.monotonic() - arrived)
+        return np.clip(ir.raw_from_distance(d, 0.0), 0, IR_MAX_RAW).astype(np.float64)
+
+    def latency_summary(self) -> dict:
+        if not self.latencies_s:
+            return {"n": 0}
+        lat = np.asarray(self.latencies_s)
+        return {"n": int(lat.size), "median_s": float(np.median(lat)), "p95_s": float(np.percentile(lat, 95)),
+                "max_s": float(lat.max())}
+
+
+def subscribe_tracked(session, tracked: TrackedProximity, prefixes) -> list:
+    """Feed ``tracked`` from the tracker's pose topics (one per robot prefix, in robot order)."""
+    from controller import messages as m
+    from controller.topics import topic
+
+    def on_pose(robot, sample):
+        try:
+            msg = m.decode(sample.payload.to_bytes(), expect=m.POSE)
+        except m.MessageError:
+            return
+        tracked.update(robot, msg.t, msg.values)
+    return [session.declare_subscriber(topic(p, "pose"), lambda s, i=i: on_pose(i, s))
+            for i, p in enumerate(prefixes)]
