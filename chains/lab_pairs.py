@@ -169,6 +169,8 @@ def _home(stack, prefixes, starts, log) -> None:
         wheels = _BusWheels(stack, [prefix])
         try:
             for attempt in (1, 2):
+                if attempt == 2:           # a tracker hiccup loses a pose for a moment: wait for it first
+                    _wait_for_poses(stack, [prefix], TRACKER_GONE_S)
                 others = [stack.poses.pose(q) for q in prefixes if q != prefix]
                 pose = stack.poses.pose(prefix)
                 results = [home(wheels, lambda i: stack.poses.pose(prefix), [waypoint], HOMING_TIMEOUT_S)[prefix]

@@ -13,8 +13,11 @@ import json
 import sys
 import time
 
+import numpy as np
+
 from . import protocol as p
-from .calibrate import baseline, measure, write_ir_baseline
+from .calibrate import (PartnerNotSeen, baseline, measure, partner_curve, partner_threshold, sim_detection_gap,
+                        write_calibration, write_ir_baseline)
 from .config import ConfigError, load_robot
 from .drivers import MODELS, PROTOCOLS, Driver
 from .link import Backoff, Epuck1Link, LinkError
@@ -76,6 +79,45 @@ def calibrate(config: str, port: str | None, samples: int, timeout: float, proto
     return {"config": str(robot.path), "robot": robot.id, "port": port, "samples": samples, "ir_baseline": values}
 
 
+def ask_to_place(gap) -> None:
+    """The operator moves the partner robot; Enter when it is there."""
+    if gap is None:
+        input("Take the partner robot away (nothing within 10 cm), then press Enter ")
+    else:
+        input(f"Put the partner robot facing this one's front, {gap * 1000:.0f} mm between the shells, "
+              f"then press Enter ")
+
+
+def calibrate_partner(config: str, port: str | None, samples: int, timeout: float, protocol: str,
+                      place=ask_to_place) -> dict:
+    """The robot-to-robot IR curve and the partner threshold, written to the robot's file (docs/lab.md)."""
+    robot = load_robot(config)
+    port = port or robot.port
+    if port == "emulated":
+        raise ConfigError(f"{robot.path}: transport.port: is 'emulated'; pass --port")
+    link = Epuck1Link(port, timeout, expected_model=robot.model)
+    driver = Driver(link, robot.model, protocol)
+    try:
+        driver.stop()
+        curve, alone = partner_curve(driver, place, samples, baseline=robot.ir_baseline)
+    finally:
+        _stop_and_close(driver, link)
+    gap = sim_detection_gap()
+    threshold = partner_threshold(curve, alone, gap)
+    write_calibration(robot.path, {"ir_partner_curve": curve} | ({} if threshold is None else
+                                                                  {"ir_partner_threshold": threshold}))
+    result = {"config": str(robot.path), "robot": robot.id, "port": port, "sim_detection_gap_m": gap,
+              "no_partner": {"median": alone[0], "sd": round(alone[1], 2)}, "ir_partner_curve": curve,
+              "ir_partner_threshold": threshold}
+    if threshold is None:
+        print(json.dumps(result))
+        raise PartnerNotSeen(f"{robot.path}: at the simulator's detection gap ({gap * 1000:.0f} mm) the partner reads "
+                             f"{float(np.interp(gap, *np.array(curve).T)):.0f} counts, within the noise of "
+                             f"{alone[0]:.0f} ± {alone[1]:.1f} with no partner: the curve is written, no threshold; "
+                             f"use [perception] source = \"tof\" or \"tracker\", or reflective skirts (docs/lab.md)")
+    return result
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m firmware_bridge", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -92,12 +134,15 @@ def main(argv=None) -> int:
     ca.add_argument("--samples", type=int, default=20, help="proximity readings, median per sensor (default 20)")
     ca.add_argument("--protocol", choices=PROTOCOLS, default="binary")
     ca.add_argument("--timeout", type=float, default=1.0)
+    ca.add_argument("--partner", action="store_true",
+                    help="record the robot-to-robot IR curve with a second robot at known gaps (prompts for each)")
     args = parser.parse_args(argv)
     try:
         if args.command == "calibrate":
             if args.samples < 1:
                 raise ConfigError("--samples must be at least 1")
-            result = calibrate(args.config, args.port, args.samples, args.timeout, args.protocol)
+            run = calibrate_partner if args.partner else calibrate
+            result = run(args.config, args.port, args.samples, args.timeout, args.protocol)
             print(json.dumps(result))
             return 0
         result = probe(args.port, args.timeout, args.model, args.protocol)

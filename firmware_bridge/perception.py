@@ -24,10 +24,13 @@ from controller.proximity import DEFAULT_THRESHOLD
 from sim_backend import ir
 from sim_backend.epuck import EpuckGeometry
 
+from .link import LinkError
+
 SOURCES = ("ir", "tof", "tracker")
 NOTHING = float(ir.raw_from_distance(np.inf, 0.0))       # the table's floor: what a sensor reads with nothing near
 FRONT = (0, 7)                                           # ps0 and ps7 look 17 degrees either side of the ToF axis
 TOF_OUT_OF_RANGE_MM = 8000
+MAX_POSE_AGE_S = 0.5        # a pose older than this is a lost robot (the camera runs at 30 fps)
 
 
 def tof_counts(tof_mm: int) -> np.ndarray:
@@ -53,7 +56,7 @@ class TrackedProximity:
     """
 
     def __init__(self, n_robots: int, arena_size, clock=None, geometry: EpuckGeometry = EpuckGeometry(),
-                 keep: int = 10_000):
+                 keep: int = 10_000, max_age_s: float = MAX_POSE_AGE_S):
         self.arena_size = tuple(float(v) for v in arena_size)
         self.radius = geometry.body_radius
         self._clock = clock
@@ -63,6 +66,7 @@ class TrackedProximity:
         self._lock = threading.Lock()
         self.latencies_s: deque = deque(maxlen=keep)
         self.unknown = 0                       # rows asked for before the robot's first tracked pose
+        self.max_age_s = max_age_s
 
     def update(self, robot: int, t: float, pose) -> None:
         with self._lock:
@@ -77,8 +81,12 @@ class TrackedProximity:
             return np.full(N_IR, NOTHING)
         seen = np.isfinite(poses).all(axis=1)             # a robot never tracked is no obstacle
         order = [robot] + [i for i in np.flatnonzero(seen) if i != robot]
+        age = self._clock() - t if self._clock is not None else time.monotonic() - arrived
+        if age > self.max_age_s:           # the tracker lost it: no reading rather than a stale one
+            raise LinkError(f"perception 'tracker': robot {robot}'s newest tracked pose is {age:.2f} s old "
+                            f"(more than {self.max_age_s} s): camera, markers, tracker node?")
         d = ir.ray_distances(poses[order][None], self.arena_size, self.radius)[0, 0]
-        self.latencies_s.append(self._clock() - t if self._clock is not None else time.monotonic() - arrived)
+        self.latencies_s.append(age)
         return np.clip(ir.raw_from_distance(d, 0.0), 0, IR_MAX_RAW).astype(np.float64)
 
     def latency_summary(self) -> dict:

@@ -1,0 +1,156 @@
+"""Perception between e-pucks (issue 12): the simulator's robot-to-robot IR, the three perception
+sources of a lab robot, and calibrate --partner."""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.proximity import DEFAULT_THRESHOLD
+from firmware_bridge.calibrate import PARTNER_GAPS_M, sim_detection_gap
+from firmware_bridge.cli import calibrate_partner, main
+from firmware_bridge.config import load_robot
+from firmware_bridge.emulated_world import EmulatedWorld
+from firmware_bridge.emulator import Epuck1Emulator
+from firmware_bridge.lab import open_lab
+from firmware_bridge.perception import NOTHING, TrackedProximity, partner_gain, tof_counts
+from sim_backend import ir
+from sim_backend.backend import SimBackend
+
+R = 0.0355
+CONFIGS = Path(__file__).parent.parent / "hw_configs"
+
+
+def head_on(gap: float):
+    return np.array([[[0.5, 0.5, 0.0], [0.5 + 2 * R + gap, 0.5, math.pi]]])
+
+
+# ---- the simulator -------------------------------------------------------------------------------
+def test_a_clear_shell_reads_as_a_wall_five_times_farther():
+    for gap in (0.005, 0.02, 0.04):
+        wall = ir.ray_distances(head_on(gap), (2.0, 1.0), R)[0, 0]
+        clear = ir.ray_distances(head_on(gap), (2.0, 1.0), R, reflectance=[[1.0, ir.REFLECTANCE["clear"]]])[0, 0]
+        front = [0, 7]
+        assert np.allclose(np.minimum(wall[front] / 0.2, np.inf)[wall[front] / 0.2 <= ir.MAX_RANGE_M],
+                           clear[front][wall[front] / 0.2 <= ir.MAX_RANGE_M])
+    # walls are not robots: a robot facing a wall reads the same whatever the robots' shells
+    at_wall = np.array([[[1.96, 0.5, 0.0], [0.3, 0.5, 0.0]]])
+    assert np.array_equal(ir.ray_distances(at_wall, (2.0, 1.0), R),
+                          ir.ray_distances(at_wall, (2.0, 1.0), R, reflectance=0.2))
+
+
+def test_the_simulator_detects_a_bare_epuck_only_at_contact():
+    gap = sim_detection_gap()                                           # 40 mm, the partner reflecting as a wall
+    assert 0.03 < gap < 0.05
+    for reflectance, at, seen in ((1.0, gap - 0.005, True), (0.2, gap - 0.005, False), (0.2, 0.005, False),
+                                  (0.2, 0.0, True)):
+        sim = SimBackend(1, 2, (2.0, 1.0), robot_reflectance=[1.0, reflectance])
+        sim.place(0, (0.5, 0.5, 0.0))
+        sim.place(1, (0.5 + 2 * R + at, 0.5, math.pi))
+        front = np.mean([sim.read_proximity()[0, [0, 7]].max() for _ in range(20)])
+        assert (front > DEFAULT_THRESHOLD) == seen, (reflectance, at, front)
+    with pytest.raises(ValueError, match="reflectance"):
+        SimBackend(1, 2, robot_reflectance=[1.0, 0.0])
+
+
+# ---- the three perception sources ---------------------------------------------------------------------
+def test_tracked_proximity_is_the_simulators_geometry_on_tracked_poses():
+    tracked = TrackedProximity(2, (2.0, 1.0), clock=lambda: 10.05)
+    poses = head_on(0.02)[0]
+    assert tracked.counts(0).tolist() == [NOTHING] * 8 and tracked.unknown == 1   # not tracked yet
+    tracked.update(0, 10.0, poses[0])
+    tracked.update(1, 10.0, poses[1])
+    tracked.update(1, 9.0, (0.1, 0.1, 0.0))                                        # older: ignored
+    expect = ir.raw_from_distance(ir.ray_distances(poses[None], (2.0, 1.0), R)[0, 0], 0.0)
+    assert np.allclose(tracked.counts(0), expect) and expect[[0, 7]].max() > DEFAULT_THRESHOLD
+    assert tracked.latency_summary()["median_s"] == pytest.approx(0.05)
+
+
+def test_tof_counts_put_the_front_pair_on_the_simulators_table():
+    near, far = tof_counts(20), tof_counts(8190)
+    assert near[0] == near[7] == pytest.approx(float(ir.raw_from_distance(0.02, 0.0)))
+    assert near[1:7].tolist() == [NOTHING] * 6 and far.tolist() == [NOTHING] * 8
+    assert partner_gain(None) == 1.0 and partner_gain(19) == pytest.approx(DEFAULT_THRESHOLD / 19)
+
+
+def test_the_tof_lab_sees_a_bare_partner_its_ir_does_not():
+    with open_lab(CONFIGS / "emulated_lab_tof" / "lab.toml") as tof_lab:
+        world = tof_lab.emulated_world
+        world.place(0, (1.0, 1.0, 0.0))
+        world.place(1, (1.0 + 2 * R + 0.02, 1.0, math.pi))               # 2 cm ahead, a clear shell
+        rows = tof_lab.read_proximity()
+        assert rows[0, [0, 7]].min() > DEFAULT_THRESHOLD                  # ToF: the partner is there
+        raw = world.proximity(0)
+        assert raw[[0, 7]].max() < DEFAULT_THRESHOLD                      # its IR alone would miss it
+
+
+def test_tof_needs_an_epuck2_on_binary(tmp_path):
+    from firmware_bridge.backend import HardwareBackend
+    emu = Epuck1Emulator(model="e-puck1")
+    try:
+        with pytest.raises(ValueError, match="perception 'tof' needs e-puck2s"):
+            HardwareBackend([emu.port], perception=["tof"], watchdog_s=None)
+    finally:
+        emu.stop()
+
+
+# ---- calibrate --partner ----------------------------------------------------------------------------
+@pytest.fixture
+def partner_rig(tmp_path):
+    """A robot file, an emulated robot 0 and its partner (robot 1, no link) in one world."""
+    def make(shell: str):
+        world = EmulatedWorld(2, (1.0, 1.0), [(0.3, 0.5, 0.0), (0.9, 0.9, 0.0)], seed=5,
+                              reflectance=[1.0, ir.REFLECTANCE[shell]])
+        emu = Epuck1Emulator(seed=5, world=world, robot=0)
+        path = tmp_path / f"{shell}.toml"
+        shutil.copy(CONFIGS / "emulated_lab_ir" / "robots" / "emu-0.toml", path)
+        made.append(emu)
+
+        def place(gap):
+            world.place(1, (0.9, 0.9, 0.0) if gap is None else (0.3 + 2 * R + gap, 0.5, math.pi))
+        return path, emu, place
+    made = []
+    yield make
+    for emu in made:
+        emu.stop()
+
+
+def test_calibrate_partner_with_a_reflective_partner_writes_the_curve_and_threshold(partner_rig):
+    path, emu, place = partner_rig("skirt")
+    result = calibrate_partner(str(path), emu.port, 5, 1.0, "binary", place=place)
+    robot = load_robot(path)
+    assert robot.ir_partner_curve[0][0] == 0.0 and len(robot.ir_partner_curve) == 10
+    counts = [c for _, c in robot.ir_partner_curve]
+    assert counts[0] > 1000 and counts[0] > counts[4] > counts[-1]      # falls off with the gap
+    # the sim partner reads the controller's threshold at the detection gap: this robot reads as much
+    assert 80 < robot.ir_partner_threshold < 110 and result["ir_partner_threshold"] == robot.ir_partner_threshold
+    assert "axle_m = 0.053" in path.read_text()                             # the rest kept
+
+
+def test_calibrate_partner_refuses_a_threshold_for_a_clear_shell(partner_rig, capsys, monkeypatch):
+    path, emu, place = partner_rig("clear")
+    gaps = iter([None, *sorted(PARTNER_GAPS_M), None])
+    monkeypatch.setattr("builtins.input", lambda prompt: place(next(gaps)))
+    assert main(["calibrate", "--config", str(path), "--port", emu.port, "--partner", "--samples", "5"]) == 1
+    out, err = capsys.readouterr()
+    assert json.loads(out)["ir_partner_threshold"] is None
+    assert err.count("\n") == 1 and "within the noise" in err and "tracker" in err
+    robot = load_robot(path)
+    assert robot.ir_partner_curve is not None and robot.ir_partner_threshold is None
+
+
+def test_a_stale_tracked_pose_gives_no_reading():
+    from firmware_bridge.link import LinkError
+
+    now = [10.0]
+    tracked = TrackedProximity(2, (2.0, 1.0), clock=lambda: now[0])
+    for i, pose in enumerate(head_on(0.02)[0]):
+        tracked.update(i, 10.0, pose)
+    tracked.counts(0)
+    now[0] = 10.6                                                        # the tracker stopped reporting
+    with pytest.raises(LinkError, match="tracked pose is 0.60 s old"):
+        tracked.counts(0)
