@@ -11,6 +11,7 @@ import argparse
 import json
 import os
 import signal
+import sys
 import threading
 
 
@@ -101,6 +102,9 @@ def lab_main(connect, lab_path: str, clock_scale: float = 1.0, camera_seed: int 
                     frames.put(encode_frame(frame.seq, frame.t, frame.detections))
                 time.sleep(period)
         finally:
+            if backend.tracked is not None:      # perception 'tracker': how old the poses behind its IR were
+                print(f"lab {lab.name}: tracker perception pose age (lab s): {backend.tracked.latency_summary()}",
+                      file=sys.stderr, flush=True)
             token.undeclare()
             node.close()
             node.backend.close()
