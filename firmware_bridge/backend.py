@@ -57,6 +57,7 @@ class HardwareBackend(Backend):
         if self._gain.shape != (len(ports),) or not np.all(self._gain > 0):
             raise ValueError(f"ir_gain must give None or a factor > 0 per robot, got {ir_gain!r}")
         self.tracked = None                        # a perception.TrackedProximity, for 'tracker' robots
+        self._commanded = np.zeros((len(ports), 2))   # the last wheel speeds sent (tracker dead reckoning)
         self._links, self._drivers = [], []
         try:
             for port in ports:
@@ -106,6 +107,7 @@ class HardwareBackend(Backend):
                 try:
                     self._send_speeds(np.zeros((self.n_robots, 2)))
                     self._moving = False
+                    self._commanded = np.zeros((self.n_robots, 2))
                     self.watchdog_stops += 1
                 except LinkError:
                     pass
@@ -152,7 +154,7 @@ class HardwareBackend(Backend):
                 if self.tracked is None:
                     raise RuntimeError("perception 'tracker' needs tracked poses: set backend.tracked "
                                        "(the lab node does, from the tracker's pose topics)")
-                raw[i] = np.rint(self.tracked.counts(i))
+                raw[i] = np.rint(self.tracked.counts(i, self._commanded))
         return raw
 
     def _send_speeds(self, speeds: np.ndarray) -> None:
@@ -168,6 +170,7 @@ class HardwareBackend(Backend):
             raise LinkError("; ".join(errors))
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
+        self._commanded = np.array(speeds, dtype=np.float64)
         self._last_command = time.monotonic()
         self._moving = bool(np.any(speeds != 0))
         try:

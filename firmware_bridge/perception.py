@@ -9,7 +9,10 @@ threshold, so each source is turned into the counts the simulator would give:
 * ``tof``: e-puck2's front time-of-flight distance, read from the 0xF8 packet; the two front
   sensors (ps0, ps7) read the simulator's table at that distance, the others read nothing.
 * ``tracker``: the overhead tracker's poses of every robot, through the simulator's own ray
-  casting and table (sim_backend.ir), noise-free, walls as the arena rectangle.
+  casting and table (sim_backend.ir), noise-free, walls as the arena rectangle. A tracked pose is
+  about 0.1 s old (camera latency, frame interval, tracker, bus), and that much sensorimotor
+  latency costs the learners (docs/reproduction.md, "Lab dry run"), so each pose is first
+  advanced by the wheel speeds this robot node last commanded to that robot, over its age.
 """
 from __future__ import annotations
 
@@ -59,6 +62,7 @@ class TrackedProximity:
                  keep: int = 10_000, max_age_s: float = MAX_POSE_AGE_S):
         self.arena_size = tuple(float(v) for v in arena_size)
         self.radius = geometry.body_radius
+        self._geometry = geometry
         self._clock = clock
         self._poses = np.full((n_robots, 3), np.nan)
         self._t = np.full(n_robots, -np.inf)
@@ -73,13 +77,18 @@ class TrackedProximity:
             if t > self._t[robot]:
                 self._t[robot], self._poses[robot], self._arrived[robot] = t, pose, time.monotonic()
 
-    def counts(self, robot: int) -> np.ndarray:
+    def counts(self, robot: int, speeds=None) -> np.ndarray:
+        """The robot's 8 counts; ``speeds`` (n, 2) steps/s: each robot's commanded wheel speeds, to
+        advance its pose over its age (dead reckoning; None: the poses as tracked)."""
         with self._lock:
-            poses, t, arrived = self._poses.copy(), self._t[robot], self._arrived[robot]
+            poses, times, t, arrived = self._poses.copy(), self._t.copy(), self._t[robot], self._arrived[robot]
         if not np.isfinite(poses[robot]).all():
             self.unknown += 1
             return np.full(N_IR, NOTHING)
         seen = np.isfinite(poses).all(axis=1)             # a robot never tracked is no obstacle
+        if speeds is not None and self._clock is not None:
+            poses[seen] = self._advanced(poses[seen], np.asarray(speeds, dtype=np.float64)[seen],
+                                         np.clip(self._clock() - times[seen], 0.0, self.max_age_s))
         order = [robot] + [i for i in np.flatnonzero(seen) if i != robot]
         age = self._clock() - t if self._clock is not None else time.monotonic() - arrived
         if age > self.max_age_s:           # the tracker lost it: no reading rather than a stale one
@@ -88,6 +97,17 @@ class TrackedProximity:
         d = ir.ray_distances(poses[order][None], self.arena_size, self.radius)[0, 0]
         self.latencies_s.append(age)
         return np.clip(ir.raw_from_distance(d, 0.0), 0, IR_MAX_RAW).astype(np.float64)
+
+    def _advanced(self, poses, speeds, dt):
+        """Poses moved by (left, right) steps/s for dt seconds (constant speeds: an arc)."""
+        v, w = self._geometry.body_velocity(speeds[:, 0], speeds[:, 1])
+        th = poses[:, 2]
+        turn = w * dt
+        straight = np.abs(turn) < 1e-9
+        safe_w = np.where(straight, 1.0, w)
+        dx = np.where(straight, v * dt * np.cos(th), v / safe_w * (np.sin(th + turn) - np.sin(th)))
+        dy = np.where(straight, v * dt * np.sin(th), -v / safe_w * (np.cos(th + turn) - np.cos(th)))
+        return np.column_stack([poses[:, 0] + dx, poses[:, 1] + dy, th + turn])
 
     def latency_summary(self) -> dict:
         if not self.latencies_s:

@@ -154,3 +154,17 @@ def test_a_stale_tracked_pose_gives_no_reading():
     now[0] = 10.6                                                        # the tracker stopped reporting
     with pytest.raises(LinkError, match="tracked pose is 0.60 s old"):
         tracked.counts(0)
+
+
+def test_tracked_poses_are_advanced_by_the_commanded_speeds():
+    now = [10.1]
+    tracked = TrackedProximity(2, (2.0, 1.0), clock=lambda: now[0])
+    poses = head_on(0.06)[0]                                           # 6 cm apart: out of detection
+    for i, pose in enumerate(poses):
+        tracked.update(i, 10.0, pose)
+    still = tracked.counts(0, np.zeros((2, 2)))
+    assert np.allclose(still, tracked.counts(0))                        # standing still: as tracked
+    closing = tracked.counts(0, np.array([[1000.0, 1000.0], [1000.0, 1000.0]]))   # 0.1 s at 12.9 cm/s each
+    assert closing[[0, 7]].max() > DEFAULT_THRESHOLD > still[[0, 7]].max()
+    turned = tracked._advanced(np.array([[0.0, 0.0, 0.0]]), np.array([[-500.0, 500.0]]), np.array([0.1]))
+    assert turned[0, :2] == pytest.approx([0.0, 0.0], abs=1e-12) and turned[0, 2] > 0
