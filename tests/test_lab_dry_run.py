@@ -38,6 +38,14 @@ def test_experts_dance_in_the_dry_run_and_every_episode_starts_from_home():
         assert 270 <= s["ticks"] <= 330 and s["dropped"] == 0, s
 
 
+def test_bare_epucks_on_their_own_ir_never_dance_in_the_dry_run():
+    """The same two R experts, perceiving each other with their own IR through clear shells
+    (hw_configs/emulated_lab_ir): a partner is seen only when touching, so no meeting is a dance."""
+    with lab_stack(LAB.parent.parent / "emulated_lab_ir" / "lab.toml", clock_scale=2.0) as stack:
+        runs, _ = run_pairs_lab(stack, [0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"], log=lambda _: None)
+    assert [k for _, _, k, _ in runs[0].outcomes].count("dance") == 0
+
+
 def test_a_three_learner_chain_in_the_dry_run_switches_generations_by_brain_swap(tmp_path):
     out = tmp_path / "chain"
     assert main(["run", "chain", "--runs", "1", "--generations", "4", "--t-learn", "30s", "--initial", "R",
