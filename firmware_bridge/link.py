@@ -7,7 +7,7 @@ for ``quiet_s`` (GCtronic's epuck_driver_cpp waits for 0.5 s of silence) and the
 again. The handshake first sends zero bytes: a robot left inside an unfinished binary chain
 (a connection dropped mid-exchange) takes them as payload and terminator, an idle one ignores
 them (Asercom.c / Asercom2.c main loop), so no robot needs a power cycle.
-A lost or short reply is retried after a resync. A lost *port* (pyserial's
+A lost *port* (pyserial's
 SerialException: the rfcomm link dropped, the robot switched off) is reopened
 with exponential backoff, the handshake is redone and the request sent again;
 when the attempts are used up the caller gets a LinkError, and the next call
@@ -40,14 +40,6 @@ class ModelMismatch(LinkError):
     """The robot's version reply names another model than the one configured."""
 
 
-def no_version_reply(heard: bytes) -> str:
-    """What the silence (or the noise) in place of a version reply says about the robot's selector."""
-    if not heard:
-        return f"no answer to V: is the robot on and in range, on the right selector? ({SELECTOR_HINT})"
-    return (f"the robot sent {heard[:40]!r} but no sercom version reply: it is probably on a demo selector, "
-            f"not the sercom one ({SELECTOR_HINT})")
-
-
 QUIET_S = 0.5            # GCtronic epuck_driver_cpp clearCommunicationBuffer(): 0.5 s of silence
 MAX_DRAIN_S = 5.0        # a link that never goes quiet is not a robot answering requests
 # The largest binary payload of either firmware is 35 bytes (e-puck1 'w', RGB panel); one more zero
@@ -56,6 +48,14 @@ UNWIND = bytes(36)
 
 SELECTOR_HINT = ("e-puck1 answers on selector 3 (GCtronic main_c.c); e-puck2 on selector 3 over Bluetooth "
                  "and 8 over USB (main.c), and on selector 0 it runs the Aseba VM, which answers only on CAN")
+
+
+def no_version_reply(heard: bytes) -> str:
+    """What the silence (or the noise) in place of a version reply says about the robot's selector."""
+    if not heard:
+        return f"no answer to V: is the robot on and in range, on the right selector? ({SELECTOR_HINT})"
+    return (f"the robot sent {heard[:40]!r} but no sercom version reply: it is probably on a demo selector, "
+            f"not the sercom one ({SELECTOR_HINT})")
 
 
 @dataclass(frozen=True)
