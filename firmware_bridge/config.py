@@ -15,6 +15,8 @@ from msgspec import Meta
 
 MODELS = ("e-puck1", "e-puck2")
 TRANSPORTS = ("serial", "can")
+PERCEPTIONS = ("ir", "tof", "tracker")     # where a robot's proximity input comes from (firmware_bridge.perception)
+SHELLS = ("clear", "skirt")                # what the robot shows the others' IR (sim_backend.ir.REFLECTANCE)
 EMULATED = "emulated"              # a port that starts a firmware emulator (firmware_bridge.emulator)
 # the e-puck body: 71 mm across (Webots model table; docs/reference epuck.md, "Body"), as sim_backend/epuck.py
 BODY_RADIUS_M = 0.0355
@@ -55,12 +57,23 @@ class CalibrationTable(_Table):
     wheel_radius_m: _between(0.01, 0.03) = 0.0205
     axle_m: _between(0.03, 0.08) = 0.053
     ir_baseline: Annotated[tuple[Count, ...], Meta(min_length=8, max_length=8)] | None = None
+    # ((gap_m, counts), ...) of another e-puck at known gaps, and the counts at the simulator's detection
+    # gap (python -m firmware_bridge calibrate --partner)
+    ir_partner_curve: Annotated[tuple[tuple[Annotated[float, Meta(ge=0, lt=1)], Annotated[float, Meta(ge=0, le=4095)]], ...],
+                                Meta(min_length=2)] | None = None
+    ir_partner_threshold: Annotated[int, Meta(ge=1, le=4095)] | None = None
+
+
+class PerceptionTable(_Table):
+    source: Literal["ir", "tof", "tracker"] = "ir"     # where the proximity input comes from
+    shell: Literal["clear", "skirt"] = "clear"         # what this robot shows the others' IR
 
 
 class RobotFile(_Table):
     robot: RobotTable
     transport: TransportTable
     calibration: CalibrationTable = CalibrationTable()
+    perception: PerceptionTable = PerceptionTable()
 
 
 # ---- lab.toml -----------------------------------------------------------------------------------
@@ -107,6 +120,10 @@ class RobotConfig:
     wheel_radius_m: float
     axle_m: float
     ir_baseline: tuple | None     # 8 counts read with nothing in range (calibrate); None: not calibrated
+    perception: str = "ir"        # [perception] source
+    shell: str = "clear"          # [perception] shell
+    ir_partner_curve: tuple | None = None     # ((gap_m, counts), ...) from calibrate --partner
+    ir_partner_threshold: int | None = None   # counts at the simulator's detection gap (calibrate --partner)
 
     @property
     def ir_offsets(self) -> tuple:
@@ -134,7 +151,8 @@ def load_robot(path) -> RobotConfig:
                           "(rerun python -m firmware_bridge calibrate, or rename the key)")
     f = _convert(path, data, RobotFile)
     return RobotConfig(path=path, **msgspec.structs.asdict(f.robot), transport=f.transport.kind,
-                       port=f.transport.port, **msgspec.structs.asdict(f.calibration))
+                       port=f.transport.port, **msgspec.structs.asdict(f.calibration),
+                       perception=f.perception.source, shell=f.perception.shell)
 
 
 def load_lab(path) -> LabConfig:

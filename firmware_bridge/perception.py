@@ -1,0 +1,132 @@
+"""Where each robot's proximity input comes from: ``ir``, ``tof`` or ``tracker`` (docs/lab.md, "Perception").
+
+The controller sees 8 IR counts per robot whatever the source, judged against the simulator's
+threshold, so each source is turned into the counts the simulator would give:
+
+* ``ir``: the robot's own IR (minus its ``ir_baseline``), times ``ir_gain`` when
+  ``calibrate --partner`` found the counts at which this robot sees another one at the
+  simulator's detection gap (gain = simulator threshold / those counts).
+* ``tof``: e-puck2's front time-of-flight distance, read from the 0xF8 packet; the two front
+  sensors (ps0, ps7) read the simulator's table at that distance, the others read nothing.
+* ``tracker``: the overhead tracker's poses of every robot, through the simulator's own ray
+  casting and table (sim_backend.ir), noise-free, walls as the arena rectangle. A tracked pose is
+  about 0.1 s old (camera latency, frame interval, tracker, bus), and that much sensorimotor
+  latency costs the learners (docs/reproduction.md, "Lab dry run"), so each pose is first
+  advanced by the wheel speeds this robot node last commanded to that robot, over its age.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import numpy as np
+
+from controller.backend import IR_MAX_RAW, N_IR
+from controller.proximity import DEFAULT_THRESHOLD
+from sim_backend import ir
+from sim_backend.epuck import EpuckGeometry
+
+from .link import LinkError
+
+SOURCES = ("ir", "tof", "tracker")
+NOTHING = float(ir.raw_from_distance(np.inf, 0.0))       # the table's floor: what a sensor reads with nothing near
+FRONT = (0, 7)                                           # ps0 and ps7 look 17 degrees either side of the ToF axis
+TOF_OUT_OF_RANGE_MM = 8000
+MAX_POSE_AGE_S = 0.5        # a pose older than this is a lost robot (the camera runs at 30 fps)
+
+
+def tof_counts(tof_mm: int) -> np.ndarray:
+    """8 counts from one ToF distance: the front pair at that distance, the rest at the floor."""
+    counts = np.full(N_IR, NOTHING)
+    if 0 < tof_mm < TOF_OUT_OF_RANGE_MM:
+        counts[list(FRONT)] = ir.raw_from_distance(tof_mm / 1000.0, 0.0)
+    return counts
+
+
+def partner_gain(threshold: int | None) -> float:
+    """The factor that puts a robot's partner-detection counts on the simulator's threshold."""
+    return 1.0 if threshold is None else DEFAULT_THRESHOLD / float(threshold)
+
+
+class TrackedProximity:
+    """The latest tracked pose of every robot -> the simulator's IR counts for each of them.
+
+    ``update`` is called from a bus callback thread, ``counts`` from the robot node's reads.
+    ``latencies_s``: for each computed row, the age of the robot's own pose used: ``clock()`` minus
+    its capture time when ``clock`` runs on the tracker's clock (the emulated world's), else the wall
+    seconds since it arrived (the bus and this node only, not the camera and the tracker).
+    """
+
+    def __init__(self, n_robots: int, arena_size, clock=None, geometry: EpuckGeometry = EpuckGeometry(),
+                 keep: int = 10_000, max_age_s: float = MAX_POSE_AGE_S):
+        self.arena_size = tuple(float(v) for v in arena_size)
+        self.radius = geometry.body_radius
+        self._geometry = geometry
+        self._clock = clock
+        self._poses = np.full((n_robots, 3), np.nan)
+        self._t = np.full(n_robots, -np.inf)
+        self._arrived = np.full(n_robots, -np.inf)
+        self._lock = threading.Lock()
+        self.latencies_s: deque = deque(maxlen=keep)
+        self.unknown = 0                       # rows asked for before the robot's first tracked pose
+        self.max_age_s = max_age_s
+
+    def update(self, robot: int, t: float, pose) -> None:
+        with self._lock:
+            if t > self._t[robot]:
+                self._t[robot], self._poses[robot], self._arrived[robot] = t, pose, time.monotonic()
+
+    def counts(self, robot: int, speeds=None) -> np.ndarray:
+        """The robot's 8 counts; ``speeds`` (n, 2) steps/s: each robot's commanded wheel speeds, to
+        advance its pose over its age (dead reckoning; None: the poses as tracked)."""
+        with self._lock:
+            poses, times, t, arrived = self._poses.copy(), self._t.copy(), self._t[robot], self._arrived[robot]
+        if not np.isfinite(poses[robot]).all():
+            self.unknown += 1
+            return np.full(N_IR, NOTHING)
+        seen = np.isfinite(poses).all(axis=1)             # a robot never tracked is no obstacle
+        if speeds is not None and self._clock is not None:
+            poses[seen] = self._advanced(poses[seen], np.asarray(speeds, dtype=np.float64)[seen],
+                                         np.clip(self._clock() - times[seen], 0.0, self.max_age_s))
+        order = [robot] + [i for i in np.flatnonzero(seen) if i != robot]
+        age = self._clock() - t if self._clock is not None else time.monotonic() - arrived
+        if age > self.max_age_s:           # the tracker lost it: no reading rather than a stale one
+            raise LinkError(f"perception 'tracker': robot {robot}'s newest tracked pose is {age:.2f} s old "
+                            f"(more than {self.max_age_s} s): camera, markers, tracker node?")
+        d = ir.ray_distances(poses[order][None], self.arena_size, self.radius)[0, 0]
+        self.latencies_s.append(age)
+        return np.clip(ir.raw_from_distance(d, 0.0), 0, IR_MAX_RAW).astype(np.float64)
+
+    def _advanced(self, poses, speeds, dt):
+        """Poses moved by (left, right) steps/s for dt seconds (constant speeds: an arc)."""
+        v, w = self._geometry.body_velocity(speeds[:, 0], speeds[:, 1])
+        th = poses[:, 2]
+        turn = w * dt
+        straight = np.abs(turn) < 1e-9
+        safe_w = np.where(straight, 1.0, w)
+        dx = np.where(straight, v * dt * np.cos(th), v / safe_w * (np.sin(th + turn) - np.sin(th)))
+        dy = np.where(straight, v * dt * np.sin(th), -v / safe_w * (np.cos(th + turn) - np.cos(th)))
+        return np.column_stack([poses[:, 0] + dx, poses[:, 1] + dy, th + turn])
+
+    def latency_summary(self) -> dict:
+        if not self.latencies_s:
+            return {"n": 0}
+        lat = np.asarray(self.latencies_s)
+        return {"n": int(lat.size), "median_s": float(np.median(lat)), "p95_s": float(np.percentile(lat, 95)),
+                "max_s": float(lat.max())}
+
+
+def subscribe_tracked(session, tracked: TrackedProximity, prefixes) -> list:
+    """Feed ``tracked`` from the tracker's pose topics (one per robot prefix, in robot order)."""
+    from controller import messages as m
+    from controller.topics import topic
+
+    def on_pose(robot, sample):
+        try:
+            msg = m.decode(sample.payload.to_bytes(), expect=m.POSE)
+        except m.MessageError:
+            return
+        tracked.update(robot, msg.t, msg.values)
+    return [session.declare_subscriber(topic(p, "pose"), lambda s, i=i: on_pose(i, s))
+            for i, p in enumerate(prefixes)]
