@@ -17,7 +17,7 @@ from controller.behaviours import ActionParams
 from controller.params import BrainParams
 
 from . import results
-from .cli import non_negative_int, positive_int
+from .flag_types import non_negative_int, positive_int
 from .durations import seconds
 from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig
 

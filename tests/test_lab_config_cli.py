@@ -25,7 +25,7 @@ def broken_lab(tmp_path, robot_edit=None, lab_edit=None) -> Path:
 
 @pytest.mark.parametrize("experiment, robot_edit, lab_edit, expected", [
     ("pair", lambda t: t.replace("axle_m", "axle_mm"), None, "robots/emu-1.toml: calibration.axle_mm: unknown key"),
-    ("pair", lambda t: t + "ir_basline = [0, 0, 0, 0, 0, 0, 0, 0]\n", None,
+    ("pair", lambda t: t.replace("[calibration]\n", "[calibration]\nir_basline = [0, 0, 0, 0, 0, 0, 0, 0]\n"), None,
      "robots/emu-1.toml: calibration.ir_basline: unknown key"),
     ("pair", lambda t: t.replace("marker_id = 1", "marker_id = 0"), None,
      "lab.toml: robots[1]: emu-1.toml has the same marker_id (0) as emu-0.toml"),
