@@ -15,6 +15,8 @@ from msgspec import Meta
 
 MODELS = ("e-puck1", "e-puck2")
 TRANSPORTS = ("serial", "can")
+PERCEPTIONS = ("ir", "tof", "tracker")     # where a robot's proximity input comes from (firmware_bridge.perception)
+SHELLS = ("clear", "skirt")                # what the robot shows the others' IR (sim_backend.ir.REFLECTANCE)
 EMULATED = "emulated"              # a port that starts a firmware emulator (firmware_bridge.emulator)
 # the e-puck body: 71 mm across (Webots model table; docs/reference epuck.md, "Body"), as sim_backend/epuck.py
 BODY_RADIUS_M = 0.0355
@@ -55,12 +57,22 @@ class CalibrationTable(_Table):
     wheel_radius_m: _between(0.01, 0.03) = 0.0205
     axle_m: _between(0.03, 0.08) = 0.053
     ir_baseline: Annotated[tuple[Count, ...], Meta(min_length=8, max_length=8)] | None = None
+    # calibrate --partner (issue 12): (gap_m, counts) pairs, and the counts at the simulator's detection gap
+    ir_partner_curve: Annotated[tuple[tuple[Annotated[float, Meta(ge=0, lt=1)], Annotated[float, Meta(ge=0, le=4095)]],
+                                      ...], Meta(min_length=2)] | None = None
+    ir_partner_threshold: Annotated[int, Meta(ge=1, le=4095)] | None = None
+
+
+class PerceptionTable(_Table):
+    source: Literal["ir", "tof", "tracker"] = "ir"     # where the proximity input comes from
+    shell: Literal["clear", "skirt"] = "clear"         # what the robot shows the others' IR
 
 
 class RobotFile(_Table):
     robot: RobotTable
     transport: TransportTable
     calibration: CalibrationTable = CalibrationTable()
+    perception: PerceptionTable = PerceptionTable()
 
 
 # ---- lab.toml -----------------------------------------------------------------------------------
@@ -107,6 +119,10 @@ class RobotConfig:
     wheel_radius_m: float
     axle_m: float
     ir_baseline: tuple | None     # 8 counts read with nothing in range (calibrate); None: not calibrated
+    ir_partner_curve: tuple | None = None     # ((gap_m, counts), ...) from calibrate --partner
+    ir_partner_threshold: int | None = None   # counts at the simulator's detection gap (calibrate --partner)
+    perception: str = "ir"        # [perception] source
+    shell: str = "clear"          # [perception] shell
 
     @property
     def ir_offsets(self) -> tuple:
@@ -134,7 +150,8 @@ def load_robot(path) -> RobotConfig:
                           "(rerun python -m firmware_bridge calibrate, or rename the key)")
     f = _convert(path, data, RobotFile)
     return RobotConfig(path=path, **msgspec.structs.asdict(f.robot), transport=f.transport.kind,
-                       port=f.transport.port, **msgspec.structs.asdict(f.calibration))
+                       port=f.transport.port, **msgspec.structs.asdict(f.calibration),
+                       perception=f.perception.source, shell=f.perception.shell)
 
 
 def load_lab(path) -> LabConfig:
@@ -199,6 +216,16 @@ def _read_toml(path: Path) -> dict:
         raise ConfigError(f"{path}: cannot read: {exc}") from None
 
 
+# what a key must be, said whole (msgspec names only the first bound or item that failed)
+HINTS = {
+    "calibration.ir_baseline": "must be 8 integers in 0..4095",
+    "calibration.ir_partner_curve": "must be at least 2 [gap_m, counts] pairs, gap 0..1 m, counts 0..4095",
+    "calibration.ir_partner_threshold": "must be an integer in 1..4095",
+    "arena.corners_px": "must be 4 [x, y] pixel pairs (the arena's corners in the camera image)",
+    "arena.width_m": "must be a number between 0.2 and 20", "arena.height_m": "must be a number between 0.2 and 20",
+    "calibration.wheel_radius_m": "must be a number between 0.01 and 0.03",
+    "calibration.axle_m": "must be a number between 0.03 and 0.08",
+}
 _AT = re.compile(r"^(?P<what>.*?)(?: - at `\$(?P<at>[^`]*)`)?$", re.S)
 _FIELD = re.compile(r"^Object (?P<kind>contains unknown|missing required) field `(?P<name>[^`]*)`$")
 
@@ -218,6 +245,12 @@ def _explain(message: str, data, schema) -> str:
     if field:
         key = f"{at}.{field['name']}" if at else field["name"]
         return f"{key}: {'unknown key' if field['kind'] == 'contains unknown' else 'missing'}"
+    key = re.sub(r"\[\d+\].*$", "", at)
+    if key in HINTS:
+        value = data
+        for part in key.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        return f"{key}: {HINTS[key]}, got {value!r}"
     parts = [int(p) if p.isdigit() else p for p in re.findall(r"[^.\[\]]+", at)]
     value, kind = data, schema
     for part in parts:

@@ -38,12 +38,18 @@ ROBOT = """[robot]\nid = "r1"\nmodel = "e-puck1"\nmarker_id = 1\n[transport]\nki
     (ROBOT.replace("marker_id = 1", "marker_id = -1"), "robot.marker_id", "must be int >= 0, got -1"),
     (ROBOT.replace('port = "/dev/x"\n', ""), "transport.port", "missing"),
     (ROBOT.replace('port = "/dev/x"', 'port = ""'), "transport.port", "length >= 1, got ''"),
-    (ROBOT + "[calibration]\naxle_m = 0.5\n", "calibration.axle_m", "must be float < 0.08, got 0.5"),
-    (ROBOT + "[calibration]\naxle_m = nan\n", "calibration.axle_m", "must be float > 0.03, got nan"),
-    (ROBOT + "[calibration]\nir_baseline = [1, 2]\n", "calibration.ir_baseline", "length >= 8"),
-    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 4096]\n", "calibration.ir_baseline[7]", "<= 4095"),
-    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, -1]\n", "calibration.ir_baseline[7]", ">= 0"),
-    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 1.5]\n", "calibration.ir_baseline[7]", "must be int"),
+    (ROBOT + "[calibration]\naxle_m = 0.5\n", "calibration.axle_m", "between 0.03 and 0.08, got 0.5"),
+    (ROBOT + "[calibration]\naxle_m = nan\n", "calibration.axle_m", "between 0.03 and 0.08, got nan"),
+    (ROBOT + "[calibration]\nir_baseline = [1, 2]\n", "calibration.ir_baseline", "must be 8 integers in 0..4095, got [1, 2]"),
+    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 4096]\n", "calibration.ir_baseline", "0..4095"),
+    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, -1]\n", "calibration.ir_baseline", "0..4095"),
+    (ROBOT + "[calibration]\nir_baseline = [0, 0, 0, 0, 0, 0, 0, 1.5]\n", "calibration.ir_baseline", "integers"),
+    (ROBOT + "[perception]\nsource = \"camera\"\n", "perception.source", "must be one of ir, tof, tracker"),
+    (ROBOT + "[perception]\nshell = \"mirror\"\n", "perception.shell", "must be one of clear, skirt"),
+    (ROBOT + "[perception]\nsorce = \"ir\"\n", "perception.sorce", "unknown key"),
+    (ROBOT + "[calibration]\nir_partner_curve = [[0.01, 300]]\n", "calibration.ir_partner_curve", "at least 2"),
+    (ROBOT + "[calibration]\nir_partner_curve = [[0.01, 300], [1.5, 2]]\n", "calibration.ir_partner_curve", "gap 0..1 m"),
+    (ROBOT + "[calibration]\nir_partner_threshold = 0\n", "calibration.ir_partner_threshold", "1..4095"),
     (ROBOT + "[calibration]\nir_offsets = [0, 0, 0, 0, 0, 0, 0, 0]\n", "calibration.ir_offsets", "renamed"),
     # a misspelt key is an error, not silently ignored (the robot would run uncalibrated without a word)
     (ROBOT + "[calibration]\nir_basline = [0, 0, 0, 0, 0, 0, 0, 0]\n", "calibration.ir_basline", "unknown key"),
@@ -68,7 +74,8 @@ TWO_POSES = pose(0.3) + pose(0.7)
 
 
 @pytest.mark.parametrize("text, message", [
-    (LAB.replace("width_m = 1.0", "width_m = -1.0") + TWO_POSES, "lab.toml: arena.width_m: must be float > 0.2, got -1.0"),
+    (LAB.replace("width_m = 1.0", "width_m = -1.0") + TWO_POSES, "lab.toml: arena.width_m: must be a number between 0.2 and 20, got -1.0"),
+    (LAB.replace("height_m = 1.0", "height_m = 1.0\ncorners_px = [[1, 2]]") + TWO_POSES, "lab.toml: arena.corners_px: must be 4 [x, y]"),
     (LAB + pose(5.0) + pose(0.7), "lab.toml: start_poses[0]: (5.0, 0.5) puts the robot"),
     (LAB + pose(0.01) + pose(0.7), "lab.toml: start_poses[0]: (0.01, 0.5) puts the robot (radius 0.0355 m) outside"),
     (LAB.replace('"r2.toml"', '"missing.toml"') + TWO_POSES, "missing.toml: file not found"),
@@ -118,3 +125,13 @@ def test_a_lab_run_needs_a_start_pose_per_robot(tmp_path):
 def test_a_missing_lab_file_is_named(tmp_path):
     with pytest.raises(ConfigError, match="file not found"):
         load_lab(tmp_path / "nope.toml")
+
+
+def test_perception_and_partner_calibration_load(tmp_path):
+    path = write(tmp_path, "r.toml", ROBOT + "[calibration]\nir_partner_curve = [[0, 300], [0.02, 100.5]]\n"
+                 "ir_partner_threshold = 90\n[perception]\nsource = \"tof\"\nshell = \"skirt\"\n")
+    robot = load_robot(path)
+    assert (robot.perception, robot.shell, robot.ir_partner_threshold) == ("tof", "skirt", 90)
+    assert robot.ir_partner_curve == ((0.0, 300.0), (0.02, 100.5))
+    plain = load_robot(write(tmp_path, "plain.toml", ROBOT))
+    assert (plain.perception, plain.shell, plain.ir_partner_curve, plain.ir_partner_threshold) == ("ir", "clear", None, None)
