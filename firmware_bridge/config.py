@@ -57,15 +57,16 @@ class CalibrationTable(_Table):
     wheel_radius_m: _between(0.01, 0.03) = 0.0205
     axle_m: _between(0.03, 0.08) = 0.053
     ir_baseline: Annotated[tuple[Count, ...], Meta(min_length=8, max_length=8)] | None = None
-    # calibrate --partner (issue 12): (gap_m, counts) pairs, and the counts at the simulator's detection gap
-    ir_partner_curve: Annotated[tuple[tuple[Annotated[float, Meta(ge=0, lt=1)], Annotated[float, Meta(ge=0, le=4095)]],
-                                      ...], Meta(min_length=2)] | None = None
+    # ((gap_m, counts), ...) of another e-puck at known gaps, and the counts at the simulator's detection
+    # gap (python -m firmware_bridge calibrate --partner)
+    ir_partner_curve: Annotated[tuple[tuple[Annotated[float, Meta(ge=0, lt=1)], Annotated[float, Meta(ge=0, le=4095)]], ...],
+                                Meta(min_length=2)] | None = None
     ir_partner_threshold: Annotated[int, Meta(ge=1, le=4095)] | None = None
 
 
 class PerceptionTable(_Table):
     source: Literal["ir", "tof", "tracker"] = "ir"     # where the proximity input comes from
-    shell: Literal["clear", "skirt"] = "clear"         # what the robot shows the others' IR
+    shell: Literal["clear", "skirt"] = "clear"         # what this robot shows the others' IR
 
 
 class RobotFile(_Table):
@@ -119,10 +120,10 @@ class RobotConfig:
     wheel_radius_m: float
     axle_m: float
     ir_baseline: tuple | None     # 8 counts read with nothing in range (calibrate); None: not calibrated
-    ir_partner_curve: tuple | None = None     # ((gap_m, counts), ...) from calibrate --partner
-    ir_partner_threshold: int | None = None   # counts at the simulator's detection gap (calibrate --partner)
     perception: str = "ir"        # [perception] source
     shell: str = "clear"          # [perception] shell
+    ir_partner_curve: tuple | None = None     # ((gap_m, counts), ...) from calibrate --partner
+    ir_partner_threshold: int | None = None   # counts at the simulator's detection gap (calibrate --partner)
 
     @property
     def ir_offsets(self) -> tuple:
