@@ -396,6 +396,11 @@ def test_lab_files_writes_a_loadable_router_config_and_a_client_config_per_user(
     client = load_config(out / "clients" / "world.json5")
     assert json.loads(client.get_json("transport/auth/usrpwd/password")) == passwords["world"]
     assert len(set(passwords.values())) == len(users)                  # a password of its own per user
+    dry = tmp_path / "dry"
+    assert main(["lab-files", "--arena", "emulated-lab", "--robot", "emu-0", "--robot", "emu-1", "--emulated-camera",
+                 "--connect", "tls/127.0.0.1:7447", "--out", str(dry)]) == 0
+    assert json.loads(load_config(dry / "router.json5").get_json("access_control")) == normalized_acl(
+        bus_acl([RobotNodeUser("lab", ("emulated-lab/emu-0", "emulated-lab/emu-1"), camera=True)]))
     for argv, why in ((["--world", "1", "--connect", "tcp/127.0.0.1:7447"], "tls/ (or quic/) endpoints"),
                       (["--world", "0", "--connect", "tls/127.0.0.1:7447"], "--world must be at least 1"),
                       (["--arena", "lab", "--robot", "a/b", "--connect", "tls/h:1"], "robot id 'a/b'"),
