@@ -217,6 +217,16 @@ def _read_toml(path: Path) -> dict:
         raise ConfigError(f"{path}: cannot read: {exc}") from None
 
 
+# what a key must be, said whole (msgspec names only the first bound or item that failed)
+HINTS = {
+    "calibration.ir_baseline": "must be 8 integers in 0..4095",
+    "calibration.ir_partner_curve": "must be at least 2 [gap_m, counts] pairs, gap 0..1 m, counts 0..4095",
+    "calibration.ir_partner_threshold": "must be an integer in 1..4095",
+    "arena.corners_px": "must be 4 [x, y] pixel pairs (the arena's corners in the camera image)",
+    "arena.width_m": "must be a number between 0.2 and 20", "arena.height_m": "must be a number between 0.2 and 20",
+    "calibration.wheel_radius_m": "must be a number between 0.01 and 0.03",
+    "calibration.axle_m": "must be a number between 0.03 and 0.08",
+}
 _AT = re.compile(r"^(?P<what>.*?)(?: - at `\$(?P<at>[^`]*)`)?$", re.S)
 _FIELD = re.compile(r"^Object (?P<kind>contains unknown|missing required) field `(?P<name>[^`]*)`$")
 
@@ -236,6 +246,12 @@ def _explain(message: str, data, schema) -> str:
     if field:
         key = f"{at}.{field['name']}" if at else field["name"]
         return f"{key}: {'unknown key' if field['kind'] == 'contains unknown' else 'missing'}"
+    key = re.sub(r"\[\d+\].*$", "", at)
+    if key in HINTS:
+        value = data
+        for part in key.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        return f"{key}: {HINTS[key]}, got {value!r}"
     parts = [int(p) if p.isdigit() else p for p in re.findall(r"[^.\[\]]+", at)]
     value, kind = data, schema
     for part in parts:
