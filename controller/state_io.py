@@ -32,6 +32,12 @@ NPY_HEADER_BYTES = 4096       # room for a member's .npy header (numpy writes 12
 # members are read only if stored or deflated: zipfile inflates deflate in bounded steps and stops at
 # the declared size, but decompresses a bzip2 or LZMA chunk whole before cutting it (a bomb's way in)
 _COMPRESSIONS = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED)
+# Written byte-reproducibly: the same state gives the same bytes on any machine, at any time. Members are
+# stored uncompressed (deflate's output depends on the zlib build: zlib-ng and zlib differ), in a fixed
+# order (manifest first, then ARRAY_SPECS' order), with a fixed timestamp (the ZIP epoch), host system
+# (Unix) and permissions (0644); zipfile would otherwise stamp each member with the local time.
+ZIP_DATE_TIME = (1980, 1, 1, 0, 0, 0)
+_MEMBER_MODE = 0o100644 << 16
 # What zipfile and numpy raise on corrupt input (found by tests/test_fuzz_parsers.py): corrupt deflate
 # data is a zlib.error, an unknown zip or compression version NotImplementedError, an encrypted member
 # RuntimeError; a corrupt .npy header reaches numpy's header parser as SyntaxError or TokenError.
@@ -51,14 +57,22 @@ def to_bytes(state: NeuralState, network: Network, params: BrainParams, meta: di
         "arrays": {k: {"dtype": str(v.dtype), "shape": list(v.shape)} for k, v in state.arrays().items()},
         "meta": meta or {},
     }
+    arrays = state.arrays()
     buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("manifest.json", json.dumps(manifest, indent=1, sort_keys=True))
-        for name, value in state.arrays().items():
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+        _write_member(zf, "manifest.json", json.dumps(manifest, indent=1, sort_keys=True).encode())
+        for name in ARRAY_SPECS:
             member = io.BytesIO()
-            np.lib.format.write_array(member, np.ascontiguousarray(value), allow_pickle=False)
-            zf.writestr(f"{name}.npy", member.getvalue())
+            little = arrays[name].astype(arrays[name].dtype.newbyteorder("<"), copy=False)   # on any host
+            np.lib.format.write_array(member, np.ascontiguousarray(little), allow_pickle=False)
+            _write_member(zf, f"{name}.npy", member.getvalue())
     return buf.getvalue()
+
+
+def _write_member(zf: zipfile.ZipFile, name: str, data: bytes) -> None:
+    info = zipfile.ZipInfo(name, date_time=ZIP_DATE_TIME)
+    info.compress_type, info.create_system, info.external_attr = zipfile.ZIP_STORED, 3, _MEMBER_MODE
+    zf.writestr(info, data)
 
 
 def from_bytes(data: bytes, source: str = "<bytes>") -> tuple[NeuralState, Network, BrainParams, dict]:

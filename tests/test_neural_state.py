@@ -205,3 +205,24 @@ def test_only_stored_or_deflated_members_are_read():
         for info in src.infolist():
             dst.writestr(info.filename, src.read(info))
     assert state_io.from_bytes(stored.getvalue())[0].equals(state_io.from_bytes(good)[0])
+
+
+def test_the_same_state_gives_the_same_bytes_at_any_time(monkeypatch, tmp_path):
+    """Byte-reproducible files (issue 17): no member carries the time it was written; a save, load and
+    save again gives the same file; members are in the documented order, stored, dated 1980-01-01."""
+    import time as time_module
+    brain = exercised_brain()
+    monkeypatch.setattr(time_module, "time", lambda: 1_700_000_000.0)    # zipfile's default member date
+    first = brain.to_bytes(meta={"seed": 3})
+    monkeypatch.setattr(time_module, "time", lambda: 1_800_000_000.0)
+    assert brain.to_bytes(meta={"seed": 3}) == first
+    monkeypatch.undo()
+    path, again = tmp_path / "a.npz", tmp_path / "b.npz"
+    brain.save(path, meta={"seed": 3})
+    Brain.load(path).save(again, meta=state_io.load(path)[3])
+    assert path.read_bytes() == again.read_bytes() == first
+    with zipfile.ZipFile(io.BytesIO(first)) as zf:
+        infos = zf.infolist()
+    assert [i.filename for i in infos] == ["manifest.json"] + [f"{name}.npy" for name in state_io.ARRAY_SPECS]
+    assert {(i.date_time, i.compress_type, i.create_system, i.external_attr >> 16) for i in infos} == {
+        ((1980, 1, 1, 0, 0, 0), zipfile.ZIP_STORED, 3, 0o100644)}
