@@ -13,14 +13,13 @@ first, which keeps a lockstep run in the in-process order.
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 
 import numpy as np
 
 from controller import messages as m
-from controller.bus import publisher, query_payload
+from controller.bus import Refused, control_command, publisher, query_payload, reply_exception, reply_json
 from controller.inbox import Inbox, drained, guarded
 from controller.topics import alive_key, topic
 
@@ -136,15 +135,15 @@ class ObserverNode:
     # ---- control ---------------------------------------------------------------
     def _on_control(self, key: str, query) -> None:
         try:
-            cmd = json.loads(query_payload(query) or b"{}")
+            cmd = control_command(query_payload(query))
             op = cmd.get("op")
             if op not in OPS:
-                raise ValueError(f"unknown control op {op!r}; known: {', '.join(OPS)}")
-            if op != "configure" and op != "stop" and self.observer is None and op != "status":
-                raise ValueError("the observer is not configured yet")
-        except (ValueError, TypeError, AttributeError) as exc:
+                raise Refused("unknown_op", f"unknown control op {op!r}; known: {', '.join(OPS)}")
+            if op not in ("configure", "status", "stop") and self.observer is None:
+                raise Refused("not_configured", "the observer is not configured yet")
+        except (ValueError, TypeError) as exc:
             with query:
-                query.reply_err(json.dumps({"ok": False, "error": str(exc)}))
+                reply_exception(query, exc)
             return
         self._deferred.append((key, query, cmd))
         self._serve_deferred()
@@ -157,9 +156,9 @@ class ObserverNode:
                 continue
             with query:
                 try:
-                    query.reply(key, json.dumps(self._apply(cmd)))
+                    reply_json(query, key, self._apply(cmd))
                 except (ValueError, TypeError, KeyError) as exc:
-                    query.reply_err(json.dumps({"ok": False, "error": f"{type(exc).__name__}: {exc}"}))
+                    reply_exception(query, exc)
         self._deferred = waiting
 
     def _apply(self, cmd: dict) -> dict:

@@ -7,6 +7,10 @@ a query whose payload is such an archive sets it. Queries are read from a
 channel by the controller's own loop between ticks (never inside a Zenoh
 callback), so a new state is applied only between Euler steps; it is fully
 validated first, and a rejected state leaves the running brain untouched.
+
+Every refusal on the bus is one format (docs/bus.md, "Replies"): a Zenoh *error* reply (never an ok
+reply) whose payload is UTF-8 JSON ``{"ok": false, "error": "<code>", "message": "<one line>"}`` with
+encoding ``application/json``; the codes are ERROR_CODES.
 """
 from __future__ import annotations
 
@@ -15,7 +19,91 @@ import time
 
 import zenoh
 
+from .backend import NotSupported
+from .messages import MessageError
 from .state import StateError
+
+ERROR_CODES = {
+    "invalid_request": "the request's payload or a field of it is wrong (JSON, size, type, range, missing)",
+    "malformed_message": "a bus message in the request fails its checks (magic, version, type, length)",
+    "unknown_op": "a control command whose op this node does not know",
+    "not_configured": "the node must be configured first",
+    "not_supported": "the robot's backend cannot do this (e.g. true poses of a real robot)",
+    "invalid_state": "a neural-state archive refused by a brain set; the running brain is untouched",
+    "no_neural_state": "a brain get/set on a rule-based expert, which has no neural state",
+    "step_timeout": "a lockstep step: a controller did not answer in time; the robots are stopped",
+    "internal": "the node failed handling the request (its stderr has the traceback); it goes on",
+}
+
+
+class Refused(ValueError):
+    """A request refused with one of ERROR_CODES."""
+
+    def __init__(self, code: str, message: str):
+        assert code in ERROR_CODES, code
+        super().__init__(message)
+        self.code = code
+
+
+def error_code(exc: BaseException) -> str:
+    if isinstance(exc, Refused):
+        return exc.code
+    if isinstance(exc, NotSupported):
+        return "not_supported"
+    if isinstance(exc, StateError):
+        return "invalid_state"
+    if isinstance(exc, MessageError):
+        return "malformed_message"
+    if isinstance(exc, (ValueError, TypeError, KeyError, IndexError)):
+        return "invalid_request"
+    return "internal"
+
+
+def reply_error(query, code: str, message: str) -> None:
+    """Answer ``query`` with the bus's one error format."""
+    assert code in ERROR_CODES, code
+    query.reply_err(json.dumps({"ok": False, "error": code, "message": message}),
+                    encoding=zenoh.Encoding.APPLICATION_JSON)
+
+
+def reply_exception(query, exc: BaseException) -> None:
+    """Answer ``query`` with what ``exc`` says went wrong (error_code names the kind)."""
+    code = error_code(exc)
+    if code == "internal":
+        message = f"{type(exc).__name__}: {exc}"
+    elif isinstance(exc, KeyError):
+        message = f"missing key {exc}"
+    else:
+        message = str(exc)
+    reply_error(query, code, message)
+
+
+def reply_json(query, key: str, reply: dict) -> None:
+    query.reply(key, json.dumps(reply), encoding=zenoh.Encoding.APPLICATION_JSON)
+
+
+def control_command(payload: bytes) -> dict:
+    """A control query's payload: a UTF-8 JSON object with an ``op`` (empty: ``{}``); else Refused."""
+    try:
+        cmd = json.loads(payload or b"{}")
+    except ValueError as exc:
+        raise Refused("invalid_request", f"a control command is a UTF-8 JSON object: {exc}") from None
+    if not isinstance(cmd, dict):
+        raise Refused("invalid_request", f"a control command is a JSON object, not {type(cmd).__name__}")
+    return cmd
+
+
+def error_of(err) -> tuple[str, str]:
+    """(code, message) of an error reply: ours, or ("zenoh", text) for one Zenoh made itself (e.g.
+    "Timeout": a matching queryable did not answer within the query's timeout)."""
+    text = err.payload.to_string()
+    try:
+        body = json.loads(text)
+    except ValueError:
+        body = None
+    if isinstance(body, dict) and body.get("ok") is False and body.get("error") in ERROR_CODES:
+        return body["error"], str(body.get("message", ""))
+    return "zenoh", text
 
 
 def session_config(mode: str = "peer", listen=(), connect=(), multicast: bool = False) -> zenoh.Config:
@@ -58,15 +146,17 @@ def one_brain_key(key: str) -> str:
 
 
 class BrainServiceError(RuntimeError):
-    """A brain get/set that was refused, or got no answer."""
+    """A brain get/set that was refused, or got no answer; ``code`` is the reply's error code (ERROR_CODES,
+    "zenoh" for an error Zenoh made itself, None when nothing answered)."""
+
+    code: str | None = None
 
 
 def answer_brain_query(query, key: str, brain, agent: int = 0) -> bool:
     """Answer one get/set query on a brain's key; True if a new state was applied."""
     payload = query_payload(query)
     if brain is None:
-        query.reply_err(json.dumps({"ok": False, "error": f"{key}: this robot runs a rule-based expert, "
-                                                         "which has no neural state"}))
+        reply_error(query, "no_neural_state", f"{key}: this robot runs a rule-based expert, which has no neural state")
         return False
     if not payload:
         query.reply(key, brain.to_bytes(agents=[agent]), encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM)
@@ -74,9 +164,9 @@ def answer_brain_query(query, key: str, brain, agent: int = 0) -> bool:
     try:
         brain.replace_agent_from_bytes(agent, payload, source=f"brain set on {key}")
     except StateError as exc:
-        query.reply_err(json.dumps({"ok": False, "error": str(exc)}))
+        reply_exception(query, exc)
         return False
-    query.reply(key, json.dumps({"ok": True, "ticks": int(brain.state.ticks[agent])}))
+    reply_json(query, key, {"ok": True, "ticks": int(brain.state.ticks[agent])})
     return True
 
 
@@ -123,12 +213,10 @@ def request(session, key: str, payload, timeout: float, error=BrainServiceError,
     if reply is None:
         raise error(f"nothing answered on {key} within {timeout} s")
     if reply.ok is None:
-        text = reply.err.payload.to_string()
-        try:
-            text = json.loads(text)["error"]
-        except (ValueError, KeyError, TypeError):
-            pass
-        raise error(f"{key}: {text}")
+        code, message = error_of(reply.err)
+        exc = error(f"{key}: {message}")
+        exc.code = code
+        raise exc
     return reply.ok.payload.to_bytes()
 
 

@@ -28,13 +28,14 @@ import numpy as np
 from . import messages as m
 from .agent import Agents
 from .behaviours import ActionParams
-from .bus import answer_brain_query, publisher, query_payload
+from .bus import Refused, answer_brain_query, control_command, publisher, query_payload, reply_exception, reply_json
 from .inbox import Inbox, drained, guarded
 from .kernels import EVENT_L, EVENT_NULL, EVENT_R
 from .params import BrainParams
 from .topics import alive_key, robot_prefix, topic
 
 LETTERS = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
+OPS = ("configure", "reset_body", "hold", "events", "resync", "status", "stop")
 MAX_WHEEL = 1000
 
 
@@ -109,7 +110,7 @@ class ControllerNode:
         if op == "stop":
             self._stop = True
             return {"ok": True}
-        raise ValueError(f"unknown control op {op!r}; known: configure, reset_body, hold, events, resync, status, stop")
+        raise Refused("unknown_op", f"unknown control op {op!r}; known: {', '.join(OPS)}")
 
     def status(self) -> dict:
         return {"node": "controller", "robot": self.name, "kind": self.kind, "ticks": self.ticks,
@@ -139,11 +140,11 @@ class ControllerNode:
                     answer_brain_query(item, topic(self.prefix, "brain"), self.agents.brain)
                 else:
                     try:
-                        reply = self._control(json.loads(query_payload(item) or b"{}"))
+                        reply = self._control(control_command(query_payload(item)))
                     except (ValueError, TypeError, KeyError) as exc:
-                        item.reply_err(json.dumps({"ok": False, "error": f"{type(exc).__name__}: {exc}"}))
+                        reply_exception(item, exc)
                     else:
-                        item.reply(key, json.dumps(reply))
+                        reply_json(item, key, reply)
 
     def _decode(self, data: bytes, kind: int):
         try:

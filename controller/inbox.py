@@ -6,12 +6,13 @@ order, and a new neural state is applied between two ticks, never during one.
 """
 from __future__ import annotations
 
-import json
 import queue
 import sys
 import traceback
 
 import zenoh
+
+from .bus import reply_exception
 
 
 class Inbox:
@@ -58,7 +59,7 @@ def guarded(handle, tag: str, key: str, item) -> None:
         traceback.print_exc(file=sys.stderr)
         if isinstance(item, zenoh.Query):
             try:
-                item.reply_err(json.dumps({"ok": False, "error": f"{type(exc).__name__}: {exc}"}))
+                reply_exception(item, exc)
             except Exception:                     # noqa: BLE001 - already answered or gone
                 pass
 

@@ -2,15 +2,17 @@
 
 Node-level services (queryables), for a node named N (docs/bus.md, "Robot node"):
 
-    epuck/node/N/robots    -> JSON {ids, capabilities, unsupported, name}
+    epuck/node/N/robots    -> JSON {ids, prefixes, name, capabilities, unsupported}
     epuck/node/N/ir        -> the IR messages of every robot, concatenated in robot order
-    epuck/node/N/wheels    <- the WHEELS messages of every robot, concatenated; reply "ok" or an error
+    epuck/node/N/wheels    <- the WHEELS messages of every robot, concatenated; reply {"ok": true}
     epuck/node/N/clock     <- empty: the time; or an f64 dt: advance by dt; reply the time as f64
     epuck/node/N/poses     -> POSE messages, concatenated (if the backend has true poses)
-    epuck/node/N/place     <- u32 robot + POSE message; reply "ok" or an error
+    epuck/node/N/place     <- u32 robot + POSE message; reply {"ok": true}
     epuck/node/N/step      <- u32 tick k + f64 dt: lockstep tick (below); reply the POSE messages after it
-    epuck/node/N/reset     <- JSON {"place": [[robot, x, y, heading], ...], "stop": true}
-    epuck/node/N/configure <- JSON handed to the node's ``rebuild`` (a new simulated world); reply "ok"
+    epuck/node/N/reset     <- JSON {"place": [[robot, x, y, heading], ...], "stop": true}; reply {"ok": true}
+    epuck/node/N/configure <- JSON handed to the node's ``rebuild`` (a new simulated world); reply {"ok": true}
+
+A refusal is an error reply in the bus's one format (controller.bus.reply_error, docs/bus.md).
 
 Per robot it also speaks the robot topics (``epuck/<arena>/<robot>/ir|pose|wheels``) and holds
 the liveliness token ``epuck/alive/robot/<arena>/<robot>``:
@@ -34,16 +36,20 @@ import time
 from types import MappingProxyType
 
 import numpy as np
+import zenoh
 
 from . import messages as m
 from .backend import DETERMINISTIC, PLACE, TRUE_POSES, Backend, NotSupported
-from .bus import first_reply, publisher, query_payload
+from .bus import error_of, first_reply, publisher, query_payload, reply_error, reply_exception
 from .inbox import Inbox, guarded
 from .topics import alive_key, robot_prefix, topic
 
 SERVICES = ("robots", "ir", "wheels", "clock", "poses", "place", "step", "reset", "configure")
 STEP = struct.Struct("<Id")
+PLACE_INDEX = struct.Struct("<I")
+CLOCK = struct.Struct("<d")
 OK = b'{"ok": true}'
+JSON_REPLIES = ("robots", "wheels", "place", "reset", "configure")
 
 
 class BusError(RuntimeError):
@@ -124,9 +130,12 @@ class RobotNode:
             return
         with item:
             try:
-                item.reply(key, self._answer(tag, query_payload(item)))
-            except (ValueError, NotSupported, m.MessageError, IndexError, KeyError, TypeError) as exc:
-                item.reply_err(f"{type(exc).__name__}: {exc}")
+                reply = self._answer(tag, query_payload(item))
+            except (ValueError, NotSupported, IndexError, KeyError, TypeError, struct.error) as exc:
+                reply_exception(item, ValueError(f"{tag}: {exc}") if isinstance(exc, struct.error) else exc)
+            else:
+                item.reply(key, reply, encoding=zenoh.Encoding.APPLICATION_JSON if tag in JSON_REPLIES
+                           else zenoh.Encoding.APPLICATION_OCTET_STREAM)
 
     def _answer(self, service: str, data: bytes) -> bytes:
         b, t = self.backend, self.backend.time()
@@ -143,16 +152,18 @@ class RobotNode:
             if len(msgs) != b.n_robots:
                 raise ValueError(f"expected {b.n_robots} WHEELS messages")
             b.set_wheel_speeds([msg.values for msg in msgs])
-            return b"ok"
+            return OK
         if service == "clock":
             if data:
-                (dt,) = struct.unpack("<d", data)
+                (dt,) = CLOCK.unpack(data)
                 b.advance(dt)
-            return struct.pack("<d", b.time())
+            return CLOCK.pack(b.time())
         if service == "place":
-            (robot,) = struct.unpack_from("<I", data)
-            b.place(robot, m.decode(data[4:], expect=m.POSE).values)
-            return b"ok"
+            (robot,) = PLACE_INDEX.unpack_from(data)
+            if not 0 <= robot < b.n_robots:
+                raise IndexError(f"robot index {robot} out of range: this node serves {b.n_robots} robots")
+            b.place(robot, m.decode(data[PLACE_INDEX.size:], expect=m.POSE).values)
+            return OK
         if service == "reset":
             cmd = json.loads(data)
             for robot, *pose in cmd.get("place", []):
@@ -212,7 +223,7 @@ class RobotNode:
             k, dt = STEP.unpack(query_payload(query))
         except struct.error:
             with query:
-                query.reply_err(f"ValueError: a step request is {STEP.size} bytes: u32 tick, f64 dt")
+                reply_error(query, "invalid_request", f"a step request is {STEP.size} bytes: u32 tick, f64 dt")
             return
         self._wheels_in.clear()
         self._pending_step = (query, k, dt, time.monotonic() + self.step_timeout)
@@ -225,7 +236,8 @@ class RobotNode:
         b.set_wheel_speeds(np.array([self._wheels_in[i] for i in range(b.n_robots)]))
         b.advance(dt)
         with query:
-            query.reply(str(query.key_expr), self._publish_poses(k + 1, b.time()))
+            query.reply(str(query.key_expr), self._publish_poses(k + 1, b.time()),
+                        encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM)
 
     def _fail_step(self) -> None:
         query, k, _, _ = self._pending_step
@@ -233,8 +245,8 @@ class RobotNode:
         missing = [self.prefixes[i] for i in range(self.backend.n_robots) if i not in self._wheels_in]
         self.backend.stop()
         with query:
-            query.reply_err(f"StepTimeout: no wheel command for tick {k} within {self.step_timeout} s "
-                            f"from {', '.join(missing)}")
+            reply_error(query, "step_timeout", f"no wheel command for tick {k} within {self.step_timeout} s "
+                                               f"from {', '.join(missing)}")
 
     def _stream_sample(self) -> None:
         b = self.backend
@@ -287,13 +299,12 @@ class BusBackend(Backend):
         if reply is None:
             raise BusError(f"no robot node answered on {key} within {self.timeout} s")
         if reply.ok is None:
-            text = reply.err.payload.to_string()
-            kind, _, why = text.partition(": ")
-            if kind == "NotSupported":
-                raise NotSupported(why)
-            if kind in ("ValueError", "IndexError", "MessageError"):
-                raise ValueError(f"{key}: {why}")
-            raise BusError(f"{key}: {text}")
+            code, message = error_of(reply.err)
+            if code == "not_supported":
+                raise NotSupported(message)
+            if code in ("invalid_request", "malformed_message"):
+                raise ValueError(f"{key}: {message}")
+            raise BusError(f"{key}: {message}")
         return reply.ok.payload.to_bytes()
 
     @property
@@ -311,10 +322,10 @@ class BusBackend(Backend):
         self._call("wheels", records(m.WHEELS, self._seq, 0.0, np.rint(speeds).astype(int)))
 
     def time(self) -> float:
-        return struct.unpack("<d", self._call("clock"))[0]
+        return CLOCK.unpack(self._call("clock"))[0]
 
     def advance(self, dt: float) -> None:
-        self._call("clock", struct.pack("<d", float(dt)))
+        self._call("clock", CLOCK.pack(float(dt)))
 
     def poses(self) -> np.ndarray:
         if TRUE_POSES not in self.capabilities:
@@ -324,4 +335,4 @@ class BusBackend(Backend):
     def place(self, robot: int, pose) -> None:
         if PLACE not in self.capabilities:
             raise self.not_supported(PLACE)
-        self._call("place", struct.pack("<I", robot) + m.encode(m.POSE, 0, 0.0, pose))
+        self._call("place", PLACE_INDEX.pack(robot) + m.encode(m.POSE, 0, 0.0, pose))
