@@ -20,20 +20,10 @@ import time
 import zenoh
 
 from .backend import NotSupported
-from .messages import MessageError
+from .messages import MessageError, description
 from .state import StateError
 
-ERROR_CODES = {
-    "invalid_request": "the request's payload or a field of it is wrong (JSON, size, type, range, missing)",
-    "malformed_message": "a bus message in the request fails its checks (magic, version, type, length)",
-    "unknown_op": "a control command whose op this node does not know",
-    "not_configured": "the node must be configured first",
-    "not_supported": "the robot's backend cannot do this (e.g. true poses of a real robot)",
-    "invalid_state": "a neural-state archive refused by a brain set; the running brain is untouched",
-    "no_neural_state": "a brain get/set on a rule-based expert, which has no neural state",
-    "step_timeout": "a lockstep step: a controller did not answer in time; the robots are stopped",
-    "internal": "the node failed handling the request (its stderr has the traceback); it goes on",
-}
+ERROR_CODES = description()["replies"]["error"]["codes"]      # code -> meaning (controller/bus_messages.json)
 
 
 class Refused(ValueError):

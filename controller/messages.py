@@ -11,11 +11,17 @@ Every message starts with the same 16-byte header:
 followed by the body of its type. Decoding checks magic, version, type and length and raises
 MessageError with the reason; nothing is decoded from a malformed message. The neural state
 (brain get/set) travels as a neural-state archive (docs/state-format.md), not as one of these.
+
+controller/bus_messages.json describes these layouts, the binary requests, the replies and the error
+codes for tools (``description()``); tests/test_bus_spec.py keeps it equal to the packers here.
 """
 from __future__ import annotations
 
+import json
 import struct
 from dataclasses import dataclass
+from functools import cache
+from importlib import resources
 
 import numpy as np
 
@@ -31,6 +37,12 @@ BODIES = {
     EVENT: struct.Struct("<B"),      # response: 1 R, 2 L, 3 N (null)
 }
 NAMES = {IR: "ir", WHEELS: "wheels", POSE: "pose", DA: "da", EVENT: "event"}
+
+
+@cache
+def description() -> dict:
+    """The machine-readable bus description shipped in the package (controller/bus_messages.json)."""
+    return json.loads(resources.files(__package__).joinpath("bus_messages.json").read_text(encoding="utf-8"))
 
 
 class MessageError(ValueError):
