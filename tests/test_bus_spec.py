@@ -14,6 +14,7 @@ import re
 import struct
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,10 @@ from chains import observer_node  # noqa: E402
 from chains.bus_stack import free_endpoint  # noqa: E402
 from controller import controller_node, remote, topics  # noqa: E402
 from controller import messages as m  # noqa: E402
-from controller.bus import ERROR_CODES, error_of, reply_exception, session_config  # noqa: E402
+from chains.observer_node import ObserverNode  # noqa: E402
+from controller.backend import Backend  # noqa: E402
+from controller.bus import ERROR_CODES, error_of, first_reply, reply_exception, session_config  # noqa: E402
+from controller.remote import RobotNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 CLIENT = ROOT / "examples" / "bus_client.py"
@@ -175,3 +179,58 @@ def test_the_standalone_client_interoperates_with_real_nodes(nodes):
                                 "epuck/alive/observer/observer"]
     for p in procs[1:]:                          # a stop command ends the node's process cleanly
         assert p.wait(timeout=20) == 0
+
+
+class _FixedRobots(Backend):
+    """Two robots without true poses or place (as real e-pucks): their refusals are not_supported."""
+
+    name = "fixed"
+
+    def __init__(self):
+        self._t = 0.0
+
+    robot_ids = property(lambda self: ("lab/p", "lab/q"))
+
+    def read_proximity(self):
+        return np.full((2, 8), 67, dtype=np.int32)
+
+    def _apply_wheel_speeds(self, speeds):
+        pass
+
+    def time(self):
+        return self._t
+
+    def advance(self, dt):
+        self._t += dt
+
+
+def _refusal(session, key, payload=None):
+    reply = first_reply(session, key, payload, timeout=10)
+    assert reply is not None and reply.ok is None, key
+    assert str(reply.err.encoding) == "application/json"
+    return error_of(reply.err)
+
+
+def test_step_timeout_not_supported_and_not_configured_are_error_replies_of_the_one_format():
+    endpoint = free_endpoint()
+    with zenoh.open(session_config(mode="peer", listen=[endpoint])) as session:
+        node = RobotNode(session, _FixedRobots(), "fixed", step_timeout=0.3)
+        observer = ObserverNode(session, "obs")
+        stop = threading.Event()
+        loop = threading.Thread(target=observer.run, args=(stop.is_set,), daemon=True)
+        loop.start()
+        try:
+            assert _refusal(session, "epuck/node/fixed/poses")[0] == "not_supported"
+            place = remote.PLACE_INDEX.pack(0) + m.encode(m.POSE, 0, 0.0, [0, 0, 0])
+            assert _refusal(session, "epuck/node/fixed/place", place)[0] == "not_supported"
+            code, message = _refusal(session, "epuck/node/fixed/step", remote.STEP.pack(4, 0.1))
+            assert code == "step_timeout" and "tick 4" in message and "epuck/lab/p, epuck/lab/q" in message
+            assert _refusal(session, "epuck/node/fixed/clock", b"\x00")[0] == "invalid_request"
+            assert _refusal(session, "epuck/node/obs/control", b'{"op": "outcomes"}')[0] == "not_configured"
+            assert _refusal(session, "epuck/node/obs/control", b'{"op": "configure", "pairs": []}')[0] \
+                == "invalid_request"
+        finally:
+            stop.set()
+            loop.join(timeout=5)
+            observer.close()
+            node.close()
