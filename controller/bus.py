@@ -8,7 +8,7 @@ channel by the controller's own loop between ticks (never inside a Zenoh
 callback), so a new state is applied only between Euler steps; it is fully
 validated first, and a rejected state leaves the running brain untouched.
 
-Every refusal on the bus is one format (docs/bus.md, "Replies"): a Zenoh *error* reply (never an ok
+Every refusal on the bus is one format (docs/bus.md, "Queries and replies"): a Zenoh *error* reply (never an ok
 reply) whose payload is UTF-8 JSON ``{"ok": false, "error": "<code>", "message": "<one line>"}`` with
 encoding ``application/json``; the codes are ERROR_CODES.
 """
