@@ -28,7 +28,7 @@ from controller import controller_node, remote, topics  # noqa: E402
 from controller import messages as m  # noqa: E402
 from chains.observer_node import ObserverNode  # noqa: E402
 from controller.backend import Backend  # noqa: E402
-from controller.bus import ERROR_CODES, error_of, first_reply, reply_exception, session_config  # noqa: E402
+from controller.bus import ERROR_CODES, error_of, first_reply, reply_exception, request, session_config  # noqa: E402
 from controller.remote import RobotNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -227,6 +227,9 @@ def test_step_timeout_not_supported_and_not_configured_are_error_replies_of_the_
             assert code == "step_timeout" and "tick 4" in message and "epuck/lab/p, epuck/lab/q" in message
             assert _refusal(session, "epuck/node/fixed/clock", b"\x00")[0] == "invalid_request"
             assert _refusal(session, "epuck/node/obs/control", b'{"op": "outcomes"}')[0] == "not_configured"
+            with pytest.raises(remote.BusError, match="the observer is not configured yet") as refused:
+                request(session, "epuck/node/obs/control", b'{"op": "reset"}', 5, remote.BusError)
+            assert refused.value.code == "not_configured"
             assert _refusal(session, "epuck/node/obs/control", b'{"op": "configure", "pairs": []}')[0] \
                 == "invalid_request"
         finally:
