@@ -206,8 +206,9 @@ def objective(trial, scale: float) -> float:
 
 def table(study) -> str:
     fmt = lambda x, d=1: "-" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.{d}f}"  # noqa: E731
-    rows = ["| trial | log-lik (vat / pairs / 6.2 / 6.3) | mechanism: crash/dance, band | vat 100 % | pairs 5/7/10/12 "
-            "| Fig. 6.2 found, first/median/last | Fig. 6.3 found (median) | reading |", "|---" * 8 + "|"]
+    rows = ["| trial | log-lik (vat / pairs / 6.2 / 6.3) | mechanism: crash/dance, band | vat 100 %, median t_wmax "
+            "| pairs 5/7/10/12 | Fig. 6.2 found, first/median/last found (min) | Fig. 6.3 found of 20 (median) "
+            "| reading |", "|---" * 8 + "|"]
     for t in sorted(study.trials, key=lambda t: -(t.value if t.value is not None else -math.inf)):
         r = t.user_attrs.get("result")
         if r is None:
@@ -215,11 +216,12 @@ def table(study) -> str:
         ll, m, e = r["ll"], r["mechanism"], r["fig62"]
         rows.append(
             f"| {t.number} | {fmt(r['ll_total'])} ({fmt(ll['vat'])} / {fmt(ll['pairs'])} / {fmt(ll['fig62'])} / "
-            f"{fmt(ll['fig63'])}) | {fmt(m['crash_to_dance'], 3)}, {fmt(m['band'], 2)} | {r['vat']['full']}/{r['vat']['n']} "
+            f"{fmt(ll['fig63'])}) | {fmt(m['crash_to_dance'], 3)}, {fmt(m['band'], 2)} | {r['vat']['full']}/{r['vat']['n']}, "
+            f"{fmt(r['vat']['median_t_wmax_min'])} "
             f"| {' / '.join(fmt(r['pairs'][k], 2) for k in sorted(r['pairs'], key=float))} "
             f"| {e['found']}/{e['n']}, {fmt(e['first'])}/{fmt(e['median'])}/{fmt(e['last'])} "
             f"| {', '.join('%d (%s)' % (c['found'], fmt(c['median'])) for c in r['fig63'])} "
-            f"| {', '.join(f'{k}={v}' for k, v in t.params.items())} |")
+            f"| {', '.join(f'{k}={v:.3g}' if isinstance(v, float) else f'{k}={v}' for k, v in t.params.items())} |")
     return "\n".join(rows)
 
 
