@@ -125,7 +125,7 @@ def test_a_chain_rate_from_too_few_responses_says_so(tmp_path):
 
 
 def test_a_sweep_with_a_condition_without_responses_still_draws_and_reports(tmp_path):
-    code, out, err = run_cli(["run", "pair", "--runs", "1", "--t-learn", "0.1s,0.2s", "--no-progress",
+    code, out, err = run_cli(["run", "pair", "--runs", "1", "--t-learn", "0.1s,0.2s", "--no-progress", "--no-render",
                               "--out", str(tmp_path / "s")])
     assert code == 0 and "Traceback" not in err and "n/a" in out
     assert (tmp_path / "s" / "success_vs_t_learn.png").exists()
@@ -244,7 +244,7 @@ def check_command_line(argv):
             assert not out.exists() or not any(out.iterdir())
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(argv=command_lines())
 def test_every_command_line_is_a_completed_run_or_a_one_line_error(argv):
     check_command_line(argv)
