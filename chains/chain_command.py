@@ -100,7 +100,7 @@ def run(args, params) -> dict:
     if resumed is not None:
         done, chains = resumed
         teachers = [c.agents[-1].state for c in chains]
-    elif getattr(args, "command_line", None):             # `resume` of a run that had finished no generation
+    elif getattr(args, "resuming", False):                # `resume` of a run that had finished no generation
         print(f"{out}: no checkpoint (no generation had finished): starting at generation 1", flush=True)
     per_generation = round(args.t_learn / 0.1)
     with executor(args.workers, getattr(args, "dask", None)) as (pool, chunks), \

@@ -88,7 +88,8 @@ def resume(args) -> int:
         run_args = Namespace(**{**vars(parse(["run", experiment, "--out", str(out)])), **record["args"]})
         run_args.out = args.dir
         run_args.no_progress = args.no_progress or run_args.no_progress
-        run_args.command_line = record["command_line"]
+        run_args.command_line = record.get("command_line")
+        run_args.resuming = True
         command = experiment_module(run_args.experiment)
         params = ft.parse_assignments(run_args.set, getattr(command, "BASE_BRAIN", None))
     except (RunFolderError, ValueError, AttributeError, TypeError) as exc:
@@ -307,11 +308,12 @@ def main(argv=None) -> int:
         from .nodes import main as node_main
 
         return node_main(argv[1:])
-    args = parse(argv)
+    args = None
     try:
+        args = parse(argv)
         return dispatch(args)
     except KeyboardInterrupt:
-        print(interrupted(args), file=sys.stderr)
+        print("interrupted" if args is None else interrupted(args), file=sys.stderr)
         return 130
 
 
