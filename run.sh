@@ -19,6 +19,11 @@ fi
 case "${1:-}" in
   demo)
     shift
+    # the demo's own folders: run again, it replaces them (every other run refuses a folder holding a result)
+    if [[ -e results/demo/vat || -e results/demo/pair ]]; then
+      echo "replacing the previous demo in results/demo/" >&2
+      rm -rf results/demo/vat results/demo/pair
+    fi
     "$VENV/bin/python" -m chains run vat --runs 10 --seed 0 --out results/demo/vat "$@"
     exec "$VENV/bin/python" -m chains run pair --runs 10 --t-learn 12m --seed 0 --out results/demo/pair "$@"
     ;;
