@@ -57,8 +57,8 @@ def run(args, params) -> dict:
                "versions": results.versions(), "wall_s": timings,
                "total_wall_s": sum(t for t in timings.values() if t is not None)}
     summary["figures"] = draw_programmes([load_programme(out)], out)
-    results.write_json(out / "summary.json", summary)
     atomic_write_bytes(out / "report.md", report_markdown(out, summary).encode())
+    results.write_json(out / "summary.json", summary)            # last: the programme is complete
     return summary
 
 
