@@ -149,6 +149,15 @@ def _alive(pids) -> list[int]:
     return alive
 
 
+def _ignores_sigint(pid: int) -> bool:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigIgn:")), 16)
+    return bool(mask & (1 << (signal.SIGINT - 1)))
+
+
 def _all_exit(pids, within_s: float = 10.0) -> bool:
     deadline = time.monotonic() + within_s
     while _alive(pids) and time.monotonic() < deadline:
@@ -161,11 +170,13 @@ def _start(argv, out: Path):
     proc = subprocess.Popen([sys.executable, "-m", "chains", *argv, "--out", str(out)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 60
-    while len(_children(proc.pid)) < 3 and time.monotonic() < deadline:     # two workers, the resource tracker
+    # two workers and the resource tracker, each past its start-up (it ignores SIGINT from then on)
+    while not (len(kids := _children(proc.pid)) >= 3 and all(map(_ignores_sigint, kids))):
         assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the workers did not start"
         time.sleep(0.1)
-    time.sleep(1.0)          # the workers are computing
-    return proc, _children(proc.pid)
+    time.sleep(0.5)
+    return proc, kids
 
 
 def _stop(proc):
