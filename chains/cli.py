@@ -308,12 +308,11 @@ def main(argv=None) -> int:
         from .nodes import main as node_main
 
         return node_main(argv[1:])
-    args = None
+    args = parse(argv)
     try:
-        args = parse(argv)
         return dispatch(args)
     except KeyboardInterrupt:
-        print("interrupted" if args is None else interrupted(args), file=sys.stderr)
+        print(interrupted(args), file=sys.stderr)
         return 130
 
 
