@@ -239,3 +239,16 @@ def test_resume_gives_a_flag_the_record_does_not_know_its_default(tmp_path):
     (out / "run.json").write_text(json.dumps(record))
     assert main(["resume", str(out), "--no-progress"]) == 0
     assert json.loads((out / "summary.json").read_text())["chains"] == whole["chains"]
+
+
+def test_a_run_whose_brain_diverges_is_one_line_and_leaves_no_result(tmp_path, monkeypatch):
+    from controller.state import StateError
+
+    def diverged(args, params):
+        (Path(args.out) / "responses.csv").write_text("seed\n")
+        raise StateError("y: contains NaN or infinite values")
+
+    monkeypatch.setattr(vat_command, "run", diverged)
+    with pytest.raises(SystemExit, match=r"^error: the run's neural states are invalid .*NaN.*diverge"):
+        main(VAT + ["--out", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists() and no_staging_left(tmp_path)
