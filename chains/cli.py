@@ -264,16 +264,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def parse(argv: list[str]):
-    """The parsed command line, every flag checked alone and against the others (usage error: exit 2)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command == "run":
-        base = getattr(experiment_module(args.experiment), "BASE_BRAIN", None)
-        problem = ft.check_run_flags(args, base)
-        if problem:
-            parser.run_parsers[args.experiment].error(problem)
-    return args
+def parse(argv: list[str], inner: bool = False):
+    """The parsed command line, every flag checked alone and against the others (usage error: exit 2).
+
+    ``inner``: a command inside a running one (`run thesis`), whose Ctrl-C the outer command reports."""
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command == "run":
+            base = getattr(experiment_module(args.experiment), "BASE_BRAIN", None)
+            problem = ft.check_run_flags(args, base)
+            if problem:
+                parser.run_parsers[args.experiment].error(problem)
+        return args
+    except KeyboardInterrupt:
+        if inner:
+            raise
+        print("interrupted", file=sys.stderr)        # while loading the experiment's modules: nothing started
+        raise SystemExit(130) from None
 
 
 def dispatch(args) -> int:

@@ -28,9 +28,31 @@ def _watch_parent(parent: int) -> None:
 
 
 def _init_worker(parent: int) -> None:
-    # Ctrl-C reaches the whole process group: the parent alone handles it (one message, no worker tracebacks)
+    # Ctrl-C reaches the whole process group: the parent alone handles it (one message, no worker tracebacks).
+    # The worker was started with SIGINT blocked (``_started``), so no Ctrl-C can land before this line.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="parent-watch").start()
+
+
+def _ready() -> None:
+    """A no-op job: its result means one worker has run ``_init_worker``."""
+
+
+def _started(pool: ProcessPoolExecutor, workers: int) -> None:
+    """Start every worker now, with SIGINT blocked in this thread: a child inherits the blocked signal
+    mask through spawn's fork and exec, so a Ctrl-C during a worker's start-up waits for its initializer
+    (which ignores it) instead of raising a KeyboardInterrupt traceback in the worker. A Ctrl-C here
+    reaches this process when the mask is restored."""
+    if not hasattr(signal, "pthread_sigmask"):
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        for job in [pool.submit(_ready) for _ in range(workers)]:      # ProcessPoolExecutor spawns one per submit
+            job.result()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 @contextmanager
@@ -54,6 +76,7 @@ def executor(workers: int = 1, dask: str | None = None):
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                    initializer=_init_worker, initargs=(os.getpid(),))
         try:
+            _started(pool, workers)
             yield pool, workers
         except BaseException:
             # interrupted or failed: stop the workers now rather than wait for their running chunks

@@ -51,7 +51,7 @@ def run(args, params) -> dict:
             continue
         start = time.perf_counter()
         print(f"[thesis] {name}: python -m chains run {' '.join(argv)}", flush=True)
-        dispatch(parse(["run", *argv, "--out", str(sub), *extra]))
+        dispatch(parse(["run", *argv, "--out", str(sub), *extra], inner=True))
         timings[name] = time.perf_counter() - start
     summary = {"experiment": "thesis", "command": results.command_line(), "scale": args.scale,
                "versions": results.versions(), "wall_s": timings,
