@@ -213,7 +213,9 @@ def test_ctrl_c_stops_cleanly_says_where_to_resume_and_leaves_no_half_written_fi
     try:
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=30)
-        assert proc.returncode == 130 and words in err and "Traceback" not in err, err
+        # 130 as a shell reports it: the command's own exit(130), or CPython ending itself by SIGINT after the
+        # interrupt was handled (it does so when a KeyboardInterrupt crossed its C-level run of the module)
+        assert proc.returncode in (130, -signal.SIGINT) and words in err and "Traceback" not in err, err
         assert _all_exit(kids)
         assert no_staging_left(tmp_path)
         if out.exists():              # the chain: its run record only, no summary without its files
