@@ -213,8 +213,8 @@ def test_ctrl_c_stops_cleanly_says_where_to_resume_and_leaves_no_half_written_fi
     try:
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=30)
-        # 130 as a shell reports it: the command's own exit(130), or CPython ending itself by SIGINT after the
-        # interrupt was handled (it does so when a KeyboardInterrupt crossed its C-level run of the module)
+        # 130 as a shell reports it: the command's exit(130), or (seen under heavy load, cause not pinned down)
+        # the process ending by SIGINT after it handled the interrupt and printed its one line
         assert proc.returncode in (130, -signal.SIGINT) and words in err and "Traceback" not in err, err
         assert _all_exit(kids)
         assert no_staging_left(tmp_path)
