@@ -94,7 +94,8 @@ def resume(args) -> int:
         run_args = Namespace(**{**vars(parse(["run", experiment, "--out", str(out)])), **record["args"]})
         run_args.out = args.dir
         run_args.no_progress = args.no_progress or run_args.no_progress
-        run_args.command_line = record["command_line"]
+        run_args.command_line = record.get("command_line")
+        run_args.resuming = True
         command = experiment_module(run_args.experiment)
         params = ft.parse_assignments(run_args.set, getattr(command, "BASE_BRAIN", None))
     except (RunFolderError, ValueError, AttributeError, TypeError) as exc:
@@ -323,16 +324,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def parse(argv: list[str]):
-    """The parsed command line, every flag checked alone and against the others (usage error: exit 2)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command == "run":
-        base = getattr(experiment_module(args.experiment), "BASE_BRAIN", None)
-        problem = ft.check_run_flags(args, base)
-        if problem:
-            parser.run_parsers[args.experiment].error(problem)
-    return args
+def parse(argv: list[str], inner: bool = False):
+    """The parsed command line, every flag checked alone and against the others (usage error: exit 2).
+
+    ``inner``: a command inside a running one (`run thesis`), whose Ctrl-C the outer command reports."""
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command == "run":
+            base = getattr(experiment_module(args.experiment), "BASE_BRAIN", None)
+            problem = ft.check_run_flags(args, base)
+            if problem:
+                parser.run_parsers[args.experiment].error(problem)
+        return args
+    except KeyboardInterrupt:
+        if inner:
+            raise
+        print("interrupted", file=sys.stderr)        # while loading the experiment's modules: nothing started
+        raise SystemExit(130) from None
 
 
 def dispatch(args) -> int:

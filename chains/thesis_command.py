@@ -51,14 +51,14 @@ def run(args, params) -> dict:
             continue
         start = time.perf_counter()
         print(f"[thesis] {name}: python -m chains run {' '.join(argv)}", flush=True)
-        dispatch(parse(["run", *argv, "--out", str(sub), *extra]))
+        dispatch(parse(["run", *argv, "--out", str(sub), *extra], inner=True))
         timings[name] = time.perf_counter() - start
     summary = {"experiment": "thesis", "command": results.command_line(), "scale": args.scale,
                "versions": results.versions(), "wall_s": timings,
                "total_wall_s": sum(t for t in timings.values() if t is not None)}
     summary["figures"] = draw_programmes([load_programme(out)], out)
-    results.write_json(out / "summary.json", summary)
     atomic_write_bytes(out / "report.md", report_markdown(out, summary).encode())
+    results.write_json(out / "summary.json", summary)            # last: the programme is complete
     return summary
 
 
