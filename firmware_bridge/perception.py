@@ -27,13 +27,11 @@ from controller.proximity import DEFAULT_THRESHOLD
 from sim_backend import ir
 from sim_backend.epuck import EpuckGeometry
 
-from .link import LinkError
-
 SOURCES = ("ir", "tof", "tracker")
 NOTHING = float(ir.raw_from_distance(np.inf, 0.0))       # the table's floor: what a sensor reads with nothing near
 FRONT = (0, 7)                                           # ps0 and ps7 look 17 degrees either side of the ToF axis
 TOF_OUT_OF_RANGE_MM = 8000
-MAX_POSE_AGE_S = 0.5        # a pose older than this is a lost robot (the camera runs at 30 fps)
+MAX_POSE_AGE_S = 0.5        # a pose is dead-reckoned this long at most (the camera runs at 30 fps)
 
 
 def tof_counts(tof_mm: int) -> np.ndarray:
@@ -70,6 +68,7 @@ class TrackedProximity:
         self._lock = threading.Lock()
         self.latencies_s: deque = deque(maxlen=keep)
         self.unknown = 0                       # rows asked for before the robot's first tracked pose
+        self.stale = 0                         # rows from a pose older than max_age_s
         self.max_age_s = max_age_s
 
     def update(self, robot: int, t: float, pose) -> None:
@@ -91,9 +90,7 @@ class TrackedProximity:
                                          np.clip(self._clock() - times[seen], 0.0, self.max_age_s))
         order = [robot] + [i for i in np.flatnonzero(seen) if i != robot]
         age = self._clock() - t if self._clock is not None else time.monotonic() - arrived
-        if age > self.max_age_s:           # the tracker lost it: no reading rather than a stale one
-            raise LinkError(f"perception 'tracker': robot {robot}'s newest tracked pose is {age:.2f} s old "
-                            f"(more than {self.max_age_s} s): camera, markers, tracker node?")
+        self.stale += age > self.max_age_s     # dead-reckoned for max_age_s at most (the tracker lost it)
         d = ir.ray_distances(poses[order][None], self.arena_size, self.radius)[0, 0]
         self.latencies_s.append(age)
         return np.clip(ir.raw_from_distance(d, 0.0), 0, IR_MAX_RAW).astype(np.float64)
@@ -113,7 +110,7 @@ class TrackedProximity:
         if not self.latencies_s:
             return {"n": 0}
         lat = np.asarray(self.latencies_s)
-        return {"n": int(lat.size), "median_s": float(np.median(lat)), "p95_s": float(np.percentile(lat, 95)),
+        return {"n": int(lat.size), "stale": self.stale, "median_s": float(np.median(lat)), "p95_s": float(np.percentile(lat, 95)),
                 "max_s": float(lat.max())}
 
 

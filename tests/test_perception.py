@@ -143,17 +143,16 @@ def test_calibrate_partner_refuses_a_threshold_for_a_clear_shell(partner_rig, ca
     assert robot.ir_partner_curve is not None and robot.ir_partner_threshold is None
 
 
-def test_a_stale_tracked_pose_gives_no_reading():
-    from firmware_bridge.link import LinkError
-
+def test_a_stale_tracked_pose_is_counted_and_reckoned_for_half_a_second_at_most():
     now = [10.0]
     tracked = TrackedProximity(2, (2.0, 1.0), clock=lambda: now[0])
-    for i, pose in enumerate(head_on(0.02)[0]):
+    for i, pose in enumerate(head_on(0.3)[0]):                        # 30 cm apart
         tracked.update(i, 10.0, pose)
-    tracked.counts(0)
-    now[0] = 10.6                                                        # the tracker stopped reporting
-    with pytest.raises(LinkError, match="tracked pose is 0.60 s old"):
-        tracked.counts(0)
+    forward = np.array([[1000.0, 1000.0], [0.0, 0.0]])                # robot 0 drives at 12.9 cm/s
+    assert tracked.counts(0, forward)[[0, 7]].max() < DEFAULT_THRESHOLD and tracked.stale == 0
+    now[0] = 13.0                                                      # the tracker lost it for 3 s
+    assert tracked.counts(0, forward)[[0, 7]].max() < DEFAULT_THRESHOLD   # 6.5 cm reckoned, not 39 cm
+    assert tracked.stale == 1 and tracked.latency_summary()["stale"] == 1
 
 
 def test_tracked_poses_are_advanced_by_the_commanded_speeds():
