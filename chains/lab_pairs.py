@@ -36,6 +36,7 @@ from .pair import PAIR_BRAIN, PairConfig, PairRun, agent_layout, finish_runs, in
 HOMING_TIMEOUT_S = 60.0
 POSE_LOST_S = 0.5         # a robot the tracker has not reported for this long (lab time, and wall time) is lost
 TRACKER_GONE_S = 5.0      # wall seconds without any pose before an episode gives up
+POSE_HICCUP_S = 2.0       # wall seconds a homing robot waits, stopped, for a pose the tracker just lost
 CLEARANCE_M = 0.12        # another robot closer than this to the straight way home is in the way
 DETOUR_M = 0.16           # ... and is passed at this distance (e-puck diameter 7.1 cm)
 
@@ -156,6 +157,19 @@ def _detour(pose, target, others) -> list:
     return [target]
 
 
+def _pose_after_hiccup(stack, prefix, wheels, wait_s: float = POSE_HICCUP_S):
+    """The robot's pose; when the tracker has just lost it, the robot is stopped and the pose
+    waited for (wall seconds): a loaded tracker lags, and one late frame is no reason to give up."""
+    pose = stack.poses.pose(prefix)
+    if pose is None:
+        wheels.set_wheel_speeds(np.zeros((1, 2)))
+        deadline = time.monotonic() + wait_s
+        while pose is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+            pose = stack.poses.pose(prefix)
+    return pose
+
+
 def _home(stack, prefixes, starts, log) -> None:
     """Every robot back to its start pose, one at a time (the others stand still), around the others;
     a robot sitting on another's start pose goes first. LabError if one does not get home twice."""
@@ -173,7 +187,8 @@ def _home(stack, prefixes, starts, log) -> None:
                     _wait_for_poses(stack, [prefix], TRACKER_GONE_S)
                 others = [stack.poses.pose(q) for q in prefixes if q != prefix]
                 pose = stack.poses.pose(prefix)
-                results = [home(wheels, lambda i: stack.poses.pose(prefix), [waypoint], HOMING_TIMEOUT_S)[prefix]
+                results = [home(wheels, lambda i: _pose_after_hiccup(stack, prefix, wheels), [waypoint],
+                                HOMING_TIMEOUT_S)[prefix]
                            for waypoint in (_detour(pose, target[prefix], [o for o in others if o is not None])
                                             if pose is not None else [target[prefix]])]
                 if all(r.status == HOME for r in results):
