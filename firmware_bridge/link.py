@@ -46,16 +46,22 @@ MAX_DRAIN_S = 5.0        # a link that never goes quiet is not a robot answering
 # terminates the chain. Zeros as payload mean speed 0 / LEDs off.
 UNWIND = bytes(36)
 
-SELECTOR_HINT = ("e-puck1 answers on selector 3 (GCtronic main_c.c); e-puck2 on selector 3 over Bluetooth "
-                 "and 8 over USB (main.c), and on selector 0 it runs the Aseba VM, which answers only on CAN")
+SELECTORS = {   # GCtronic main_c.c lines 96-97; e-puck2_main-processor src/main.c lines 139, 214, 541
+    "e-puck1": "an e-puck1 answers on selector 3",
+    "e-puck2": ("an e-puck2 answers on selector 3 over Bluetooth and on selector 8 over USB; on selector 0 it runs the "
+                "Aseba VM, which answers only on CAN"),
+}
+SELECTOR_HINT = "; ".join(SELECTORS.values())
 
 
-def no_version_reply(heard: bytes) -> str:
+def no_version_reply(heard: bytes, model: str | None = None) -> str:
     """What the silence (or the noise) in place of a version reply says about the robot's selector."""
+    hint = SELECTORS.get(model, SELECTOR_HINT)
     if not heard:
-        return f"no answer to V: is the robot on and in range, on the right selector? ({SELECTOR_HINT})"
-    return (f"the robot sent {heard[:40]!r} but no sercom version reply: it is probably on a demo selector, "
-            f"not the sercom one ({SELECTOR_HINT})")
+        return (f"no answer to V: the robot is off, out of range, or on a selector that does not speak sercom "
+                f"({hint})")
+    return (f"the robot sent {heard[:40]!r} but no sercom version reply: it is probably running a demo "
+            f"selector, not the sercom one ({hint})")
 
 
 @dataclass(frozen=True)
@@ -145,7 +151,7 @@ class Epuck1Link:
                 return firmware
             heard += first
             self._drain()
-        raise LinkError(f"{self.port}: {no_version_reply(heard)}")
+        raise LinkError(f"{self.port}: {no_version_reply(heard, self.expected_model)}")
 
     def check_model(self, firmware: str) -> None:
         detected = p.model_from_version(firmware)

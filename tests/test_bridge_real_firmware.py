@@ -201,7 +201,8 @@ def test_probe_names_the_selectors_when_the_robot_does_not_answer(capsys):
         os.close(master)
         os.close(slave)
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "selector 3" in err and "selector 0" in err
+    assert err.count("\n") == 0 and "selector 3" in err and "e-puck1" in err
+    assert "selector 0" in no_version_reply(b"", "e-puck2") and "selector 8" in no_version_reply(b"", "e-puck2")
     assert "demo selector" in no_version_reply(b"ch> ")     # bytes, but no sercom: another program runs
 
 
