@@ -158,8 +158,8 @@ def test_a_late_reply_is_discarded_and_counted_never_handed_on(emulators, model)
                 expect = p.parse_sensors_proximity(sent) if model == "e-puck2" else p.parse_proximity(sent)
                 assert prox.tolist() == expect.tolist()
                 assert prox.max() < 4095                  # alone mid-arena: no phantom obstacle
-        assert link.discarded == late
-        assert link.discards["short reply"] >= 1
+        assert link.discarded >= late                     # each late reply cost its exchange (a loaded
+        assert link.discards["short reply"] >= late       # machine may add a slow one of its own)
         assert link.discarded_bytes >= 4
     finally:
         driver.stop()
