@@ -118,15 +118,15 @@ def test_epuck2_probe_passes_with_counters_beyond_int16(emulators, protocol, sta
 
 
 # ---- 2. a connection dropped inside a binary chain ------------------------------------------------
-@pytest.mark.parametrize("model, pending", [
-    ("e-puck1", bytes([p.GET_PROX])),                      # a read command sent, the terminator lost
-    ("e-puck1", bytes([p.SET_SPEED, 0x2C])),               # cut inside a wheel command's payload
-    ("e-puck2", bytes([p.SET_ACTUATORS, 0, 0x2C, 0x01])),  # cut inside the 19-byte actuators packet
-    ("e-puck2", bytes([p.GET_SENSORS, p.GET_STEPS])),
+@pytest.mark.parametrize("model, protocol, pending", [
+    ("e-puck1", "binary", bytes([p.GET_PROX])),            # a read command sent, the terminator lost
+    ("e-puck1", "ascii", bytes([p.SET_SPEED, 0x2C])),      # cut inside a wheel command's payload
+    ("e-puck2", "binary", bytes([p.SET_ACTUATORS, 0, 0x2C, 0x01])),  # inside the 19-byte actuators packet
+    ("e-puck2", "ascii", bytes([p.GET_SENSORS, p.GET_STEPS])),
 ])
-def test_a_robot_left_inside_a_binary_chain_is_recovered_without_touching_it(emulators, model, pending):
+def test_a_robot_left_inside_a_binary_chain_is_recovered_without_touching_it(emulators, model, protocol, pending):
     emu = emulators(model=model, pending=pending)
-    with HardwareBackend([emu.port], model=model, watchdog_s=None, quiet_s=QUIET) as b:
+    with HardwareBackend([emu.port], model=model, protocol=protocol, watchdog_s=None, quiet_s=QUIET) as b:
         assert b.firmware[0].startswith(f"Version {model[-1]}.")
         assert b.read_proximity().shape == (1, 8)
         b.set_wheel_speeds([[150, 150]])
