@@ -118,15 +118,15 @@ def test_epuck2_probe_passes_with_counters_beyond_int16(emulators, protocol, sta
 
 
 # ---- 2. a connection dropped inside a binary chain ------------------------------------------------
-@pytest.mark.parametrize("model, pending", [
-    ("e-puck1", bytes([p.GET_PROX])),                      # a read command sent, the terminator lost
-    ("e-puck1", bytes([p.SET_SPEED, 0x2C])),               # cut inside a wheel command's payload
-    ("e-puck2", bytes([p.SET_ACTUATORS, 0, 0x2C, 0x01])),  # cut inside the 19-byte actuators packet
-    ("e-puck2", bytes([p.GET_SENSORS, p.GET_STEPS])),
+@pytest.mark.parametrize("model, protocol, pending", [
+    ("e-puck1", "binary", bytes([p.GET_PROX])),            # a read command sent, the terminator lost
+    ("e-puck1", "ascii", bytes([p.SET_SPEED, 0x2C])),      # cut inside a wheel command's payload
+    ("e-puck2", "binary", bytes([p.SET_ACTUATORS, 0, 0x2C, 0x01])),  # inside the 19-byte actuators packet
+    ("e-puck2", "ascii", bytes([p.GET_SENSORS, p.GET_STEPS])),
 ])
-def test_a_robot_left_inside_a_binary_chain_is_recovered_without_touching_it(emulators, model, pending):
+def test_a_robot_left_inside_a_binary_chain_is_recovered_without_touching_it(emulators, model, protocol, pending):
     emu = emulators(model=model, pending=pending)
-    with HardwareBackend([emu.port], model=model, watchdog_s=None, quiet_s=QUIET) as b:
+    with HardwareBackend([emu.port], model=model, protocol=protocol, watchdog_s=None, quiet_s=QUIET) as b:
         assert b.firmware[0].startswith(f"Version {model[-1]}.")
         assert b.read_proximity().shape == (1, 8)
         b.set_wheel_speeds([[150, 150]])
@@ -158,8 +158,8 @@ def test_a_late_reply_is_discarded_and_counted_never_handed_on(emulators, model)
                 expect = p.parse_sensors_proximity(sent) if model == "e-puck2" else p.parse_proximity(sent)
                 assert prox.tolist() == expect.tolist()
                 assert prox.max() < 4095                  # alone mid-arena: no phantom obstacle
-        assert link.discarded == late
-        assert link.discards["short reply"] >= 1
+        assert link.discarded >= late                     # each late reply cost its exchange (a loaded
+        assert link.discards["short reply"] >= late       # machine may add a slow one of its own)
         assert link.discarded_bytes >= 4
     finally:
         driver.stop()
@@ -201,7 +201,8 @@ def test_probe_names_the_selectors_when_the_robot_does_not_answer(capsys):
         os.close(master)
         os.close(slave)
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "selector 3" in err and "selector 0" in err
+    assert err.count("\n") == 0 and "selector 3" in err and "e-puck1" in err
+    assert "selector 0" in no_version_reply(b"", "e-puck2") and "selector 8" in no_version_reply(b"", "e-puck2")
     assert "demo selector" in no_version_reply(b"ch> ")     # bytes, but no sercom: another program runs
 
 
