@@ -69,23 +69,25 @@ def _one(found, experiment, sweep=False):
                               and ("conditions" in s) == sweep))
 
 
+def _parent(summary, path):
+    """(the object holding the last key of ``path``, that key)."""
+    *parents, last = path
+    for key in parents:
+        summary = summary[key]
+    return summary, last
+
+
 def _set(path, value):
     def change(summary):
-        *parents, last = path
-        target = summary
-        for key in parents:
-            target = target[key]
-        target[last] = value
+        target, key = _parent(summary, path)
+        target[key] = value
     return change
 
 
 def _drop(*path):
     def change(summary):
-        *parents, last = path
-        target = summary
-        for key in parents:
-            target = target[key]
-        del target[last]
+        target, key = _parent(summary, path)
+        del target[key]
     return change
 
 
@@ -172,12 +174,12 @@ def test_docs_files_md_names_every_summary_field():
 
 def test_docs_files_md_names_every_csv_column(run_folders):
     documented = _documented_names()
+    weights = "w<from><to>" in documented          # vat's runs.csv: one column per connection of the network
     missing = set()
     for folder in run_folders.values():
         for table in folder.rglob("*.csv"):
             with table.open() as f:
                 header = next(csv.reader(f))
-            weights = "w<from><to>" in documented
             missing |= {f"{table.name}: {c}" for c in header
                         if c not in documented and not (weights and re.fullmatch(r"w\d+", c))}
     assert not missing, f"docs/files.md does not name these CSV columns: {sorted(missing)}"
