@@ -69,6 +69,10 @@ def run_experiment(args) -> int:
     except StateError as exc:       # saving refuses a state that is no longer finite
         raise SystemExit(f"error: the run's neural states are invalid ({exc}): the brain constants "
                          f"{' '.join(args.set) or '(defaults)'} make the network diverge") from None
+    except RuntimeError as exc:
+        if not isinstance(exc, lab_and_bus_failures()):
+            raise
+        raise SystemExit(f"error: {exc}; {left_behind(args)}") from None
     return finish(command, summary, out)
 
 
@@ -300,14 +304,27 @@ def dispatch(args) -> int:
     return run_experiment(args)
 
 
-def interrupted(args) -> str:
-    """Where an interrupted command left its results."""
+def left_behind(args) -> str:
+    """Where a stopped command left its results."""
     out = getattr(args, "dir", None) or getattr(args, "out", None)
-    if args.command == "resume" or (args.command == "run" and args.experiment in RESUMABLE):
-        return (f"interrupted: {out} keeps every finished step; continue with `python -m chains resume {out}`")
+    resumable = args.command == "resume" or (args.command == "run" and args.experiment in RESUMABLE)
+    if resumable and (Path(out) / RUN_RECORD).exists():
+        return f"{out} keeps every finished step; continue with `python -m chains resume {out}`"
     if args.command == "run":
-        return f"interrupted: nothing was written to {out}"
-    return "interrupted"
+        return f"nothing was written to {out}"
+    return ""
+
+
+def interrupted(args) -> str:
+    return f"interrupted: {left_behind(args)}" if left_behind(args) else "interrupted"
+
+
+def lab_and_bus_failures() -> tuple:
+    """What stops a --bus or --lab run midway: a node that no longer answers, a robot that needs a hand."""
+    from controller.remote import BusError
+
+    from .lab_pairs import LabError
+    return BusError, LabError
 
 
 def main(argv=None) -> int:

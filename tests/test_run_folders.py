@@ -254,3 +254,18 @@ def test_a_run_whose_brain_diverges_is_one_line_and_leaves_no_result(tmp_path, m
     with pytest.raises(SystemExit, match=r"^error: the run's neural states are invalid .*NaN.*diverge"):
         main(VAT + ["--out", str(tmp_path / "out")])
     assert not (tmp_path / "out").exists() and no_staging_left(tmp_path)
+
+
+@pytest.mark.parametrize("module, argv, where", [
+    (vat_command, VAT, "nothing was written to"),
+    (chain_command, CHAIN, "keeps every finished step; continue with `python -m chains resume")])
+def test_a_lab_or_bus_failure_midway_is_one_line_saying_what_is_kept(tmp_path, monkeypatch, module, argv, where):
+    from chains.lab_pairs import LabError
+
+    def needs_a_hand(args, params):
+        (Path(args.out) / "checkpoint.npz").write_bytes(b"a finished generation")
+        raise LabError("epuck/lab/emu-0 could not drive home to its start pose: it needs a hand")
+
+    monkeypatch.setattr(module, "run", needs_a_hand)
+    with pytest.raises(SystemExit, match=f"^error: epuck/lab/emu-0 could not drive home.*; .*{where}"):
+        main(argv + ["--out", str(tmp_path / "out")])
