@@ -33,8 +33,12 @@ def schema(experiment: str) -> dict:
 
 @cache
 def _validator(name: str):
-    from jsonschema import Draft202012Validator
-    from referencing import Registry, Resource
+    try:
+        from jsonschema import Draft202012Validator
+        from referencing import Registry, Resource
+    except ImportError:
+        raise ModuleNotFoundError("validating a summary needs jsonschema: pip install "
+                                  "'epuck-transmission[schemas]'") from None
 
     shared = _load(SHARED)
     registry = Registry().with_resource(shared["$id"], Resource.from_contents(shared))
@@ -50,10 +54,10 @@ def validate(summary: dict, experiment: str | None = None) -> None:
                                                             if isinstance(summary, dict) else None)
     if experiment not in SCHEMA_FILES:
         raise SummaryError(f"experiment {experiment!r}: no summary schema; known: {', '.join(SCHEMA_FILES)}")
-    schema(experiment)
+    validator = _validator(SCHEMA_FILES[experiment])
     from jsonschema.exceptions import best_match
 
-    error = best_match(_validator(SCHEMA_FILES[experiment]).iter_errors(summary))
+    error = best_match(validator.iter_errors(summary))
     if error is not None:
         where = "/".join(str(p) for p in error.absolute_path) or "(top level)"
         raise SummaryError(f"{experiment} summary: {where}: {error.message}")
