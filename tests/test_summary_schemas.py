@@ -25,7 +25,7 @@ def tiny_thesis(scale):
 
 RUNS = {
     "vat": ["run", "vat", "--runs", "2", "--minutes", "1.5", "--rewarded", "both"],
-    "pair": ["run", "pair", "--runs", "2", "--t-learn", "30s"],           # renders: the files list has the GIFs
+    "pair": ["run", "pair", "--runs", "2", "--t-learn", "30s", "--no-render"],     # renderings: 20 s more
     "chain": ["run", "chain", "--runs", "1", "--generations", "3", "--t-learn", "30s", "--no-expert"],
     "diagnose emergence": ["diagnose", "emergence", "--runs", "2", "--t-learn", "150s"],
     "thesis": ["run", "thesis"],
