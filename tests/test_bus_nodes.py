@@ -21,6 +21,7 @@ from chains.bus_stack import BusStack, free_endpoint  # noqa: E402
 from chains.cli import main  # noqa: E402
 from chains.nodes import world_main  # noqa: E402
 from chains.pair import PairConfig, run_pairs  # noqa: E402
+from chains.schemas import validate  # noqa: E402
 from controller import messages as m  # noqa: E402
 from controller import state_io  # noqa: E402
 from controller.bus import BrainServiceError, get_brain, session_config, set_brain  # noqa: E402
@@ -36,6 +37,7 @@ def test_the_acceptance_pair_command_gives_the_same_responses_and_weights_over_t
     args = ["run", "pair", "--runs", "2", "--t-learn", "2m", "--seed", "3", "--no-render", "--no-progress"]
     assert main(args + ["--out", str(tmp_path / "local")]) == 0
     assert main(args + ["--bus", "--out", str(tmp_path / "bus")]) == 0
+    validate(_summary(tmp_path / "bus"))                                   # the same schema (docs/files.md)
     local, bus = _summary(tmp_path / "local")["runs"], _summary(tmp_path / "bus")["runs"]
     assert [r["responses"] for r in local] == [r["responses"] for r in bus]
     assert [r["final_weights"] for r in local] == [r["final_weights"] for r in bus]
@@ -47,6 +49,7 @@ def test_a_three_learner_chain_over_the_bus_switches_agents_by_brain_swap(tmp_pa
     args = ["run", "chain", "--runs", "2", "--generations", "4", "--t-learn", "1m", "--seed", "5", "--no-progress"]
     assert main(args + ["--out", str(tmp_path / "local")]) == 0
     assert main(args + ["--bus", "--out", str(tmp_path / "bus")]) == 0
+    validate(_summary(tmp_path / "bus"))
     assert _summary(tmp_path / "local")["chains"] == _summary(tmp_path / "bus")["chains"]
     outgoing = sorted(p.name for p in (tmp_path / "bus" / "outgoing").iterdir())
     # generation 2 replaces the learners of generation 1 (the experts have no brain); generation 3 both agents

@@ -18,6 +18,7 @@ pytest.importorskip("zenoh")
 from chains.cli import main  # noqa: E402
 from chains.lab_pairs import lab_stack, run_pairs_lab  # noqa: E402
 from chains.pair import PairConfig  # noqa: E402
+from chains.schemas import validate  # noqa: E402
 from controller import state_io  # noqa: E402
 
 LAB = Path(__file__).parent.parent / "hw_configs" / "emulated_lab" / "lab.toml"
@@ -51,6 +52,7 @@ def test_a_three_learner_chain_in_the_dry_run_switches_generations_by_brain_swap
     assert main(["run", "chain", "--runs", "1", "--generations", "4", "--t-learn", "30s", "--initial", "R",
                  "--lab", str(LAB), "--clock-scale", "2", "--no-progress", "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
+    validate(summary)                                                  # the same schema as in simulation
     agents = summary["chains"][0]["agents"]
     assert [a["generation"] for a in agents] == [1, 2, 3]
     assert all(a["rates"]["R"] is not None for a in agents)           # every learner responded
