@@ -29,7 +29,13 @@ case "${1:-}" in
     ;;
   test)
     shift
-    exec "$VENV/bin/python" -m pytest -n 2 "$@"
+    # Tests against the wall clock (marker "realtime": the emulated lab, watchdogs, node faults) run after
+    # the parallel suite, one at a time, so that no other test competes with them for the two cores.
+    rc=0
+    "$VENV/bin/python" -m pytest -n 2 -m "not realtime" "$@" || rc=$?
+    "$VENV/bin/python" -m pytest -m realtime "$@" || { r=$?; [[ $r -eq 5 ]] || rc=$r; }
+    [[ $rc -eq 5 ]] && rc=0    # a selection with no test in one of the two phases is not a failure
+    exit $rc
     ;;
   *)
     echo "usage: bash run.sh demo|test [extra arguments]" >&2

@@ -47,6 +47,7 @@ def test_lost_replies_are_asked_again(protocol):
         emu.stop()
 
 
+@pytest.mark.realtime
 def test_a_stuck_controller_is_stopped_by_the_watchdog_in_time():
     emu = Epuck1Emulator(seed=23)
     watchdog_s = 0.4

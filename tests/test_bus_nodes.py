@@ -186,6 +186,7 @@ def test_a_vanished_robot_node_pauses_its_controller_and_a_new_one_resumes_it():
         hub.close()
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("victim", ["world", "controller a0/r1"])
 def test_a_node_killed_during_a_lockstep_run_pauses_the_run_and_it_resumes(victim):
     config = PairConfig(t_learn_s=45.0)

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("zenoh")
+pytestmark = pytest.mark.realtime      # wall-clock runs: run.sh runs them after the parallel suite, alone
 
 from chains.cli import main  # noqa: E402
 from chains.lab_pairs import lab_stack, run_pairs_lab  # noqa: E402

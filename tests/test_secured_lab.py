@@ -64,6 +64,7 @@ def test_run_pair_over_the_secured_router_gives_the_in_process_numbers(secured, 
     assert any(x is not None for r in local for x in r["responses"])
 
 
+@pytest.mark.realtime
 def test_the_lab_dry_run_flows_over_the_secured_router(secured):
     """Homing on tracked poses, the held controllers' release, status and events over control, IR at the
     documented 10 Hz of lab time, a learner's brain read back by brain get."""
