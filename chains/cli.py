@@ -104,6 +104,8 @@ def resume(args) -> int:
         params = ft.parse_assignments(run_args.set, getattr(command, "BASE_BRAIN", None))
     except (RunFolderError, ValueError, AttributeError, TypeError) as exc:
         raise SystemExit(f"error: {out / RUN_RECORD}: cannot resume from it ({exc})") from None
+    check_lab_config(getattr(run_args, "lab", None))      # the lab or router may have changed since
+    check_zenoh_clients(run_args)
     return finish(command, command.run(run_args, params), out)
 
 

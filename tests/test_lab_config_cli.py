@@ -93,3 +93,23 @@ def test_a_node_given_a_bad_lab_or_zenoh_config_says_so_in_one_line(tmp_path):
         main(["node", "observer", "--zenoh-config", str(tmp_path / "missing.json5")])
     message = str(err.value.code)
     assert message.startswith("error: ") and "missing.json5" in message and "\n" not in message
+
+
+def test_resume_checks_the_lab_config_again(tmp_path):
+    """A chain run's lab file broken after the run started: resume refuses it in one line, the run folder kept."""
+    import json
+
+    from chains.cli import main
+    lab = broken_lab(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    args = {"command": "run", "experiment": "chain", "runs": 1, "generations": 2, "t_learn": 15.0,
+            "lab": str(lab), "out": str(out), "no_progress": True}
+    (out / "run.json").write_text(json.dumps({"argv": [], "command_line": "", "args": args}))
+    robot = lab.parent / "robots" / "emu-1.toml"
+    robot.write_text(robot.read_text().replace("axle_m", "axle_mm"))
+    with pytest.raises(SystemExit) as err:
+        main(["resume", str(out)])
+    message = str(err.value.code)
+    assert message.startswith("error: --lab ") and "calibration.axle_mm: unknown key" in message, message
+    assert sorted(p.name for p in out.iterdir()) == ["run.json"]
