@@ -1,8 +1,8 @@
 """The emulated lab: the whole hardware path (pty firmware emulators, firmware bridge, bus, simulated
 overhead camera, Kalman tracker, observer on tracked poses, homing resets, brain swaps).
 
-Short runs at 2x real time (the suite runs in parallel with other tests; a loaded machine is
-no place for 5x); the 10-run reproduction at 10 minutes is measured outside the suite
+Short runs at 1x-2x real time, after the parallel suite, one at a time (marker realtime; a loaded
+machine is no place for 5x); the 10-run reproduction at 10 minutes is measured outside the suite
 (docs/reproduction.md, "Lab dry run").
 """
 from __future__ import annotations
@@ -26,8 +26,12 @@ LAB = Path(__file__).parent.parent / "hw_configs" / "emulated_lab" / "lab.toml"
 
 
 def test_experts_dance_in_the_dry_run_and_every_episode_starts_from_home():
-    """Two R experts: the observer, on tracked poses, rewards their dances and sees no crash."""
-    with lab_stack(LAB, clock_scale=2.0) as stack:
+    """Two R experts: the observer, on tracked poses, rewards their dances and sees no crash.
+
+    At the lab's own pace (1x): at 2x, a stall of the tracker's process of a few tenths of a second
+    (seen on this 2-core machine with other work running) leaves the robots blind to each other
+    (tracker perception) and the observer on predicted poses just as they meet, and they crash."""
+    with lab_stack(LAB, clock_scale=1.0) as stack:
         runs, state = run_pairs_lab(stack, [0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"],
                                     log=lambda _: None)
         statuses = [stack.control(p, {"op": "status"}) for p in stack.prefixes]
