@@ -108,6 +108,7 @@ class HardwareBackend(Backend):
                     self._send_speeds(np.zeros((self.n_robots, 2)))
                     self._moving = False
                     self._commanded = np.zeros((self.n_robots, 2))
+                    self._tell_tracked()
                     self.watchdog_stops += 1
                 except LinkError:
                     pass
@@ -154,7 +155,7 @@ class HardwareBackend(Backend):
                 if self.tracked is None:
                     raise RuntimeError("perception 'tracker' needs tracked poses: set backend.tracked "
                                        "(the lab node does, from the tracker's pose topics)")
-                raw[i] = np.rint(self.tracked.counts(i, self._commanded))
+                raw[i] = np.rint(self.tracked.counts(i))
         return raw
 
     def _send_speeds(self, speeds: np.ndarray) -> None:
@@ -169,8 +170,13 @@ class HardwareBackend(Backend):
         if errors:
             raise LinkError("; ".join(errors))
 
+    def _tell_tracked(self) -> None:
+        if self.tracked is not None:             # 'tracker' perception reckons poses through the commands
+            self.tracked.command(self._commanded)
+
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
         self._commanded = np.array(speeds, dtype=np.float64)
+        self._tell_tracked()
         self._last_command = time.monotonic()
         self._moving = bool(np.any(speeds != 0))
         try:

@@ -12,7 +12,11 @@ threshold, so each source is turned into the counts the simulator would give:
   casting and table (sim_backend.ir), noise-free, walls as the arena rectangle. A tracked pose is
   about 0.1 s old (camera latency, frame interval, tracker, bus), and that much sensorimotor
   latency costs the learners (docs/reproduction.md, "Lab dry run"), so each pose is first
-  advanced by the wheel speeds this robot node last commanded to that robot, over its age.
+  advanced by the wheel speeds this robot node commanded to that robot over its age. With the
+  node's command history (``command``), every pose of the last ``SMOOTH_WINDOW_S`` is advanced
+  through the commands in force since its capture and the results are averaged: the camera's
+  noise (2 mm, 3 degrees a frame) shrinks by the square root of the frames without the lag a
+  filter would add (docs/reproduction.md, "Perception between e-pucks").
 """
 from __future__ import annotations
 
@@ -32,6 +36,7 @@ NOTHING = float(ir.raw_from_distance(np.inf, 0.0))       # the table's floor: wh
 FRONT = (0, 7)                                           # ps0 and ps7 look 17 degrees either side of the ToF axis
 TOF_OUT_OF_RANGE_MM = 8000
 MAX_POSE_AGE_S = 0.5        # a pose is dead-reckoned this long at most (the camera runs at 30 fps)
+SMOOTH_WINDOW_S = 0.2       # poses this much older than a robot's newest are averaged in (about 6 frames)
 
 
 def tof_counts(tof_mm: int) -> np.ndarray:
@@ -57,7 +62,7 @@ class TrackedProximity:
     """
 
     def __init__(self, n_robots: int, arena_size, clock=None, geometry: EpuckGeometry = EpuckGeometry(),
-                 keep: int = 10_000, max_age_s: float = MAX_POSE_AGE_S):
+                 keep: int = 10_000, max_age_s: float = MAX_POSE_AGE_S, smooth_window_s: float = SMOOTH_WINDOW_S):
         self.arena_size = tuple(float(v) for v in arena_size)
         self.radius = geometry.body_radius
         self._geometry = geometry
@@ -70,22 +75,39 @@ class TrackedProximity:
         self.unknown = 0                       # rows asked for before the robot's first tracked pose
         self.stale = 0                         # rows from a pose older than max_age_s
         self.max_age_s = max_age_s
+        self.smooth_window_s = smooth_window_s
+        self._recent = [deque(maxlen=32) for _ in range(n_robots)]   # (capture time, pose), oldest first
+        self._commands: deque = deque(maxlen=64)                     # (clock time, (n, 2) steps/s)
 
     def update(self, robot: int, t: float, pose) -> None:
         with self._lock:
             if t > self._t[robot]:
                 self._t[robot], self._poses[robot], self._arrived[robot] = t, pose, time.monotonic()
+                self._recent[robot].append((t, np.asarray(pose, dtype=np.float64)))
+
+    def command(self, speeds) -> None:
+        """The wheel speeds (n, 2) steps/s just sent to the robots (needs the tracker's clock)."""
+        if self._clock is not None:
+            with self._lock:
+                self._commands.append((self._clock(), np.array(speeds, dtype=np.float64)))
 
     def counts(self, robot: int, speeds=None) -> np.ndarray:
         """The robot's 8 counts; ``speeds`` (n, 2) steps/s: each robot's commanded wheel speeds, to
-        advance its pose over its age (dead reckoning; None: the poses as tracked)."""
+        advance its pose over its age (dead reckoning); None: through the ``command`` history if
+        there is one (smoothed over the recent poses), else the poses as tracked."""
         with self._lock:
             poses, times, t, arrived = self._poses.copy(), self._t.copy(), self._t[robot], self._arrived[robot]
+            recent = [list(r) for r in self._recent]
+            commands = list(self._commands)
         if not np.isfinite(poses[robot]).all():
             self.unknown += 1
             return np.full(N_IR, NOTHING)
         seen = np.isfinite(poses).all(axis=1)             # a robot never tracked is no obstacle
-        if speeds is not None and self._clock is not None:
+        if speeds is None and commands:
+            now = self._clock()
+            for i in np.flatnonzero(seen):
+                poses[i] = self._smoothed(i, recent[i], commands, now)
+        elif speeds is not None and self._clock is not None:
             poses[seen] = self._advanced(poses[seen], np.asarray(speeds, dtype=np.float64)[seen],
                                          np.clip(self._clock() - times[seen], 0.0, self.max_age_s))
         order = [robot] + [i for i in np.flatnonzero(seen) if i != robot]
@@ -94,6 +116,27 @@ class TrackedProximity:
         d = ir.ray_distances(poses[order][None], self.arena_size, self.radius)[0, 0]
         self.latencies_s.append(age)
         return np.clip(ir.raw_from_distance(d, 0.0), 0, IR_MAX_RAW).astype(np.float64)
+
+    def _smoothed(self, robot: int, recent, commands, now: float) -> np.ndarray:
+        """The mean of the robot's poses of the last smooth_window_s, each reckoned to ``now``."""
+        newest = recent[-1][0]
+        window = [(t, p) for t, p in recent if t >= newest - self.smooth_window_s]
+        starts = np.array([t for t, _ in window])
+        reckoned = np.array([p for _, p in window])
+        times = np.array([c[0] for c in commands])
+        end = np.full(len(window), max(now, newest))
+        begin = np.maximum(starts, end - self.max_age_s)
+        while True:                                   # piecewise: the command in force at each pose's time
+            k = np.clip(np.searchsorted(times, begin, side="right") - 1, 0, len(commands) - 1)
+            stop = np.minimum(end, np.where(k + 1 < len(times), times[np.minimum(k + 1, len(times) - 1)], np.inf))
+            step = np.maximum(stop - begin, 0.0)
+            if not np.any(step > 0):
+                break
+            speeds = np.array([commands[j][1][robot] for j in k])
+            reckoned = self._advanced(reckoned, speeds, step)
+            begin = np.where(step > 0, stop, end)
+        heading = reckoned[-1, 2] + np.mean(np.angle(np.exp(1j * (reckoned[:, 2] - reckoned[-1, 2]))))
+        return np.array([reckoned[:, 0].mean(), reckoned[:, 1].mean(), heading])
 
     def _advanced(self, poses, speeds, dt):
         """Poses moved by (left, right) steps/s for dt seconds (constant speeds: an arc)."""

@@ -167,3 +167,36 @@ def test_tracked_poses_are_advanced_by_the_commanded_speeds():
     assert closing[[0, 7]].max() > DEFAULT_THRESHOLD > still[[0, 7]].max()
     turned = tracked._advanced(np.array([[0.0, 0.0, 0.0]]), np.array([[-500.0, 500.0]]), np.array([0.1]))
     assert turned[0, :2] == pytest.approx([0.0, 0.0], abs=1e-12) and turned[0, 2] > 0
+
+
+
+def _spin_then_ahead(noise, seed):
+    """A robot turning on the spot for 0.1 s, then driving straight, tracked at 30 fps with ``noise``
+    (x, y, heading std); returns (smoothed pose, newest pose reckoned, true pose) at t = 0.25 s."""
+    now = [0.0]
+    tracked = TrackedProximity(1, (2.0, 2.0), clock=lambda: now[0])
+    spin, ahead = np.array([[-300.0, 300.0]]), np.array([[600.0, 600.0]])
+    tracked.command(spin)
+    now[0] = 0.1
+    tracked.command(ahead)
+    rng = np.random.default_rng(seed)
+
+    def exact(t):
+        turned = tracked._advanced(np.array([[1.0, 1.0, 0.0]]), spin, np.array([min(t, 0.1)]))
+        return tracked._advanced(turned, ahead, np.array([max(t - 0.1, 0.0)]))[0]
+    for t in np.arange(0.0, 0.2001, 1 / 30):
+        tracked.update(0, t, exact(t) + rng.normal(0, noise))
+    now[0] = 0.25
+    with tracked._lock:
+        recent, commands = list(tracked._recent[0]), list(tracked._commands)
+    newest = tracked._advanced(recent[-1][1][None], ahead, np.array([now[0] - recent[-1][0]]))[0]
+    return tracked._smoothed(0, recent, commands, now[0]), newest, exact(now[0])
+
+
+def test_with_a_command_history_recent_poses_are_reckoned_through_each_command_and_averaged():
+    smoothed, _, truth = _spin_then_ahead([0.0, 0.0, 0.0], 0)       # exact poses: exactly the true pose
+    assert smoothed == pytest.approx(truth, abs=1e-9) and truth[2] > 0.1 and truth[0] > 1.01
+    errors = np.array([[np.linalg.norm(s[:2] - t[:2]), np.linalg.norm(n[:2] - t[:2])]
+                       for s, n, t in (_spin_then_ahead([0.002, 0.002, 0.05], seed) for seed in range(100))])
+    rms_smoothed, rms_newest = np.sqrt((errors ** 2).mean(axis=0))
+    assert rms_smoothed < 0.6 * rms_newest                             # 7 frames averaged: about 1/sqrt(7)
