@@ -1,0 +1,115 @@
+"""What `tracker` perception costs pair learning, in the in-process simulator.
+
+    python bench/tracker_perception.py                      # 30 learner-R-expert pairs x 3 min per variant
+    python bench/tracker_perception.py --runs 10 --variants base,history
+
+The lab dry run's `tracker` robots see IR computed from tracked poses (firmware_bridge.perception).
+Here the same chain runs inside the simulator, without the bus or a loaded machine: the simulated
+overhead camera (sim_backend.overhead_camera: 30 fps, 50 ms latency, 2 mm / 0.05 rad noise,
+dropouts, outliers) -> the tracker's Kalman filter (firmware_bridge.tracker) -> TrackedProximity.
+Variants: ``base`` (the simulator's own IR, physics at 10 ms as in bench/lab_effects.py),
+``last_command`` (the newest filtered pose advanced by the last commanded speeds: tracker
+perception before the command history), ``history`` (the recent poses reckoned through the
+command history and averaged: what the lab node does now), and ``perfect_camera`` (``history``
+with a noise-free camera that sees every frame). Evidence for docs/reproduction.md,
+"Perception between e-pucks". A script, not a test.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from lab_effects import PHYSICS_DT_S, LabLikeSim  # noqa: E402
+
+from chains.pair import PairConfig, run_pairs  # noqa: E402
+from firmware_bridge.perception import TrackedProximity  # noqa: E402
+from firmware_bridge.tracker import LOST, PoseTracker  # noqa: E402
+from sim_backend.backend import SimBackend  # noqa: E402
+from sim_backend.overhead_camera import CameraParams, OverheadCamera  # noqa: E402
+
+ROBOTS = ("r0", "r1")
+
+
+class TrackedSim(SimBackend):
+    """Pairs whose IR comes from the camera -> tracker -> TrackedProximity chain (one per arena)."""
+
+    def __init__(self, seeds, arena_size, history: bool = True, camera: CameraParams = CameraParams()):
+        super().__init__(n_arenas=len(seeds), robots_per_arena=2, arena_size=arena_size, arena_seeds=list(seeds),
+                         physics_dt=PHYSICS_DT_S)
+        self.history = history
+        self.cameras = [OverheadCamera([0, 1], camera, seed=s) for s in seeds]
+        self.trackers = [PoseTracker(dict(enumerate(ROBOTS))) for _ in seeds]
+        self.tracked = [TrackedProximity(2, arena_size, clock=self.time) for _ in seeds]
+        self.commanded = np.zeros((self.n_robots, 2))
+
+    def _apply_wheel_speeds(self, speeds):
+        self.commanded = np.array(speeds, dtype=np.float64)
+        super()._apply_wheel_speeds(speeds)
+        if self.history:
+            for k, tracked in enumerate(self.tracked):
+                tracked.command(self.commanded[2 * k:2 * k + 2])
+
+    def advance(self, dt):
+        for _ in range(int(round(dt / PHYSICS_DT_S))):
+            super().advance(PHYSICS_DT_S)
+            now, poses = self.time(), super().poses()
+            for k, (camera, tracker) in enumerate(zip(self.cameras, self.trackers)):
+                for frame in camera.step(now, poses[2 * k:2 * k + 2]):
+                    tracker.update(frame.detections)
+                    for m, pose in enumerate(tracker.poses(frame.t)[r] for r in ROBOTS):
+                        if pose.status != LOST:
+                            self.tracked[k].update(m, frame.t, pose.pose)
+
+    def read_proximity(self):
+        rows = [tracked.counts(m, None if self.history else self.commanded[2 * k:2 * k + 2])
+                for k, tracked in enumerate(self.tracked) for m in range(2)]
+        return np.array(rows)
+
+
+PERFECT = CameraParams(position_noise_m=0.0, heading_noise_rad=0.0, dropout_probability=0.0, outlier_probability=0.0)
+VARIANTS = {
+    "base": None,
+    "last_command": {"history": False},
+    "history": {"history": True},
+    "perfect_camera": {"history": True, "camera": PERFECT},
+}
+
+
+def measure(seeds, variant, t_learn_s: float) -> dict:
+    config = PairConfig(t_learn_s=t_learn_s)
+    world = (LabLikeSim(seeds, config.arena_size) if variant is None
+             else TrackedSim(seeds, config.arena_size, **variant))
+    runs, _ = run_pairs(seeds, ["R"] * len(seeds), config, world=world)
+    outcomes = Counter(k for r in runs for _, _, k, _ in r.outcomes)
+    success = [r.final_success for r in runs if r.final_success is not None]
+    return {"mean": float(np.mean(success)), "sd": float(np.std(success)), "dance_ticks": outcomes["dance"],
+            "crashes": outcomes["crash"]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--t-learn-min", type=float, default=3.0)
+    parser.add_argument("--variants", default=",".join(VARIANTS))
+    args = parser.parse_args()
+    seeds = list(range(args.seed, args.seed + args.runs))
+    print(f"| IR source ({args.runs} pairs x {args.t_learn_min:g} min, seeds {seeds[0]}-{seeds[-1]}) "
+          "| mean final success | sd | dance ticks | crashes |")
+    print("|---|---|---|---|---|")
+    for name in args.variants.split(","):
+        if name not in VARIANTS:
+            sys.exit(f"unknown variant {name!r}; choose from {', '.join(VARIANTS)}")
+        r = measure(seeds, VARIANTS[name], 60 * args.t_learn_min)
+        print(f"| {name} | {r['mean']:.3f} | {r['sd']:.3f} | {r['dance_ticks']:,} | {r['crashes']:,} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
