@@ -93,7 +93,11 @@ EFFECTS = {
 
 def measure(seeds, effect: dict, t_learn_s: float) -> dict:
     config = PairConfig(t_learn_s=t_learn_s)
-    world = LabLikeSim(seeds, config.arena_size, **effect)
+    return figures(seeds, LabLikeSim(seeds, config.arena_size, **effect), config)
+
+
+def figures(seeds, world, config: PairConfig) -> dict:
+    """Learner-R-expert pairs in ``world``: mean and sd of final success, dance ticks, crashes, nulls."""
     runs, _ = run_pairs(seeds, ["R"] * len(seeds), config, world=world)
     outcomes = Counter(k for r in runs for _, _, k, _ in r.outcomes)
     success = [r.final_success for r in runs if r.final_success is not None]
@@ -101,14 +105,19 @@ def measure(seeds, effect: dict, t_learn_s: float) -> dict:
             "crashes": outcomes["crash"], "nulls": sum(x == "N" for r in runs for _, _, x in r.responses)}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--runs", type=int, default=100)
+def parsed_args(doc: str, runs: int, t_learn_min: float, option: str, choices) -> tuple:
+    """The command line of a bench that measures pairs under named conditions: (args, seeds)."""
+    parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", type=int, default=runs)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--t-learn-min", type=float, default=10.0)
-    parser.add_argument("--effects", default=",".join(EFFECTS))
+    parser.add_argument("--t-learn-min", type=float, default=t_learn_min)
+    parser.add_argument(f"--{option}", default=",".join(choices))
     args = parser.parse_args()
-    seeds = list(range(args.seed, args.seed + args.runs))
+    return args, list(range(args.seed, args.seed + args.runs))
+
+
+def main() -> None:
+    args, seeds = parsed_args(__doc__, 100, 10.0, "effects", EFFECTS)
     print(f"| effect ({args.runs} pairs x {args.t_learn_min:g} min, seeds {seeds[0]}-{seeds[-1]}) "
           "| mean final success | sd | reward ticks | crashes | learner nulls |")
     print("|---|---|---|---|---|---|")

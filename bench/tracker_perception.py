@@ -16,9 +16,7 @@ with a noise-free camera that sees every frame). Evidence for docs/reproduction.
 """
 from __future__ import annotations
 
-import argparse
 import sys
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -26,9 +24,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from lab_effects import PHYSICS_DT_S, LabLikeSim  # noqa: E402
+from lab_effects import PHYSICS_DT_S, LabLikeSim, figures, parsed_args  # noqa: E402
 
-from chains.pair import PairConfig, run_pairs  # noqa: E402
+from chains.pair import PairConfig  # noqa: E402
 from firmware_bridge.perception import TrackedProximity  # noqa: E402
 from firmware_bridge.tracker import LOST, PoseTracker  # noqa: E402
 from sim_backend.backend import SimBackend  # noqa: E402
@@ -86,21 +84,11 @@ def measure(seeds, variant, t_learn_s: float) -> dict:
     config = PairConfig(t_learn_s=t_learn_s)
     world = (LabLikeSim(seeds, config.arena_size) if variant is None
              else TrackedSim(seeds, config.arena_size, **variant))
-    runs, _ = run_pairs(seeds, ["R"] * len(seeds), config, world=world)
-    outcomes = Counter(k for r in runs for _, _, k, _ in r.outcomes)
-    success = [r.final_success for r in runs if r.final_success is not None]
-    return {"mean": float(np.mean(success)), "sd": float(np.std(success)), "dance_ticks": outcomes["dance"],
-            "crashes": outcomes["crash"]}
+    return figures(seeds, world, config)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--runs", type=int, default=30)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--t-learn-min", type=float, default=3.0)
-    parser.add_argument("--variants", default=",".join(VARIANTS))
-    args = parser.parse_args()
-    seeds = list(range(args.seed, args.seed + args.runs))
+    args, seeds = parsed_args(__doc__, 30, 3.0, "variants", VARIANTS)
     print(f"| IR source ({args.runs} pairs x {args.t_learn_min:g} min, seeds {seeds[0]}-{seeds[-1]}) "
           "| mean final success | sd | dance ticks | crashes |")
     print("|---|---|---|---|---|")
