@@ -113,6 +113,9 @@ def parsed_args(doc: str, runs: int, t_learn_min: float, option: str, choices) -
     parser.add_argument("--t-learn-min", type=float, default=t_learn_min)
     parser.add_argument(f"--{option}", default=",".join(choices))
     args = parser.parse_args()
+    unknown = [n for n in getattr(args, option).split(",") if n not in choices]
+    if unknown:
+        parser.error(f"--{option}: unknown {', '.join(map(repr, unknown))}; choose from {', '.join(choices)}")
     return args, list(range(args.seed, args.seed + args.runs))
 
 
@@ -122,8 +125,6 @@ def main() -> None:
           "| mean final success | sd | reward ticks | crashes | learner nulls |")
     print("|---|---|---|---|---|---|")
     for name in args.effects.split(","):
-        if name not in EFFECTS:
-            sys.exit(f"unknown effect {name!r}; choose from {', '.join(EFFECTS)}")
         r = measure(seeds, EFFECTS[name], 60 * args.t_learn_min)
         print(f"| {name} | {r['mean']:.3f} | {r['sd']:.3f} | {r['dance_ticks']:,} | {r['crashes']:,} | {r['nulls']} |",
               flush=True)

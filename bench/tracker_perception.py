@@ -93,8 +93,6 @@ def main() -> None:
           "| mean final success | sd | dance ticks | crashes |")
     print("|---|---|---|---|---|")
     for name in args.variants.split(","):
-        if name not in VARIANTS:
-            sys.exit(f"unknown variant {name!r}; choose from {', '.join(VARIANTS)}")
         r = measure(seeds, VARIANTS[name], 60 * args.t_learn_min)
         print(f"| {name} | {r['mean']:.3f} | {r['sd']:.3f} | {r['dance_ticks']:,} | {r['crashes']:,} |", flush=True)
 
