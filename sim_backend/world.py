@@ -89,8 +89,15 @@ class _Block:
         pb.get_space_bodies(self.space, _READ, buf)
         return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self.n_records, 6)
 
-    def step(self, commands: np.ndarray, dt: float) -> None:
-        _drive(self.records(), self.robot_rows, self.control_rows, commands, self._velocities)
+    def attach(self, commands: np.ndarray, poses: np.ndarray, offsets: np.ndarray, robots_per_arena: int) -> None:
+        """The block's rows of the world's command and pose arrays and its arenas' offsets (views)."""
+        self.commands, self.poses, self.offsets, self.robots_per_arena = commands, poses, offsets, robots_per_arena
+
+    def read_poses(self) -> None:
+        _local_poses(self.records(), self.robot_rows, self.offsets, self.robots_per_arena, self.poses)
+
+    def step(self, dt: float) -> None:
+        _drive(self.records(), self.robot_rows, self.control_rows, self.commands, self._velocities)
         self._write_buf.set_float_buf(self._velocities.ravel())
         pb.set_space_bodies(self.space, _WRITE, self._write_buf)
         self.space.step(dt)
@@ -121,13 +128,15 @@ class World:
             for m in range(robots_per_arena):
                 x = width * (m + 1) / (robots_per_arena + 1)
                 self._add_robot(block, self.offsets[k] + (x, height / 2), 0.0)
-        per_block = ARENAS_PER_SPACE * robots_per_arena
-        self._spans = [slice(b * per_block, (b + 1) * per_block) for b in range(len(self._blocks))]   # robots
-        for block in self._blocks:
-            block.index()
         self.commands = np.zeros((self.n_robots, 2))   # (v m/s, omega rad/s) per robot
         self._poses = np.zeros((self.n_robots, 3))
         self._poses_valid = False
+        per_block = ARENAS_PER_SPACE * robots_per_arena
+        for b, block in enumerate(self._blocks):
+            robots = slice(b * per_block, (b + 1) * per_block)
+            block.index()
+            block.attach(self.commands[robots], self._poses[robots],
+                         self.offsets[b * ARENAS_PER_SPACE:(b + 1) * ARENAS_PER_SPACE], robots_per_arena)
 
     # ---- construction -----------------------------------------------------------
     def _add_walls(self, space: pymunk.Space, origin) -> None:
@@ -165,10 +174,8 @@ class World:
     def poses(self) -> np.ndarray:
         """(n_arenas, robots_per_arena, 3) local (x, y, heading in (-pi, pi])."""
         if not self._poses_valid:
-            for b, (block, span) in enumerate(zip(self._blocks, self._spans)):
-                arenas = slice(b * ARENAS_PER_SPACE, (b + 1) * ARENAS_PER_SPACE)
-                _local_poses(block.records(), block.robot_rows, self.offsets[arenas], self.robots_per_arena,
-                             self._poses[span])
+            for block in self._blocks:
+                block.read_poses()
             self._poses_valid = True
         return self._poses.reshape(self.n_arenas, self.robots_per_arena, 3).copy()
 
@@ -180,7 +187,7 @@ class World:
             raise ValueError(f"pose {pose} is outside arena [0, {w}] x [0, {h}] (robot radius {r})")
         arena = robot // self.robots_per_arena
         block = self._blocks[arena // ARENAS_PER_SPACE]
-        i = robot - self._spans[arena // ARENAS_PER_SPACE].start
+        i = robot - arena // ARENAS_PER_SPACE * ARENAS_PER_SPACE * self.robots_per_arena
         for body in (block.bodies[i], block.controls[i]):
             body.position = tuple(self.offsets[arena] + (x, y))
             body.angle = heading
@@ -191,8 +198,8 @@ class World:
     # ---- time -------------------------------------------------------------------
     def step(self) -> None:
         """One physics step of physics_dt with the current commands."""
-        for block, span in zip(self._blocks, self._spans):
-            block.step(self.commands[span], self.physics_dt)
+        for block in self._blocks:
+            block.step(self.physics_dt)
         self._poses_valid = False
         self._steps += 1
         self.time = self._steps * self.physics_dt
