@@ -152,6 +152,11 @@ class BusStack:
             time.sleep(0.02)
 
     # ---- the experiment's calls ------------------------------------------------
+    def rig(self, log=print):
+        """The rig that runs pairs on this stack's robots (chains.rig)."""
+        from .bus_pairs import BusRig
+        return BusRig(self, log)
+
     def node_fault(self, grace: float = 3.0) -> bool:
         """After a failed call: is a node gone (its token vanished or its process died)? A vanished
         node's token can take a moment to disappear, hence the grace period."""

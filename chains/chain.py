@@ -22,7 +22,8 @@ from controller.params import BrainParams
 from controller.state import NeuralState
 
 from .metrics import response_rates
-from .pair import PAIR_BRAIN, TICK_S, PairConfig, run_pairs, success_series, tick_counts
+from .pair import PAIR_BRAIN, PairConfig, run_pairs, success_series
+from .rig import Layout, episode_ends
 
 DANCING = 0.9      # a generation "dances" when its learner's rate of one direction is >= 0.9
 BROKEN = 0.6       # a dancing chain breaks down when a learner's rate of that direction falls below 0.6
@@ -96,12 +97,6 @@ def pathway_weights(w: np.ndarray, network=None) -> tuple[float, float]:
     return float(w[i, 1] * w[1, net.right_node]), float(w[i, 2] * w[2, net.left_node])
 
 
-def episode_ends(config: PairConfig) -> list[float]:
-    """The episode ends of one generation as the pair runs log them: every t_reset, and at t_learn."""
-    n_ticks, reset_every = tick_counts(config)
-    return [round(k * TICK_S, 6) for k in range(1, n_ticks + 1) if k % reset_every == 0 or k == n_ticks]
-
-
 def final_rates(responses, ends, t_end: float, window: float, rolling: int = 10) -> dict:
     """Thesis §4.2.1 rates of R, L and N of (t, episode, letter) responses (docs/metrics.md, "Chains").
 
@@ -132,12 +127,12 @@ def generation_seed(chain_seed: int, generation: int) -> int:
     return chain_seed * 1009 + generation
 
 
-def _generation(run_seeds, kinds, config, params, initial_state):
-    """One generation for a batch of chains: the runs, and each run's new learner's final state."""
-    runs, agents = run_pairs(run_seeds, kinds, config, params, initial_state=initial_state)
-    state = agents.brain.snapshot()
-    rows = [int(np.flatnonzero(agents.learner_idx == 2 * k + 1)[0]) for k in range(len(run_seeds))]
-    return [r.responses for r in runs], state.select(rows)
+def _generation(run_seeds, kinds, config, params, initial_state, rig=None, label: str = ""):
+    """One generation for a batch of chains (on ``rig``, default in process): the runs' learner responses,
+    and each run's new learner's (agent1's) final state."""
+    runs, finals = run_pairs(run_seeds, kinds, config, params, initial_state=initial_state, rig=rig, label=label)
+    layout = Layout.of(run_seeds, kinds)
+    return [r.responses for r in runs], finals.state.select(layout.brain_rows(range(1, 2 * len(run_seeds), 2)))
 
 
 def new_chains(seeds, initials) -> tuple[list, list]:
@@ -150,21 +145,6 @@ def new_chains(seeds, initials) -> tuple[list, list]:
     teachers = [None if i else NeuralState.fresh(network, keys_from_seeds([generation_seed(s, 0)]))
                 for s, i in zip(seeds, initials)]
     return [Chain(seed=s, initial=i) for s, i in zip(seeds, initials)], teachers
-
-
-def _generation_bus(stack, generation, run_seeds, kinds, config, params, initial_state):
-    """One generation over the bus: the agents enter the robots' controllers by brain set."""
-    from .bus_pairs import run_pairs_bus
-
-    run = getattr(stack, "run_pairs", run_pairs_bus)          # a lab stack runs them in its lab
-    runs, state = run(stack, run_seeds, kinds, config, params, initial_state=initial_state,
-                      label=f"before generation {generation}")
-    rows, brains = [], 0                  # the brains come in robot order; experts have none
-    for kind in kinds:
-        brains += kind == "learner"
-        rows.append(brains)
-        brains += 1
-    return [r.responses for r in runs], state.select(rows)
 
 
 def advance_chains(chains, teachers, generation: int, config: PairConfig, params: BrainParams,
@@ -184,7 +164,7 @@ def advance_chains(chains, teachers, generation: int, config: PairConfig, params
     parts = np.array_split(np.arange(len(chains)), max(1, min(chunks, len(chains))))
     if stack is not None:
         parts = [np.arange(len(chains))]
-        outputs = [_generation_bus(stack, generation, *job(parts[0]))]
+        outputs = [_generation(*job(parts[0]), rig=stack.rig(), label=f"before generation {generation}")]
     elif executor is None:
         outputs = [_generation(*job(idx)) for idx in parts]
     else:

@@ -31,7 +31,7 @@ from controller.topics import alive_key, topic
 
 from . import nodes
 from .bus_stack import BusStack
-from .pair import PAIR_BRAIN, PairConfig, PairRun, agent_layout, finish_runs, in_process_only
+from .rig import TICK_S, EpisodeLog
 
 HOMING_TIMEOUT_S = 60.0
 POSE_LOST_S = 0.5         # a robot the tracker has not reported for this long (lab time, and wall time) is lost
@@ -45,18 +45,25 @@ class LabError(RuntimeError):
     """The lab cannot go on by itself (a robot needs a hand)."""
 
 
-def lab_stack(lab_path, clock_scale: float = 1.0, stale_s: float = 2.0, clients=None) -> BusStack:
+class LabStack(BusStack):
+    """The nodes of a lab run (lab_stack) and the experiment's handle on them: also the lab's
+    configuration, its clock scale and the tracked poses."""
+
+    def rig(self, log=print) -> "LabRig":
+        return LabRig(self, log)
+
+
+def lab_stack(lab_path, clock_scale: float = 1.0, stale_s: float = 2.0, clients=None) -> LabStack:
     """``clients``: over a secured router, the folder of the users' client configs (chains.bus_stack)."""
     from firmware_bridge.lab import load_runnable_lab
 
     lab = load_runnable_lab(lab_path, episodes=True)
-    stack = BusStack([
+    stack = LabStack([
         ("lab", nodes.lab_main, (str(lab_path),), {"clock_scale": clock_scale}, alive_key("world", "lab")),
         ("tracker", nodes.tracker_main, (str(lab_path),), {}, alive_key("tracker", lab.name)),
         ("observer", nodes.observer_main, ("observer",), {}, alive_key("observer", "observer")),
     ], robot_node="lab", controller_options={"lockstep": False, "stale_s": stale_s, "hold": True}, clients=clients)
     stack.lab, stack.clock_scale = lab, clock_scale
-    stack.run_pairs = run_pairs_lab
     stack.poses = _Poses(stack.session, stack.prefixes, clock_scale)
     return stack
 
@@ -203,83 +210,70 @@ def _home(stack, prefixes, starts, log) -> None:
             wheels.close()
 
 
-def run_pairs_lab(stack, seeds, experts, config: PairConfig = PairConfig(), brain_params=None, progress=None,
-                  partners=None, initial_state: NeuralState | None = None, label: str = "",
-                  log=print) -> tuple[list[PairRun], NeuralState | None]:
-    """As run_pairs, in the lab of ``stack`` (chains.lab_pairs.lab_stack): its robots run the pairs,
-    as many at a time as it has pairs of robots."""
-    in_process_only(config)
-    seeds, kinds, agent_seeds = agent_layout(seeds, experts, partners)
-    params = PAIR_BRAIN if brain_params is None else brain_params
-    network = dancer_network()
-    slots = len(stack.prefixes) // 2
-    if slots < 1:
-        raise ValueError("a lab needs at least two robots for a pair")
-    rows = np.cumsum([k == "learner" for k in kinds]) - 1          # brain row of each robot's agent
-    if initial_state is not None and initial_state.n_agents != int(np.sum([k == "learner" for k in kinds])):
-        raise ValueError("initial_state must hold one row per learner")
-    runs = [PairRun(seed=s, expert=k) for s, k in zip(seeds, kinds[::2])]
-    states: dict[int, bytes] = {}
-    starts = list(stack.lab.start_poses)
-    episodes = math.ceil(config.t_learn_s / config.t_reset_s - 1e-9)
-    for first in range(0, len(seeds), slots):
-        batch = list(range(first, min(len(seeds), first + slots)))
-        robots = [2 * k + j for k in batch for j in (0, 1)]
-        prefixes = stack.prefixes[:len(robots)]
-        stack.archive_outgoing(prefixes, label)
-        for prefix, robot in zip(prefixes, robots):
-            stack.configure_agent(prefix, kinds[robot], agent_seeds[robot], config, params, hold=True)
-            if initial_state is not None and kinds[robot] == "learner":
-                stack.set_brain(prefix, state_io.to_bytes(initial_state.select([int(rows[robot])]), network, params))
-        stack.observer({"op": "configure", "pairs": [prefixes[2 * j: 2 * j + 2] for j in range(len(batch))],
-                        "task": dataclasses.asdict(config.task), "tick_s": 0.1, "lockstep": False,
+class LabRig:
+    """The rig of a lab (``stack``: chains.lab_pairs.lab_stack): its robots run the pairs, as many at a
+    time as it has pairs of robots; between episodes the robots drive home on the tracked poses."""
+    name = "--lab"
+    options = frozenset()
+    recordings: list = []
+
+    def __init__(self, stack, log=print):
+        self.stack, self.log = stack, log
+        self.wheels = None
+
+    def capacity(self, n_runs: int) -> int:
+        slots = len(self.stack.prefixes) // 2
+        if slots < 1:
+            raise ValueError("a lab needs at least two robots for a pair")
+        return slots
+
+    def start(self, layout, config, params, initial_state, label: str = "") -> None:
+        stack = self.stack
+        self.layout, self.config = layout, config
+        self.prefixes = stack.prefixes[:len(layout.kinds)]
+        self.brains = [self.prefixes[i] for i in layout.brain_robots]
+        network = dancer_network()
+        stack.archive_outgoing(self.prefixes, label)
+        for prefix, kind, seed in zip(self.prefixes, layout.kinds, layout.agent_seeds):
+            stack.configure_agent(prefix, kind, seed, config, params, hold=True)
+        for row, prefix in enumerate(self.brains if initial_state is not None else []):
+            stack.set_brain(prefix, state_io.to_bytes(initial_state.select([row]), network, params))
+        stack.observer({"op": "configure", "pairs": [self.prefixes[2 * j: 2 * j + 2] for j in range(layout.n_runs)],
+                        "task": dataclasses.asdict(config.task), "tick_s": TICK_S, "lockstep": False,
                         "clock_scale": stack.clock_scale})
-        _run_batch(stack, [runs[k] for k in batch], prefixes, [kinds[r] for r in robots], starts, config,
-                   episodes, progress, log)
-        for prefix, robot in zip(prefixes, robots):
-            if kinds[robot] == "learner":
-                states[robot] = stack.get_brain(prefix)
-    for run in runs:
-        if run.episode_weights:
-            run.final_weights = run.episode_weights[-1].copy()
-    ordered = [state_io.from_bytes(states[r])[0] for r in sorted(states)]
-    return runs, (NeuralState.stack(ordered) if ordered else None)
+        self.wheels = _BusWheels(stack, self.prefixes)
+        _wait_for_poses(stack, self.prefixes)
 
+    def episode(self, episode: int, first_tick: int, n_ticks: int, advance) -> EpisodeLog:
+        stack, prefixes = self.stack, self.prefixes
+        length, learn_t = n_ticks * TICK_S, first_tick * TICK_S
+        starts = list(stack.lab.start_poses)
+        _home(stack, prefixes, [starts[i % len(starts)] for i in range(len(prefixes))], self.log)
+        stack.observer({"op": "reset"})
+        for prefix in prefixes:
+            stack.control(prefix, {"op": "reset_body"})
+            stack.control(prefix, {"op": "events", "clear": True})
+        stack.observer({"op": "outcomes", "clear": True})
+        t0 = stack.poses.now()
+        for prefix in prefixes:
+            stack.control(prefix, {"op": "hold", "hold": False})
+        _wait_lab_time(stack, prefixes, t0 + length)
+        for prefix in prefixes:
+            stack.control(prefix, {"op": "hold", "hold": True})
+        self.wheels.set_wheel_speeds(np.zeros((len(prefixes), 2)))
+        log = EpisodeLog.empty(self.layout.n_runs)
+        for i, prefix in enumerate(prefixes):
+            for _, letter, t in stack.control(prefix, {"op": "events", "clear": True})["events"]:
+                log.responses[i].append((round(learn_t + min(length, t + TICK_S - t0), 6), letter))
+        for _, k, kind, da, t in stack.observer({"op": "outcomes", "clear": True})["outcomes"]:
+            log.outcomes[k].append((round(learn_t + min(length, t - t0), 6), kind, da))
+        self.states = {prefix: stack.get_brain(prefix) for prefix in self.brains}
+        for robot, prefix in zip(self.layout.brain_robots, self.brains):
+            log.weights[robot] = state_io.from_bytes(self.states[prefix])[0].w[0]
+        advance(n_ticks)
+        return log
 
-def _run_batch(stack, runs, prefixes, kinds, starts, config, episodes, progress, log) -> None:
-    wheels = _BusWheels(stack, prefixes)
-    try:
-        _wait_for_poses(stack, prefixes)
-        episode_ends = []
-        for e in range(episodes):
-            length = min(config.t_reset_s, config.t_learn_s - e * config.t_reset_s)
-            _home(stack, prefixes, [starts[i % len(starts)] for i in range(len(prefixes))], log)
-            stack.observer({"op": "reset"})
-            for prefix in prefixes:
-                stack.control(prefix, {"op": "reset_body"})
-                stack.control(prefix, {"op": "events", "clear": True})
-            stack.observer({"op": "outcomes", "clear": True})
-            t0 = stack.poses.now()
-            for prefix in prefixes:
-                stack.control(prefix, {"op": "hold", "hold": False})
-            _wait_lab_time(stack, prefixes, t0 + length)
-            for prefix in prefixes:
-                stack.control(prefix, {"op": "hold", "hold": True})
-            wheels.set_wheel_speeds(np.zeros((len(prefixes), 2)))
-            learn_t = e * config.t_reset_s
-            for i, prefix in enumerate(prefixes):
-                run = runs[i // 2]
-                log_ = run.responses if i % 2 else run.agent0_responses
-                for _, letter, t in stack.control(prefix, {"op": "events", "clear": True})["events"]:
-                    log_.append((round(learn_t + min(length, t + 0.1 - t0), 6), e, letter))
-            for _, k, kind, da, t in stack.observer({"op": "outcomes", "clear": True})["outcomes"]:
-                runs[k].outcomes.append((round(learn_t + min(length, t - t0), 6), e, kind, da))
-            episode_ends.append(round(learn_t + length, 6))
-            for k, run in enumerate(runs):
-                if kinds[2 * k + 1] == "learner":
-                    run.episode_weights.append(state_io.from_bytes(stack.get_brain(prefixes[2 * k + 1]))[0].w[0])
-            if progress is not None:
-                progress(round(length / 0.1) * len(runs))
-        finish_runs(runs, episode_ends, config)
-    finally:
-        wheels.close()
+    def finish(self) -> NeuralState | None:
+        self.wheels.close()
+        states = [state_io.from_bytes(self.states[p])[0] for p in self.brains]
+        return NeuralState.stack(states) if states else None

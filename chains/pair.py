@@ -4,7 +4,8 @@ Every run is one arena of a simulated world: an expert (agent0, R or L) and a
 learner (agent1) start facing each other, out of sensor range (thesis
 Fig. 4.9a), and are put back there every t_reset. The reward observer judges
 each interaction from the two robots' poses only and delivers DA to both.
-All runs step together as one batch (one pymunk space, one brain batch).
+``run_pairs`` runs a batch of them on a rig (chains.rig): in this process all runs
+step together as one batch (one simulated world, one brain batch).
 """
 from __future__ import annotations
 
@@ -14,16 +15,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.agent import Agents
+from controller import backends
+from controller.backend import Backend
 from controller.behaviours import ActionParams
-from controller.kernels import EVENT_L, EVENT_NULL, EVENT_R
 from controller.params import BrainParams
-from sim_backend.backend import SimBackend
 
-from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
-
-LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
-TICK_S = 0.1
+from .inprocess_rig import Delivery, EpisodeRecording, InProcessRig  # noqa: F401  (Delivery, EpisodeRecording: re-exported)
+from .observer import TaskParams
+from .rig import TICK_S, Finals, Layout, Rig, episode_ends, run_episodes
 
 # Calibrated on the thesis's pair results (docs/model.md, "The isolated-pair calibration";
 # evidence in docs/pair-calibration-notes.md). The reward server rewards every tick while a dance
@@ -77,62 +76,16 @@ class PairRun:
     final_weights: np.ndarray | None = None
 
 
-def in_process_only(config: PairConfig) -> None:
-    """The crash-stall probe and the delivery readings live in run_pairs' loop; the bus and lab paths lack them."""
-    for name in ("crash_stall_s", "da_delay_s", "da_latch"):
-        if getattr(config, name):
-            raise ValueError(f"{name} is an option of the in-process simulation; --bus and --lab runs do not support it")
-
-
-class Delivery:
-    """What the brains receive, tick by tick, of the DA the observer judges (PairConfig.da_latch, da_delay_s).
-
-    Latched: a judged value is held until the next message, i.e. until another value is judged or the
-    interaction ends (the observer then sends 0) or the episode is reset. Delayed: every value arrives
-    da_delay_s after it was judged, across resets too (the brain does not know the robots were moved).
-    By default it passes the judged DA through unchanged.
-    """
-
-    def __init__(self, n_pairs: int, config: PairConfig):
-        self.latch = config.da_latch
-        self.latched = np.zeros(n_pairs)
-        self.line = np.zeros((round(config.da_delay_s / TICK_S), n_pairs))   # a ring of the last judged values
-        self.head = 0
-
-    def reset(self) -> None:
-        self.latched[:] = 0.0
-
-    def __call__(self, da: np.ndarray, interacting: np.ndarray) -> np.ndarray:
-        if self.latch:
-            self.latched[:] = np.where(da != 0, da, np.where(interacting, self.latched, 0.0))
-            da = self.latched.copy()
-        if len(self.line):
-            judged, da = da, self.line[self.head].copy()
-            self.line[self.head] = judged
-            self.head = (self.head + 1) % len(self.line)
-        return da
-
-
-def make_world(seeds, config: PairConfig) -> SimBackend:
+def make_world(seeds, config: PairConfig) -> Backend:
     """The simulated world of a batch of runs: one arena per run, seeded by the run's seed."""
-    return SimBackend(n_arenas=len(seeds), robots_per_arena=2, arena_size=config.arena_size, arena_seeds=list(seeds))
+    return backends.create("sim", n_arenas=len(seeds), robots_per_arena=2, arena_size=config.arena_size,
+                           arena_seeds=list(seeds))
 
 
 def start_poses(config: PairConfig) -> tuple[tuple, tuple]:
     w, h = config.arena_size
     half = config.start_separation / 2
     return (w / 2 - half, h / 2, 0.0), (w / 2 + half, h / 2, math.pi)
-
-
-def brain_row(agents: Agents, robot: int):
-    """Row in the brain batch of robot ``robot``, or None if it has no brain."""
-    rows = np.flatnonzero(agents.learner_idx == robot)
-    return int(rows[0]) if rows.size else None
-
-
-def agent1_brain_row(agents: Agents, run: int):
-    """Row in the brain batch of run ``run``'s agent1 (robot 2 * run + 1), or None if it has no brain."""
-    return brain_row(agents, 2 * run + 1)
 
 
 def success_series(responses, expert, episode_ends, window: int):
@@ -151,30 +104,6 @@ def success_series(responses, expert, episode_ends, window: int):
     return out
 
 
-@dataclass
-class EpisodeRecording:
-    """What one arena did during one episode, tick by tick (for rendering)."""
-    run: int
-    episode: int
-    t: list = field(default_factory=list)
-    poses: list = field(default_factory=list)       # (2, 3) per tick
-    ir: list = field(default_factory=list)          # (2, 8) raw per tick
-    behaviour: list = field(default_factory=list)   # (2,) codes per tick
-    outcome: list = field(default_factory=list)     # observer outcome per tick
-
-
-def agent_layout(seeds, experts, partners=None) -> tuple[list, list, list]:
-    """Run seeds, the kind of every robot (agent0, agent1 per run) and every agent's seed."""
-    seeds = [int(s) for s in seeds]
-    experts = list(experts)
-    if len(experts) != len(seeds) or not set(experts) <= {"R", "L", "learner"}:
-        raise ValueError("experts must give 'R', 'L' or 'learner' for every seed")
-    partners = ["learner"] * len(seeds) if partners is None else list(partners)
-    kinds = [k for e, p in zip(experts, partners) for k in (e, p)]
-    agent_seeds = [s for seed in seeds for s in (2 * seed + 1, seed)]   # the learner's brain is keyed by the run seed
-    return seeds, kinds, agent_seeds
-
-
 def tick_counts(config: PairConfig) -> tuple[int, int]:
     """Ticks of the whole run and of one episode."""
     n_ticks = round(config.t_learn_s / TICK_S)
@@ -184,125 +113,38 @@ def tick_counts(config: PairConfig) -> tuple[int, int]:
     return n_ticks, reset_every
 
 
-def finish_runs(runs, episode_ends, config: PairConfig) -> None:
+def finish_runs(runs, ends, config: PairConfig) -> None:
     """Success after each episode and final success (mean over the last final_window_s)."""
     t_end = round(config.t_learn_s / TICK_S) * TICK_S
     for run in runs:
         target = run.expert if run.expert in ("R", "L") else None
-        run.episode_success = success_series(run.responses, target, episode_ends, config.success_window)
+        run.episode_success = success_series(run.responses, target, ends, config.success_window)
         tail = [s for t, s in run.episode_success if t > t_end - config.final_window_s and s is not None]
         run.final_success = float(np.mean(tail)) if tail else None
 
 
 def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: BrainParams | None = None,
-              progress=None, record=(), partners=None, initial_state=None, world=None) -> tuple[list[PairRun], Agents]:
-    """Run every (seed, expert) pair for config.t_learn_s; ``record`` lists (run, episode) to record.
+              progress=None, record=(), partners=None, initial_state=None, world=None, rig: Rig | None = None,
+              label: str = "") -> tuple[list[PairRun], Finals]:
+    """Run every (seed, expert) pair for config.t_learn_s on ``rig`` (default: in this process).
 
     ``experts`` gives agent0's kind per run: "R"/"L" (a rule-based expert) or "learner" (a teacher
     with a brain, as in transmission chains). ``partners`` gives agent1's kind ("learner" by
     default, or "R"/"L" for expert-expert checks); responses are logged for agent1. Success is
     counted against agent0's direction when it is an expert (None otherwise). ``initial_state``
     (a NeuralState with one row per brain, in robot order) replaces the brains' fresh state.
-    ``world``: any backend with two robots per run, ``place`` and true poses (default: a simulator
-    made here; e.g. a ``controller.remote.BusBackend`` to a world served over the bus).
+    In process, ``world`` is any backend with two robots per run, ``place`` and true poses (default:
+    a simulator made here) and ``record`` lists (run, episode) to record; ``rig`` is another rig
+    (``stack.rig()`` of chains.bus_stack / chains.lab_pairs), ``label`` names the generation switch
+    whose outgoing agents a bus rig archives. Returns the runs and the brains' final states.
     """
-    seeds, kinds, agent_seeds = agent_layout(seeds, experts, partners)
-    n = len(seeds)
-    n_ticks, reset_every = tick_counts(config)
-    brain_params = PAIR_BRAIN if brain_params is None else brain_params
-    world = world if world is not None else make_world(seeds, config)
-    agents = Agents(kinds, agent_seeds, learning=config.learning, brain_params=brain_params,
-                    action_params=config.action)
-    if initial_state is not None:
-        agents.brain.restore(initial_state)
-    observer = RewardObserver(n, config.task, TICK_S)
-    expert_pose, learner_pose = start_poses(config)
-    runs = [PairRun(seed=s, expert=k) for s, k in zip(seeds, kinds[::2])]
-    da_robots = np.zeros(2 * n)
-    episode_ends = []
-    recordings = {(r, e): EpisodeRecording(r, e) for r, e in record}
-    runs_recorded = {r for r, _ in record}
-
-    stalled = np.zeros(n, dtype=bool)
-    stall_ticks = np.zeros(n, dtype=np.int64)
-    punish_ticks = round(config.crash_stall_s / TICK_S)
-    delivery = Delivery(n, config)
-    met = np.zeros(n, dtype=bool)
-
-    def reset_all():
-        stalled[:] = False
-        stall_ticks[:] = 0
-        delivery.reset()
-        met[:] = False
-        for k in range(n):
-            world.place(2 * k, expert_pose)
-            world.place(2 * k + 1, learner_pose)
-        agents.reset_body()
-        observer.reset()
-        world.stop()
-
-    for tick in range(n_ticks):
-        if tick % reset_every == 0:
-            reset_all()
-        episode = tick // reset_every
-        raw = world.read_proximity()
-        wheels = agents.tick(raw, da_robots)
-        if punish_ticks:
-            wheels = np.where(np.repeat(stalled, 2)[:, None], 0.0, wheels)
-        world.set_wheel_speeds(wheels)
-        world.advance(TICK_S)
-        t = round((tick + 1) * TICK_S, 6)
-        events = agents.events
-        for i in np.flatnonzero(events):
-            log = runs[i // 2].responses if i % 2 else runs[i // 2].agent0_responses
-            log.append((t, episode, LETTER[int(events[i])]))
-        judged = observer.update(t, world.poses().reshape(n, 2, 3))
-        da = judged.da
-        if punish_ticks:
-            held = stalled & (judged.outcome != OUTCOME_CRASH) & (stall_ticks < punish_ticks)
-            da = np.where(held, config.task.da_punish, da)
-            stall_ticks[stalled] += 1
-            stalled |= judged.outcome == OUTCOME_CRASH
-            for k in np.flatnonzero(held):
-                runs[k].outcomes.append((t, episode, "stall", float(da[k])))
-        da = delivery(da, judged.interacting)
-        for k in np.flatnonzero(judged.interacting & ~met):
-            runs[k].meetings.append((episode, t))
-        met |= judged.interacting
-        da_robots = np.repeat(da, 2)
-        if runs_recorded:
-            poses = world.poses()
-            for k in runs_recorded:
-                rec = recordings.get((k, episode))
-                if rec is not None:
-                    rec.t.append(t)
-                    rec.poses.append(poses[2 * k: 2 * k + 2].copy())
-                    rec.ir.append(raw[2 * k: 2 * k + 2].copy())
-                    rec.behaviour.append(agents.behaviour[2 * k: 2 * k + 2].copy())
-                    rec.outcome.append(int(judged.outcome[k]))
-        for k in np.flatnonzero(judged.outcome):
-            kind = "dance" if judged.outcome[k] == OUTCOME_DANCE else "crash" if judged.outcome[k] == OUTCOME_CRASH else "?"
-            runs[k].outcomes.append((t, episode, kind, float(judged.da[k])))
-        if (tick + 1) % reset_every == 0 or tick + 1 == n_ticks:
-            episode_ends.append(t)
-            if agents.brain is not None:
-                w = agents.brain.state.w
-                for k, run in enumerate(runs):
-                    row = agent1_brain_row(agents, k)
-                    if row is not None:
-                        run.episode_weights.append(w[row].copy())
-                    row0 = brain_row(agents, 2 * k)
-                    if row0 is not None:
-                        run.agent0_episode_weights.append(w[row0].copy())
-        if progress is not None:
-            progress(1)
-
-    finish_runs(runs, episode_ends, config)
-    for k, run in enumerate(runs):
-        if run.episode_weights:
-            run.final_weights = agents.brain.state.w[agent1_brain_row(agents, k)].copy()
-    agents.recordings = [recordings[key] for key in record]
-    return runs, agents
+    layout = Layout.of(seeds, experts, partners)
+    rig = rig if rig is not None else InProcessRig(world, record)
+    runs = [PairRun(seed=s, expert=k) for s, k in zip(layout.seeds, layout.kinds[::2])]
+    finals = run_episodes(rig, layout, config, PAIR_BRAIN if brain_params is None else brain_params, runs,
+                          initial_state, progress, label)
+    finish_runs(runs, episode_ends(config), config)
+    return runs, finals
 
 
 def episode_responses(run: PairRun, n_episodes: int) -> list:

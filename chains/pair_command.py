@@ -19,8 +19,8 @@ from .progress import progress_bar
 
 
 def _chunk_job(seeds, experts, config, params, record):
-    runs, agents = run_pairs(seeds, experts, config, params, record=record)
-    return runs, agents.brain.snapshot(), agents.recordings
+    runs, finals = run_pairs(seeds, experts, config, params, record=record)
+    return runs, finals.state, finals.recordings
 
 
 def run_condition(seeds, experts, config, params, pool, chunks: int, progress, record,
@@ -32,14 +32,13 @@ def run_condition(seeds, experts, config, params, pool, chunks: int, progress, r
     ``clients``: over a secured router, the folder of the users' client configs.
     """
     if bus or lab:
-        from .bus_pairs import bus_stack, run_pairs_bus
+        from .bus_pairs import bus_stack
         with bus_stack(True, len(seeds), config, lab, clock_scale, clients) as stack:
-            run = getattr(stack, "run_pairs", run_pairs_bus)
-            runs, state = run(stack, seeds, experts, config, params, progress=progress)
-        return runs, state, []
+            runs, finals = run_pairs(seeds, experts, config, params, progress=progress, rig=stack.rig())
+        return runs, finals.state, []
     if pool is None or len(seeds) < 2:
-        runs, agents = run_pairs(seeds, experts, config, params, progress=progress, record=record)
-        return runs, agents.brain.snapshot(), agents.recordings
+        runs, finals = run_pairs(seeds, experts, config, params, progress=progress, record=record)
+        return runs, finals.state, finals.recordings
     parts = np.array_split(np.arange(len(seeds)), min(chunks, len(seeds)))
     futures = [pool.submit(_chunk_job, [seeds[i] for i in c], [experts[i] for i in c], config, params,
                            [(r - c[0], e) for r, e in record if c[0] <= r <= c[-1]]) for c in parts]

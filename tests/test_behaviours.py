@@ -90,11 +90,11 @@ def test_crash_stall_probe_halts_a_crashed_pair_and_keeps_punishing(tmp_path):
     from dataclasses import replace
 
     config = replace(PairConfig(t_learn_s=15.0), crash_stall_s=0.5)
-    runs, agents = run_pairs(range(500, 504), ["R"] * 4, config, partners=["L"] * 4, record=[(0, 0)])
+    runs, finals = run_pairs(range(500, 504), ["R"] * 4, config, partners=["L"] * 4, record=[(0, 0)])
     kinds = [k for _, _, k, _ in runs[0].outcomes]
     assert kinds[0] == "crash" and kinds[1:] == ["stall"] * 5          # 0.5 s = 5 ticks, then nothing more
     assert all(da == config.task.da_punish for _, _, k, da in runs[0].outcomes)
-    rec = agents.recordings[0]
+    rec = finals.recordings[0]
     crash_tick = rec.t.index(runs[0].outcomes[0][0])
     poses = np.array(rec.poses[crash_tick + 2:])          # one tick for the stall to reach the wheels
     assert np.allclose(poses, poses[0], atol=1e-6)         # nobody moves until the reset

@@ -16,7 +16,6 @@ import pytest
 
 zenoh = pytest.importorskip("zenoh")
 
-from chains.bus_pairs import run_pairs_bus  # noqa: E402
 from chains.bus_stack import BusStack, free_endpoint  # noqa: E402
 from chains.cli import main  # noqa: E402
 from chains.nodes import world_main  # noqa: E402
@@ -196,7 +195,8 @@ def test_a_node_killed_during_a_lockstep_run_pauses_the_run_and_it_resumes(victi
             ticks[0] += 1
             if ticks[0] == 200:                     # mid-episode 2 (episodes are 150 ticks)
                 os.kill(stack.processes[victim].pid, signal.SIGKILL)
-        runs, state = run_pairs_bus(stack, [7], ["R"], config, progress=progress, log=log.append)
+        runs, finals = run_pairs([7], ["R"], config, progress=progress, rig=stack.rig(log=log.append))
+        state = finals.state
         assert not stack.missing_nodes()
     assert any("paused" in line for line in log)
     assert any(f"restarted: {victim}" in line for line in log), log

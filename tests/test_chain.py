@@ -10,6 +10,7 @@ from chains.chain import (Chain, ChainAgent, episode_ends, final_rates, pathway_
 from chains.metrics import fail_rate_by_generation
 from chains.cli import main
 from chains.pair import PairConfig, run_pairs
+from chains.rig import Layout
 
 # 14 responses: L L, then 9 R and an N by t = 12 s, then L L at 50 and 55 s
 LOG = [(float(t), 0, x) for t, x in zip(range(1, 13), "LLRRRRRRRRRN")] + [(50.0, 3, "L"), (55.0, 3, "L")]
@@ -94,9 +95,9 @@ def test_chain_agents_get_the_final_rates_of_their_learning_role(monkeypatch):
     real = chain_mod.run_pairs
 
     def spy(*a, **kw):
-        runs, agents = real(*a, **kw)
+        runs, finals = real(*a, **kw)
         seen.append(runs)
-        return runs, agents
+        return runs, finals
 
     monkeypatch.setattr(chain_mod, "run_pairs", spy)
     config = PairConfig(t_learn_s=150.0)
@@ -120,9 +121,9 @@ def test_each_learner_becomes_the_next_teacher_and_newcomers_are_naive(monkeypat
     real = chain_mod.run_pairs
 
     def spy(seeds, kinds, config, params, initial_state=None, **kw):
-        runs, agents = real(seeds, kinds, config, params, initial_state=initial_state, **kw)
-        calls.append((list(kinds), initial_state.copy(), agents.brain.snapshot(), agents.learner_idx.copy()))
-        return runs, agents
+        runs, finals = real(seeds, kinds, config, params, initial_state=initial_state, **kw)
+        calls.append((list(kinds), initial_state.copy(), finals.state, np.array(Layout.of(seeds, kinds).brain_robots)))
+        return runs, finals
 
     monkeypatch.setattr(chain_mod, "run_pairs", spy)
     out = run_chains([5, 6], ["R", None], 4, PairConfig(t_learn_s=30.0))   # A0 + 3 learners

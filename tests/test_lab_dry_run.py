@@ -17,7 +17,8 @@ pytest.importorskip("zenoh")
 pytestmark = pytest.mark.realtime      # wall-clock runs: run.sh runs them after the parallel suite, alone
 
 from chains.cli import main  # noqa: E402
-from chains.lab_pairs import lab_stack, run_pairs_lab  # noqa: E402
+from chains.lab_pairs import lab_stack  # noqa: E402
+from chains.pair import run_pairs  # noqa: E402
 from chains.pair import PairConfig  # noqa: E402
 from chains.schemas import validate  # noqa: E402
 from controller import state_io  # noqa: E402
@@ -32,10 +33,10 @@ def test_experts_dance_in_the_dry_run_and_every_episode_starts_from_home():
     (seen on this 2-core machine with other work running) leaves the robots blind to each other
     (tracker perception) and the observer on predicted poses just as they meet, and they crash."""
     with lab_stack(LAB, clock_scale=1.0) as stack:
-        runs, state = run_pairs_lab(stack, [0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"],
-                                    log=lambda _: None)
+        runs, finals = run_pairs([0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"],
+                                    rig=stack.rig(log=lambda _: None))
         statuses = [stack.control(p, {"op": "status"}) for p in stack.prefixes]
-    assert state is None                                             # experts have no brain
+    assert finals.state is None                                      # experts have no brain
     kinds = [k for _, _, k, _ in runs[0].outcomes]
     assert kinds.count("dance") >= 50 and "crash" not in kinds      # ~120 rewarded ticks in the simulator
     episodes = {e for _, e, k, _ in runs[0].outcomes}
@@ -48,7 +49,7 @@ def test_bare_epucks_on_their_own_ir_never_dance_in_the_dry_run():
     """The same two R experts, perceiving each other with their own IR through clear shells
     (hw_configs/emulated_lab_ir): a partner is seen only when touching, so no meeting is a dance."""
     with lab_stack(LAB.parent.parent / "emulated_lab_ir" / "lab.toml", clock_scale=2.0) as stack:
-        runs, _ = run_pairs_lab(stack, [0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"], log=lambda _: None)
+        runs, _ = run_pairs([0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"], rig=stack.rig(log=lambda _: None))
     assert [k for _, _, k, _ in runs[0].outcomes].count("dance") == 0
 
 

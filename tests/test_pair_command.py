@@ -56,8 +56,8 @@ def test_pair_cli_rejects_bad_durations(tmp_path, bad, message, capsys):
 
 
 def test_non_learning_baseline_keeps_weights_and_stays_near_chance():
-    runs, agents = run_pairs(range(40, 56), ["R", "L"] * 8, PairConfig(t_learn_s=180.0, learning=False))
-    assert np.array_equal(agents.brain.state.w, agents.brain.state.w_init)
+    runs, finals = run_pairs(range(40, 56), ["R", "L"] * 8, PairConfig(t_learn_s=180.0, learning=False))
+    assert np.array_equal(finals.state.w, finals.state.w_init)
     finals = [r.final_success for r in runs if r.final_success is not None]
     assert len(finals) >= 14 and 0.35 < np.mean(finals) < 0.6
 

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from chains.observer import OUTCOME_CRASH, TaskParams, centre_distance
-from chains.pair import PAIR_BRAIN, PairConfig, Delivery, in_process_only, run_pairs
+from chains.bus_pairs import BusRig
+from chains.lab_pairs import LabRig
+from chains.pair import PAIR_BRAIN, PairConfig, Delivery, run_pairs
 from controller.brain import Brain
 from controller.params import BrainParams
 from tests.conftest import QUIET
@@ -44,9 +46,10 @@ def test_delayed_da_arrives_the_delay_later_across_resets():
 def test_delay_must_be_whole_ticks_and_the_readings_are_in_process_only():
     with pytest.raises(ValueError, match="da_delay_s"):
         PairConfig(da_delay_s=0.25)
-    for changes in ({"da_latch": True}, {"da_delay_s": 3.0}):
-        with pytest.raises(ValueError, match="in-process"):
-            in_process_only(PairConfig(**changes))
+    for rig in (BusRig(stack=None), LabRig(stack=None)):
+        for changes in ({"da_latch": True}, {"da_delay_s": 3.0}, {"crash_stall_s": 1.0}):
+            with pytest.raises(ValueError, match="in-process"):
+                run_pairs([3], ["R"], PairConfig(t_learn_s=1.0, **changes), rig=rig)
 
 
 def test_a_delay_changes_the_run_and_no_option_changes_the_default():

@@ -15,7 +15,8 @@ import pytest
 zenoh = pytest.importorskip("zenoh")
 
 from chains.cli import main  # noqa: E402
-from chains.lab_pairs import lab_stack, run_pairs_lab  # noqa: E402
+from chains.lab_pairs import lab_stack  # noqa: E402
+from chains.pair import run_pairs  # noqa: E402
 from chains.pair import PairConfig  # noqa: E402
 from controller.bus import publisher  # noqa: E402
 from controller.bus_security import (  # noqa: E402
@@ -72,7 +73,8 @@ def test_the_lab_dry_run_flows_over_the_secured_router(secured):
     with lab_stack(LAB, clock_scale=CLOCK_SCALE, clients=secured["clients"]) as stack:
         sub = stack.session.declare_subscriber("epuck/emulated-lab/*/ir", lambda s: ir.append(time.monotonic()))
         try:
-            runs, state = run_pairs_lab(stack, [0], ["R"], PairConfig(t_learn_s=15.0), log=lambda _: None)
+            runs, finals = run_pairs([0], ["R"], PairConfig(t_learn_s=15.0), rig=stack.rig(log=lambda _: None))
+            state = finals.state
             statuses = [stack.control(p, {"op": "status"}) for p in stack.prefixes]
         finally:
             sub.undeclare()
