@@ -22,7 +22,7 @@ from controller.params import BrainParams
 
 from .inprocess_rig import Delivery, EpisodeRecording, InProcessRig  # noqa: F401  (Delivery, EpisodeRecording: re-exported)
 from .observer import TaskParams
-from .rig import TICK_S, Finals, Layout, Rig, episode_ends, run_episodes
+from .rig import TICK_S, Finals, Layout, Rig, RunInterrupted, episode_ends, run_episodes
 
 # Calibrated on the thesis's pair results (docs/model.md, "The isolated-pair calibration";
 # evidence in docs/pair-calibration-notes.md). The reward server rewards every tick while a dance
@@ -141,8 +141,12 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     layout = Layout.of(seeds, experts, partners)
     rig = rig if rig is not None else InProcessRig(world, record)
     runs = [PairRun(seed=s, expert=k) for s, k in zip(layout.seeds, layout.kinds[::2])]
-    finals = run_episodes(rig, layout, config, PAIR_BRAIN if brain_params is None else brain_params, runs,
-                          initial_state, progress, label)
+    try:
+        finals = run_episodes(rig, layout, config, PAIR_BRAIN if brain_params is None else brain_params, runs,
+                              initial_state, progress, label)
+    except RunInterrupted as exc:
+        finish_runs(exc.runs, episode_ends(config), config)
+        raise
     finish_runs(runs, episode_ends(config), config)
     return runs, finals
 

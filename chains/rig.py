@@ -84,6 +84,15 @@ class EpisodeLog:
                    [None] * n_robots)
 
 
+class RunInterrupted(RuntimeError):
+    """A rig failed after some batches were complete (a lab robot that needs a hand at pair 5 of 10):
+    ``completed`` runs (the first ones) are whole, with ``finals`` their brains; ``__cause__`` is why."""
+
+    def __init__(self, completed: int, runs: list, finals: "Finals", cause: BaseException):
+        super().__init__(f"{cause} (after {completed} complete run(s))")
+        self.completed, self.runs, self.finals = completed, runs, finals
+
+
 class Rig(Protocol):
     """Where a batch of runs is put on robots; see the module docstring."""
     name: str                                  # in messages: "the in-process simulation", "--bus", "--lab"
@@ -139,30 +148,47 @@ def run_episodes(rig: Rig, layout: Layout, config, params: BrainParams, runs, in
     size = max(1, rig.capacity(n))
     states = []
     for first in range(0, n, size):
-        batch = list(range(first, min(n, first + size)))
-        part = layout.select(batch)
-        robots = [ROBOTS_PER_ARENA * k + j for k in batch for j in range(ROBOTS_PER_ARENA)]
-        rows = layout.brain_rows(robots)
-        rig.start(part, config, params, initial_state.select(rows) if initial_state is not None and rows else None,
-                  label)
-        share = len(batch) / n
+        try:
+            _run_batch(rig, layout, config, params, runs, list(range(first, min(n, first + size))), lengths,
+                       initial_state, progress, label, states)
+        except Exception as exc:
+            if first == 0:
+                raise
+            done = runs[:first]
+            _finish(done)
+            raise RunInterrupted(first, done, Finals(NeuralState.stack(states) if states else None, []), exc) from exc
+    _finish(runs)
+    return Finals(NeuralState.stack(states) if states else None, list(rig.recordings))
 
-        def advance(ticks, share=share):
-            if progress is not None:
-                progress(ticks * share)
 
-        tick = 0
-        for episode, length in enumerate(lengths):
-            log = rig.episode(episode, tick, length, advance)
-            tick += length
-            _record(log, [runs[k] for k in batch], episode)
-        state = rig.finish()
-        if state is not None:
-            states.append(state)
+def _finish(runs) -> None:
     for run in runs:
         if run.episode_weights:
             run.final_weights = run.episode_weights[-1].copy()
-    return Finals(NeuralState.stack(states) if states else None, list(rig.recordings))
+
+
+def _run_batch(rig, layout, config, params, runs, batch, lengths, initial_state, progress, label, states) -> None:
+    """One batch of runs on the rig, start to finish; its brains' final states appended to ``states``."""
+    n = layout.n_runs
+    part = layout.select(batch)
+    robots = [ROBOTS_PER_ARENA * k + j for k in batch for j in range(ROBOTS_PER_ARENA)]
+    rows = layout.brain_rows(robots)
+    rig.start(part, config, params, initial_state.select(rows) if initial_state is not None and rows else None,
+              label)
+    share = len(batch) / n
+
+    def advance(ticks, share=share):
+        if progress is not None:
+            progress(ticks * share)
+
+    tick = 0
+    for episode, length in enumerate(lengths):
+        log = rig.episode(episode, tick, length, advance)
+        tick += length
+        _record(log, [runs[k] for k in batch], episode)
+    state = rig.finish()
+    if state is not None:
+        states.append(state)
 
 
 def episode_ends(config) -> list[float]:
