@@ -46,7 +46,7 @@ def kernel_args(b, proximity, da):
     """Exactly the arguments Brain.tick passes to kernels.brain_tick."""
     s = b.state
     return (s.y, s.w, s.w_init, s.c, s.d, s.rng, s.noise, s.behaviour, s.engaged,
-            proximity, da, b.learning, *b._consts, s.ticks, b._events)
+            proximity, da, b.learning, b._consts, s.ticks, b._events)
 
 
 def timed(fn, calls):

@@ -43,7 +43,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import chains.pair  # noqa: E402
-from chains.observer import OUTCOME_DANCE, Outcomes, RewardObserver, TaskParams  # noqa: E402
+from chains.observer import OUTCOME_DANCE, Judgement, RewardObserver, TaskParams  # noqa: E402
 from chains.pair import PairConfig, run_pairs  # noqa: E402
 from chains.vat import VatConfig, response_rates, run_vat  # noqa: E402
 from controller.behaviours import ActionParams  # noqa: E402
@@ -93,24 +93,24 @@ class CappedRewardObserver(RewardObserver):
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        self._first_reward = np.full(self.n_pairs, -np.inf)
+        self._first_reward = np.full(self.n_arenas, -np.inf)
 
-    def reset(self, pairs=None) -> None:
-        super().reset(pairs)
+    def reset(self, arenas=None) -> None:
+        super().reset(arenas)
         if hasattr(self, "_first_reward"):
-            mask = np.ones(self.n_pairs, dtype=bool) if pairs is None else np.zeros(self.n_pairs, dtype=bool)
-            if pairs is not None:
-                mask[np.asarray(pairs)] = True
+            mask = np.ones(self.n_arenas, dtype=bool) if arenas is None else np.zeros(self.n_arenas, dtype=bool)
+            if arenas is not None:
+                mask[np.asarray(arenas)] = True
             self._first_reward[mask] = -np.inf
 
-    def update(self, t, poses) -> Outcomes:
+    def update(self, t, poses) -> Judgement:
         out = super().update(t, poses)
         dance = out.outcome == OUTCOME_DANCE
         new = dance & ~np.isfinite(self._first_reward)
         self._first_reward[new] = t
         da = out.da.copy()
         da[dance & (t - self._first_reward > self.cap_s + 1e-9)] = 0.0
-        return Outcomes(out.outcome, out.direction, da, out.interacting)
+        return dataclasses.replace(out, pair_da=da[:, None], robot_da=np.repeat(da[:, None], 2, axis=1))
 
 
 def parse_value(text: str):

@@ -12,13 +12,16 @@ truth and on overhead-camera tracks. Every rule uses a stretch of samples
 (fitted rotations, displacements over a quarter of the window, contact held
 for some time), never a single-tick difference, so millimetre/degree
 tracking noise does not flip decisions. The rules and the reasons for every
-default are in docs/task.md. Pairs are independent; all of them are judged
-together with numpy.
+default are in docs/task.md. An arena holds R >= 2 robots; every pair (i < j) of an
+arena is judged on its own, all pairs of all arenas together in one compiled loop, and each
+robot's DA is the sum over the pairs it is judged in (docs/task.md, "Several robots in an arena").
 """
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -72,12 +75,49 @@ class TaskParams:
 
 
 @dataclass(frozen=True)
-class Outcomes:
-    """What the observer decided for each pair this tick."""
-    outcome: np.ndarray      # int8 (n_pairs,): OUTCOME_NONE / OUTCOME_DANCE / OUTCOME_CRASH
-    direction: np.ndarray    # int8 (n_pairs,): LEFT (+1, CCW) or RIGHT (-1, CW) for a dance, else 0
-    da: np.ndarray           # float (n_pairs,): DA to deliver to BOTH robots of the pair this tick
-    interacting: np.ndarray  # bool (n_pairs,): the pair is inside an interaction
+class Judgement:
+    """What the observer decided this tick, for each pair of robots of each arena and for each robot.
+
+    ``pairs`` lists the (i, j) robot indices (i < j) of an arena's pairs, in the order of the
+    ``pair_*`` columns; it depends only on the number of robots per arena R. A robot's DA is the
+    sum of the DA of the pairs it is judged in. With R = 2 there is one pair, and ``outcome``,
+    ``direction``, ``da`` and ``interacting`` give it per arena, shaped (n_arenas,); with more
+    robots an arena has several pairs, and those per-arena fields raise (read the pair_* fields).
+    """
+    pairs: tuple                  # ((i, j), ...) robot indices within an arena, i < j
+    pair_outcome: np.ndarray      # int8 (n_arenas, P): OUTCOME_NONE / OUTCOME_DANCE / OUTCOME_CRASH
+    pair_direction: np.ndarray    # int8 (n_arenas, P): LEFT (+1, CCW) or RIGHT (-1, CW) for a dance, else 0
+    pair_da: np.ndarray           # float (n_arenas, P): DA to BOTH robots of the pair this tick
+    pair_interacting: np.ndarray  # bool (n_arenas, P): the pair is inside an interaction
+    robot_da: np.ndarray          # float (n_arenas, R): each robot's DA, the sum over its pairs
+
+    def _only_pair(self, values: np.ndarray, name: str) -> np.ndarray:
+        if len(self.pairs) != 1:
+            raise ValueError(f"Judgement.{name} is per arena, for 2 robots per arena; with "
+                             f"{self.robot_da.shape[1]} robots read pair_{name} (one column per pair) or robot_da")
+        return values[:, 0]
+
+    @property
+    def outcome(self) -> np.ndarray:
+        return self._only_pair(self.pair_outcome, "outcome")
+
+    @property
+    def direction(self) -> np.ndarray:
+        return self._only_pair(self.pair_direction, "direction")
+
+    @property
+    def da(self) -> np.ndarray:
+        """DA to both robots of each arena's pair (2 robots per arena)."""
+        return self._only_pair(self.pair_da, "da")
+
+    @property
+    def interacting(self) -> np.ndarray:
+        return self._only_pair(self.pair_interacting, "interacting")
+
+
+def robot_pairs(robots_per_arena: int) -> tuple:
+    """Every pair (i, j), i < j, of an arena's robots, in the order the observer judges them."""
+    return tuple(itertools.combinations(range(robots_per_arena), 2))
 
 
 # --- pure geometry on poses of shape (..., 2, 3): robot 0 and 1, (x, y, heading) ----------
@@ -187,62 +227,105 @@ def _dance_directions(t, windows, bearing_min, heading_min, min_speed, out):
         out[k] = _dance_sense(t, windows[k], bearing_min, heading_min, min_speed)
 
 
+class ObserverConstants(NamedTuple):
+    """Everything the compiled observer kernel reads besides its state, by name (observer_constants)."""
+    meet_distance: float
+    leave_distance: float
+    crash_distance: float
+    dance_window_s: float
+    repeat_dance_s: float           # <= 0: one reward per interaction
+    repeat_crash_s: float           # <= 0: one punishment per interaction
+    repeat_crash_until_apart: bool
+    da_reward: float
+    da_punish: float
+    dance_bearing_rad: float
+    dance_heading_rad: float
+    min_speed: float
+    tick_s: float
+    window_n: int                   # samples spanning the dance window
+    hold_n: int                     # samples spanning the contact hold
+
+
+def observer_constants(params: TaskParams, tick_s: float) -> ObserverConstants:
+    """The kernel's constants for a task judged every tick_s seconds."""
+    return ObserverConstants(
+        meet_distance=params.meet_distance, leave_distance=params.leave_distance,
+        crash_distance=params.crash_distance, dance_window_s=params.dance_window_s,
+        repeat_dance_s=params.repeat_dance_s or -1.0, repeat_crash_s=params.repeat_crash_s or -1.0,
+        repeat_crash_until_apart=bool(params.repeat_crash_until_apart),
+        da_reward=params.da_reward, da_punish=params.da_punish,
+        dance_bearing_rad=math.radians(params.dance_bearing_deg),
+        dance_heading_rad=math.radians(params.dance_heading_deg), min_speed=params.min_speed,
+        tick_s=float(tick_s), window_n=round(params.dance_window_s / tick_s) + 1,
+        hold_n=round(params.crash_hold_s / tick_s) + 1)
+
+
 @njit(cache=True)
-def _touching(ring_dist, k, head, hold_n, crash_d):
-    """Every one of the last hold_n centre distances of pair k is below crash_d."""
-    size = ring_dist.shape[1]
+def _touching(ring_dist, head, hold_n, crash_d):
+    """Every one of the last hold_n centre distances of a pair's ring is below crash_d."""
+    size = ring_dist.shape[0]
     for j in range(hold_n):
-        if not ring_dist[k, (head - j) % size] < crash_d:
+        if not ring_dist[(head - j) % size] < crash_d:
             return False
     return True
 
 
 @njit(cache=True)
-def _judge(t, poses, head, ring_t, ring_poses, ring_dist, n_in, danced, crashed, last_dance_t, last_da_t,
-           p, window_n, hold_n, tick_s, outcome, direction, da, interacting):
-    """One observer update for every pair: store the newest poses at ring slot ``head``, then judge."""
-    meet, leave, crash_d, window_s, repeat, da_reward, da_punish, b_min, h_min, v_min, repeat_crash = (
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10])
-    until_apart = p[11] > 0
+def _judge(t, poses, head, ring_t, ring_poses, ring_dist, pairs, n_in, danced, crashed, last_dance_t, last_da_t,
+           c, outcome, direction, da, interacting, robot_da):
+    """One observer update for every pair of every arena: store the newest poses at ring slot ``head``,
+    judge each pair, then sum each robot's DA over its pairs."""
+    window_n, hold_n, crash_d = c.window_n, c.hold_n, c.crash_distance
     size = ring_t.shape[0]
     order = np.empty(window_n, dtype=np.int64)
     for j in range(window_n):
         order[j] = (head - window_n + 1 + j) % size          # the dance window, oldest first
     t_window = ring_t[order]
     window = np.empty((window_n, 2, 3))
-    for k in range(n_in.shape[0]):
+    for k in range(poses.shape[0]):
         ring_poses[k, head] = poses[k]
-        d = ring_dist[k, head] = math.hypot(poses[k, 1, 0] - poses[k, 0, 0], poses[k, 1, 1] - poses[k, 0, 1])
-        was_in = n_in[k] > 0
-        if was_in and d > leave:                              # the interaction ends
-            danced[k] = crashed[k] = False
-            last_dance_t[k] = last_da_t[k] = -math.inf
-        now_in = (was_in and d <= leave) or (not was_in and d < meet)
-        n_in[k] = min(n_in[k] + 1, size) if now_in else 0
-        interacting[k] = now_in
-        outcome[k], direction[k], da[k] = OUTCOME_NONE, 0, 0.0
-        if not now_in:
-            continue
-        if crashed[k]:                                         # after a crash only the contact is judged
-            if (repeat_crash > 0 and t - last_da_t[k] >= repeat_crash - tick_s / 2
-                    and (until_apart or _touching(ring_dist, k, head, hold_n, crash_d))):
-                outcome[k], da[k] = OUTCOME_CRASH, da_punish
-                last_da_t[k] = t
-            continue
-        if n_in[k] >= window_n:
-            for j in range(window_n):
-                window[j] = ring_poses[k, order[j]]
-            sense = _dance_sense(t_window, window, b_min, h_min, v_min)
-            if sense != 0:
-                last_dance_t[k] = t
-                if not danced[k] or (repeat > 0 and t - last_da_t[k] >= repeat - tick_s / 2):
-                    outcome[k], direction[k], da[k] = OUTCOME_DANCE, sense, da_reward
-                    danced[k] = True
-                    last_da_t[k] = t
-        if n_in[k] >= hold_n and t - last_dance_t[k] > window_s and _touching(ring_dist, k, head, hold_n, crash_d):
-            outcome[k], da[k] = OUTCOME_CRASH, da_punish       # contact held, not while dancing
-            crashed[k] = True
-            last_da_t[k] = t
+        for q in range(pairs.shape[0]):
+            a, b = pairs[q, 0], pairs[q, 1]
+            dist = ring_dist[k, q]
+            d = dist[head] = math.hypot(poses[k, b, 0] - poses[k, a, 0], poses[k, b, 1] - poses[k, a, 1])
+            was_in = n_in[k, q] > 0
+            if was_in and d > c.leave_distance:                # the interaction ends
+                danced[k, q] = crashed[k, q] = False
+                last_dance_t[k, q] = last_da_t[k, q] = -math.inf
+            now_in = (was_in and d <= c.leave_distance) or (not was_in and d < c.meet_distance)
+            n_in[k, q] = min(n_in[k, q] + 1, size) if now_in else 0
+            interacting[k, q] = now_in
+            outcome[k, q], direction[k, q], da[k, q] = OUTCOME_NONE, 0, 0.0
+            if not now_in:
+                continue
+            if crashed[k, q]:                                  # after a crash only the contact is judged
+                if (c.repeat_crash_s > 0 and t - last_da_t[k, q] >= c.repeat_crash_s - c.tick_s / 2
+                        and (c.repeat_crash_until_apart or _touching(dist, head, hold_n, crash_d))):
+                    outcome[k, q], da[k, q] = OUTCOME_CRASH, c.da_punish
+                    last_da_t[k, q] = t
+                continue
+            if n_in[k, q] >= window_n:
+                for j in range(window_n):
+                    window[j, 0] = ring_poses[k, order[j], a]
+                    window[j, 1] = ring_poses[k, order[j], b]
+                sense = _dance_sense(t_window, window, c.dance_bearing_rad, c.dance_heading_rad, c.min_speed)
+                if sense != 0:
+                    last_dance_t[k, q] = t
+                    if not danced[k, q] or (c.repeat_dance_s > 0
+                                            and t - last_da_t[k, q] >= c.repeat_dance_s - c.tick_s / 2):
+                        outcome[k, q], direction[k, q], da[k, q] = OUTCOME_DANCE, sense, c.da_reward
+                        danced[k, q] = True
+                        last_da_t[k, q] = t
+            if (n_in[k, q] >= hold_n and t - last_dance_t[k, q] > c.dance_window_s
+                    and _touching(dist, head, hold_n, crash_d)):
+                outcome[k, q], da[k, q] = OUTCOME_CRASH, c.da_punish   # contact held, not while dancing
+                crashed[k, q] = True
+                last_da_t[k, q] = t
+        for r in range(robot_da.shape[1]):
+            robot_da[k, r] = 0.0
+        for q in range(pairs.shape[0]):
+            robot_da[k, pairs[q, 0]] += da[k, q]
+            robot_da[k, pairs[q, 1]] += da[k, q]
 
 
 def dance_direction(t, window, params: TaskParams) -> np.ndarray:
@@ -262,69 +345,72 @@ def dance_direction(t, window, params: TaskParams) -> np.ndarray:
 
 
 class RewardObserver:
-    """Judges n_pairs independent robot pairs, one update per tick.
+    """Judges the robots of n_arenas independent arenas, robots_per_arena R >= 2 in each, one update per tick.
 
-    Per interaction (meet_distance in, leave_distance out): the first dance is
-    rewarded, and again every repeat_dance_s while it goes on if that is set.
-    Contact is a crash, punished once, unless the pair has danced within the
-    last dance_window_s (a graze while circling is not a crash); after a crash
-    nothing more is judged until the interaction ends. Call reset() for pairs
-    whose robots are teleported (episode resets).
+    Every pair (i < j) of an arena's robots is judged on its own, by the same rules, so several
+    interactions may go on at once. Per interaction of a pair (meet_distance in, leave_distance
+    out): the first dance is rewarded, and again every repeat_dance_s while it goes on if that is
+    set. Contact is a crash, punished once, unless the pair has danced within the last
+    dance_window_s (a graze while circling is not a crash); after a crash nothing more is judged
+    for that pair until its interaction ends. Call reset() for arenas whose robots are teleported
+    (episode resets).
     """
 
-    def __init__(self, n_pairs: int, params: TaskParams = TaskParams(), tick_s: float = 0.1):
-        if isinstance(n_pairs, bool) or not isinstance(n_pairs, (int, np.integer)) or n_pairs < 1:
-            raise ValueError(f"RewardObserver: n_pairs must be a positive integer, got {n_pairs!r}")
-        if not isinstance(params, TaskParams):
-            raise ValueError(f"RewardObserver: params must be a TaskParams, got {type(params).__name__}")
+    def __init__(self, n_arenas: int, task: TaskParams = TaskParams(), tick_s: float = 0.1,
+                 robots_per_arena: int = 2):
+        for name, value, low in (("n_arenas", n_arenas, 1), ("robots_per_arena", robots_per_arena, 2)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"RewardObserver: {name} must be an integer >= {low}, got {value!r}")
+        if not isinstance(task, TaskParams):
+            raise ValueError(f"RewardObserver: task must be a TaskParams, got {type(task).__name__}")
         if not (isinstance(tick_s, (int, float)) and math.isfinite(tick_s) and tick_s > 0):
             raise ValueError(f"RewardObserver: tick_s must be a positive number of seconds, got {tick_s!r}")
-        if params.dance_window_s < 2 * tick_s:
-            raise ValueError(f"RewardObserver: dance_window_s ({params.dance_window_s}) must span at least "
+        if task.dance_window_s < 2 * tick_s:
+            raise ValueError(f"RewardObserver: dance_window_s ({task.dance_window_s}) must span at least "
                              f"2 ticks of tick_s = {tick_s}")
-        self.n_pairs, self.params, self.tick_s = int(n_pairs), params, float(tick_s)
-        self.window_n = round(params.dance_window_s / tick_s) + 1     # samples spanning the dance window
-        self.hold_n = round(params.crash_hold_s / tick_s) + 1         # samples spanning the contact hold
-        size = max(self.window_n, self.hold_n)
-        self._poses = np.zeros((self.n_pairs, size, 2, 3))            # ring buffer, newest at self._head
-        self._dist = np.zeros((self.n_pairs, size))
+        self.n_arenas, self.robots_per_arena = int(n_arenas), int(robots_per_arena)
+        self.task, self.tick_s = task, float(tick_s)
+        self.pairs = robot_pairs(self.robots_per_arena)
+        self._pairs = np.array(self.pairs, dtype=np.int64)
+        self._consts = observer_constants(task, self.tick_s)
+        size = max(self._consts.window_n, self._consts.hold_n)
+        shape = (self.n_arenas, len(self.pairs))
+        self._poses = np.zeros((self.n_arenas, size, self.robots_per_arena, 3))   # ring, newest at self._head
+        self._dist = np.zeros(shape + (size,))
         self._t = np.zeros(size)
         self._head = -1
         self._last_t = -math.inf
-        n = self.n_pairs
-        self._n_in = np.zeros(n, dtype=np.int64)           # samples of the current interaction in the ring (0: none)
-        self._danced = np.zeros(n, dtype=bool)             # a dance was rewarded in this interaction
-        self._crashed = np.zeros(n, dtype=bool)            # a crash was punished in this interaction
-        self._last_dance_t = np.full(n, -math.inf)         # last time the dance rules held
-        self._last_da_t = np.full(n, -math.inf)            # last time a dance or crash was given DA
-        self._consts = np.array([params.meet_distance, params.leave_distance, params.crash_distance,
-                                 params.dance_window_s, params.repeat_dance_s or -1.0, params.da_reward,
-                                 params.da_punish, math.radians(params.dance_bearing_deg),
-                                 math.radians(params.dance_heading_deg), params.min_speed,
-                                 params.repeat_crash_s or -1.0, float(params.repeat_crash_until_apart)])
+        self._n_in = np.zeros(shape, dtype=np.int64)       # samples of the current interaction in the ring (0: none)
+        self._danced = np.zeros(shape, dtype=bool)         # a dance was rewarded in this interaction
+        self._crashed = np.zeros(shape, dtype=bool)        # a crash was punished in this interaction
+        self._last_dance_t = np.full(shape, -math.inf)     # last time the dance rules held
+        self._last_da_t = np.full(shape, -math.inf)        # last time a dance or crash was given DA
 
     @property
-    def interacting(self) -> np.ndarray:
+    def pair_interacting(self) -> np.ndarray:
+        """(n_arenas, P): which pairs are inside an interaction."""
         return self._n_in > 0
 
-    def reset(self, pairs=None) -> None:
-        """End the interactions of `pairs` (indices or a boolean mask; None: all) and forget their poses."""
-        mask = np.ones(self.n_pairs, dtype=bool) if pairs is None else np.zeros(self.n_pairs, dtype=bool)
-        if pairs is not None:
-            mask[np.asarray(pairs)] = True
+    def reset(self, arenas=None) -> None:
+        """End the interactions of every pair in `arenas` (indices or a boolean mask; None: all) and forget
+        their poses."""
+        mask = np.ones(self.n_arenas, dtype=bool) if arenas is None else np.zeros(self.n_arenas, dtype=bool)
+        if arenas is not None:
+            mask[np.asarray(arenas)] = True
         self._n_in[mask] = 0
         self._danced[mask] = self._crashed[mask] = False
         self._last_dance_t[mask] = self._last_da_t[mask] = -math.inf
 
-    def update(self, t: float, poses) -> Outcomes:
-        """Judge every pair at time t (s) from poses (n_pairs, 2, 3): x, y (m), heading (rad, any wrapping)."""
+    def update(self, t: float, poses) -> Judgement:
+        """Judge every pair at time t (s) from poses (n_arenas, R, 3): x, y (m), heading (rad, any wrapping)."""
         poses = np.ascontiguousarray(poses, dtype=float)
-        if poses.shape != (self.n_pairs, 2, 3):
-            raise ValueError(f"RewardObserver.update: poses must have shape (n_pairs, 2, 3) = "
-                             f"({self.n_pairs}, 2, 3) for (pair, robot, x/y/heading), got {poses.shape}")
+        shape = (self.n_arenas, self.robots_per_arena, 3)
+        if poses.shape != shape:
+            raise ValueError(f"RewardObserver.update: poses must have shape (n_arenas, robots_per_arena, 3) = "
+                             f"{shape} for (arena, robot, x/y/heading), got {poses.shape}")
         if not np.isfinite(poses).all():
             raise ValueError("RewardObserver.update: poses contain NaN or infinity "
-                             f"(pairs {np.flatnonzero(~np.isfinite(poses).all(axis=(1, 2))).tolist()})")
+                             f"(arenas {np.flatnonzero(~np.isfinite(poses).all(axis=(1, 2))).tolist()})")
         if not (math.isfinite(t) and t > self._last_t):
             raise ValueError(f"RewardObserver.update: t must increase from call to call, got {t!r} "
                              f"after {self._last_t!r}")
@@ -332,11 +418,13 @@ class RewardObserver:
         self._head = (self._head + 1) % len(self._t)
         self._t[self._head] = t
 
-        outcome = np.zeros(self.n_pairs, dtype=np.int8)
-        direction = np.zeros(self.n_pairs, dtype=np.int8)
-        da = np.zeros(self.n_pairs)
-        now_in = np.zeros(self.n_pairs, dtype=bool)
-        _judge(t, poses, self._head, self._t, self._poses, self._dist, self._n_in, self._danced, self._crashed,
-               self._last_dance_t, self._last_da_t, self._consts, self.window_n, self.hold_n, self.tick_s,
-               outcome, direction, da, now_in)
-        return Outcomes(outcome, direction, da, now_in)
+        per_pair = self._n_in.shape
+        outcome = np.zeros(per_pair, dtype=np.int8)
+        direction = np.zeros(per_pair, dtype=np.int8)
+        da = np.zeros(per_pair)
+        now_in = np.zeros(per_pair, dtype=bool)
+        robot_da = np.zeros((self.n_arenas, self.robots_per_arena))
+        _judge(t, poses, self._head, self._t, self._poses, self._dist, self._pairs, self._n_in, self._danced,
+               self._crashed, self._last_dance_t, self._last_da_t, self._consts, outcome, direction, da, now_in,
+               robot_da)
+        return Judgement(self.pairs, outcome, direction, da, now_in, robot_da)

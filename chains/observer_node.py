@@ -1,11 +1,11 @@
 """The reward observer as a bus node: poses in, DA out (docs/bus.md, "Nodes").
 
 Subscribes ``epuck/*/*/pose`` (simulator truth or the overhead tracker's filtered poses; the
-observer cannot tell), judges each configured pair with chains.observer.RewardObserver and
-publishes DA messages on both robots' ``da`` keys. Control (JSON queries on
-``epuck/node/<name>/control``): ``configure`` (pairs of robot key prefixes, task parameters,
-clock), ``reset`` and ``outcomes``; both take ``after``: a tick whose poses must be judged
-first, which keeps a lockstep run in the in-process order.
+observer cannot tell), judges every pair of robots of each configured arena with
+chains.observer.RewardObserver and publishes each robot's DA on its ``da`` key. Control (JSON
+queries on ``epuck/node/<name>/control``): ``configure`` (the robot key prefixes of each arena,
+or of each pair, task parameters, clock), ``reset`` and ``outcomes``; both take ``after``: a
+tick whose poses must be judged first, which keeps a lockstep run in the in-process order.
 
 - lockstep: pose messages of sequence s from every robot -> judged at t = s * tick_s -> one
   DA message of sequence s per robot, zero included (the controllers wait for it);
@@ -33,6 +33,26 @@ def control_key(name: str) -> str:
     return f"epuck/node/{name}/control"
 
 
+def configured_arenas(cmd: dict) -> list:
+    """The robot prefixes of each arena from a configure command: ``arenas`` (groups of R >= 2, the
+    same R in every arena) or ``pairs`` (groups of 2, one pair per arena)."""
+    if ("arenas" in cmd) == ("pairs" in cmd):
+        raise ValueError("configure needs either 'arenas' (lists of robot prefixes) or 'pairs', not both")
+    key = "arenas" if "arenas" in cmd else "pairs"
+    groups = cmd[key]
+    if not isinstance(groups, (list, tuple)) or not groups or not all(isinstance(g, (list, tuple)) for g in groups):
+        raise ValueError(f"{key} must be a non-empty list of lists of robot prefixes")
+    sizes = {len(g) for g in groups}
+    if key == "pairs" and sizes != {2}:
+        raise ValueError("pairs must be a non-empty list of [robot prefix, robot prefix]")
+    if len(sizes) != 1 or min(sizes) < 2:
+        raise ValueError(f"arenas must each list the same number (>= 2) of robot prefixes, got sizes {sorted(sizes)}")
+    robots = [r for g in groups for r in g]
+    if not all(isinstance(r, str) for r in robots) or len(set(robots)) != len(robots):
+        raise ValueError(f"{key}: every robot prefix must be a string, and appear once")
+    return [tuple(g) for g in groups]
+
+
 class ObserverNode:
     def __init__(self, session, name: str = "observer"):
         self.session, self.name = session, name
@@ -48,14 +68,14 @@ class ObserverNode:
         self._token = session.liveliness().declare_token(alive_key("observer", name))
 
     def configure(self, cmd: dict) -> dict:
-        pairs = [tuple(p) for p in cmd["pairs"]]
-        if not pairs or any(len(p) != 2 for p in pairs):
-            raise ValueError("pairs must be a non-empty list of [robot prefix, robot prefix]")
+        arenas = configured_arenas(cmd)
         self.tick_s = float(cmd.get("tick_s", 0.1))
         self.lockstep = bool(cmd.get("lockstep", True))
         self.clock_scale = float(cmd.get("clock_scale", 1.0))   # wall clock: judge every tick_s / clock_scale
-        self.observer = RewardObserver(len(pairs), TaskParams(**cmd.get("task", {})), self.tick_s)
-        self.robots = [r for p in pairs for r in p]
+        self.observer = RewardObserver(len(arenas), TaskParams(**cmd.get("task", {})), self.tick_s,
+                                       robots_per_arena=len(arenas[0]))
+        self.by_pairs = "pairs" in cmd
+        self.robots = [r for arena in arenas for r in arena]
         self._index = {topic(r, "pose"): i for i, r in enumerate(self.robots)}
         for pub in self._da_pubs.values():
             pub.undeclare()
@@ -67,7 +87,8 @@ class ObserverNode:
         self._last_judged_t = -np.inf
         self._next = time.monotonic() + self.tick_s / self.clock_scale
         self.outcomes: list = []                      # (sequence, pair, "dance" | "crash", da, t)
-        return {"ok": True, "pairs": len(pairs)}
+        pairs = len(arenas) * len(self.observer.pairs)
+        return {"ok": True, "pairs": pairs} if self.by_pairs else {"ok": True, "arenas": len(arenas), "pairs": pairs}
 
     # ---- the loop ------------------------------------------------------------
     def run(self, should_stop=lambda: False) -> None:
@@ -122,13 +143,14 @@ class ObserverNode:
             self._judge(0, round(grid, 6), self._latest)
 
     def _judge(self, seq: int, t: float, poses: np.ndarray) -> None:
-        judged = self.observer.update(t, poses.reshape(-1, 2, 3))
+        obs = self.observer
+        judged = obs.update(t, poses.reshape(obs.n_arenas, obs.robots_per_arena, 3))
         self.judged = max(self.judged, seq)
-        for k in np.flatnonzero(judged.outcome):
-            if judged.outcome[k] in KIND:
-                self.outcomes.append((seq, int(k), KIND[int(judged.outcome[k])], float(judged.da[k]), t))
-        for i, robot in enumerate(self.robots):
-            da = float(judged.da[i // 2])
+        outcome, pair_da = judged.pair_outcome.ravel(), judged.pair_da.ravel()   # pair index: arena * P + pair
+        for k in np.flatnonzero(outcome):
+            if outcome[k] in KIND:
+                self.outcomes.append((seq, int(k), KIND[int(outcome[k])], float(pair_da[k]), t))
+        for robot, da in zip(self.robots, judged.robot_da.ravel().tolist()):
             if self.lockstep or da != 0.0:
                 self._da_pubs[robot].put(m.encode(m.DA, seq, t, [da]))
 
@@ -166,7 +188,9 @@ class ObserverNode:
         if op == "configure":
             return self.configure(cmd)
         if op == "reset":
-            self.observer.reset(cmd.get("pairs"))
+            if "pairs" in cmd and not self.by_pairs:
+                raise ValueError("reset: this observer was configured with arenas; reset takes 'arenas'")
+            self.observer.reset(cmd.get("arenas", cmd.get("pairs")))
             return {"ok": True}
         if op == "outcomes":
             return {"ok": True, "outcomes": drained(self, "outcomes", cmd.get("clear", False))}

@@ -1,13 +1,11 @@
 """Brain: a thin stateful shell around the batched kernel in kernels.py."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from . import state_io
 from . import rng
-from .kernels import brain_tick
+from .kernels import brain_constants, brain_tick
 from .network import Network, dancer_network
 from .params import BrainParams
 from .state import NeuralState, StateError, validate
@@ -36,19 +34,9 @@ class Brain:
             state = state.copy()
         self.state = state
         self.learning = np.broadcast_to(np.asarray(learning, dtype=np.bool_), (state.n_agents,)).copy()
-        self._edges = self.network.edges
-        self._noisy = np.flatnonzero(self.network.noisy_nodes).astype(np.int64)
         self._events = np.zeros(state.n_agents, dtype=np.int8)
         self._zero_da = np.zeros(state.n_agents)
-        p, net = self.params, self.network
-        self._consts = (
-            self._edges[0], self._edges[1], self._noisy, net.input_node, net.right_node, net.left_node,
-            p.h, p.tau, p.theta, p.input_current, p.steps_per_tick, p.noise_std, p.noise_measured,
-            p.noise_signal_weights == "initial",
-            math.exp(-p.tick_s / p.noise_correlation_s) if p.noise_correlation_s > 0 else 0.0,
-            p.dy_time_unit_s / p.h, p.tau_c, p.tau_d, p.w_max, p.da_shape == "impulse", p.inhibitory_plasticity,
-            p.theta_out, p.theta_diff, p.rest_iterations, p.noise_reference == "input", p.weight_rule == "signed",
-        )
+        self._consts = brain_constants(self.network, self.params)
 
     @property
     def n_agents(self) -> int:
@@ -61,7 +49,7 @@ class Brain:
         if proximity.shape != self._events.shape or da.shape != self._events.shape:
             raise ValueError(f"proximity and da must have shape ({s.n_agents},)")
         brain_tick(s.y, s.w, s.w_init, s.c, s.d, s.rng, s.noise, s.behaviour, s.engaged,
-                   proximity, da, self.learning, *self._consts, s.ticks, self._events)
+                   proximity, da, self.learning, self._consts, s.ticks, self._events)
         return self._events
 
     # ---- state ---------------------------------------------------------------

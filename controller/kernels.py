@@ -16,6 +16,7 @@ debugging or coverage.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -72,19 +73,59 @@ def select_behaviour(yr, yl, rest_r, rest_l, theta_out, theta_diff):
     return BEHAVIOUR_NONE
 
 
+class BrainConstants(NamedTuple):
+    """Everything brain_tick reads besides the state, by name (built by brain_constants)."""
+    pre: np.ndarray                 # int64 (edges,): each edge's presynaptic node
+    post: np.ndarray                # int64 (edges,): ... and postsynaptic node
+    noisy_nodes: np.ndarray         # int64: the nodes that receive noise
+    input_node: int
+    right_node: int
+    left_node: int
+    h: float                        # Euler step (s)
+    tau: float
+    theta: float
+    input_current: float
+    n_steps: int                    # Euler steps per tick
+    noise_std: float
+    noise_measured: bool            # noise scaled by the signal each node receives
+    noise_initial_weights: bool     # ... through its initial weights (else its current ones)
+    noise_keep: float               # Ornstein-Uhlenbeck: exp(-tick / correlation time); 0: white
+    dy_scale: float                 # dy_time_unit_s / h
+    tau_c: float
+    tau_d: float
+    w_max: float
+    da_impulse: bool                # d += DA at the tick, else DA held over the tick
+    inhibitory_plasticity: bool
+    theta_out: float
+    theta_diff: float
+    rest_iterations: int
+    noise_input: bool               # noise against the input node's stimulus current
+    signed_weights: bool            # Eq. 4.6 on the signed value
+
+
+def brain_constants(network, params) -> BrainConstants:
+    """brain_tick's constants for a network (controller.network.Network) and BrainParams."""
+    p = params
+    return BrainConstants(
+        pre=network.edges[0], post=network.edges[1],
+        noisy_nodes=np.flatnonzero(network.noisy_nodes).astype(np.int64),
+        input_node=network.input_node, right_node=network.right_node, left_node=network.left_node,
+        h=p.h, tau=p.tau, theta=p.theta, input_current=p.input_current, n_steps=p.steps_per_tick,
+        noise_std=p.noise_std, noise_measured=p.noise_measured,
+        noise_initial_weights=p.noise_signal_weights == "initial",
+        noise_keep=math.exp(-p.tick_s / p.noise_correlation_s) if p.noise_correlation_s > 0 else 0.0,
+        dy_scale=p.dy_time_unit_s / p.h, tau_c=p.tau_c, tau_d=p.tau_d, w_max=p.w_max,
+        da_impulse=p.da_shape == "impulse", inhibitory_plasticity=p.inhibitory_plasticity,
+        theta_out=p.theta_out, theta_diff=p.theta_diff, rest_iterations=p.rest_iterations,
+        noise_input=p.noise_reference == "input", signed_weights=p.weight_rule == "signed")
+
+
 @njit(cache=True)
-def brain_tick(
-    y, w, w_init, c, d, rng, noise, behaviour, engaged,
-    proximity, da, learning,
-    pre, post, noisy_nodes, input_node, right_node, left_node,
-    h, tau, theta, input_current, n_steps, noise_std, noise_measured, noise_initial_weights, noise_keep,
-    dy_scale, tau_c, tau_d, w_max, da_impulse, inhibitory_plasticity,
-    theta_out, theta_diff, rest_iterations, noise_input, signed_weights,
-    ticks, events,
-):
+def brain_tick(y, w, w_init, c, d, rng, noise, behaviour, engaged, proximity, da, learning, const, ticks, events):
+    """One control tick of every agent; ``const`` is the batch's BrainConstants (brain_constants)."""
     n_agents, n = y.shape
-    n_edges = pre.shape[0]
-    k_y = h / tau
+    n_edges = const.pre.shape[0]
+    k_y = const.h / const.tau
     s = np.empty(n)
     y_new = np.empty(n)
     dy = np.empty(n)
@@ -95,79 +136,79 @@ def brain_tick(
         for i in range(n):
             inp[i] = 0.0
         if proximity[a]:
-            inp[input_node] = input_current
-        if noise_measured:
+            inp[const.input_node] = const.input_current
+        if const.noise_measured:
             # SNR against the power of the signal each node receives at the start of the tick
             for j in range(n):
-                s[j] = sigmoid(y[a, j] + theta)
-        for m in range(noisy_nodes.shape[0]):
-            i = noisy_nodes[m]
+                s[j] = sigmoid(y[a, j] + const.theta)
+        for m in range(const.noisy_nodes.shape[0]):
+            i = const.noisy_nodes[m]
             # a fresh standard normal each tick, or an Ornstein-Uhlenbeck step (noise_keep = exp(-tick/corr))
             z = gaussian(rng, a)
-            noise[a, i] = noise_keep * noise[a, i] + math.sqrt(1.0 - noise_keep * noise_keep) * z
-            scale = noise_std
-            if noise_measured:
+            noise[a, i] = const.noise_keep * noise[a, i] + math.sqrt(1.0 - const.noise_keep * const.noise_keep) * z
+            scale = const.noise_std
+            if const.noise_measured:
                 # the signal node i receives, through its initial weights (the noise does not grow with
                 # learning; docs/model.md decision 1) or through its current ones
                 acc = inp[i]
-                if noise_initial_weights:
+                if const.noise_initial_weights:
                     for j in range(n):
                         acc += w_init[a, j, i] * s[j]
                 else:
                     for j in range(n):
                         acc += w[a, j, i] * s[j]
-                scale = noise_std * abs(acc)
-            elif noise_input:
+                scale = const.noise_std * abs(acc)
+            elif const.noise_input:
                 # against the stimulus current the input node receives now: no stimulus, no noise
-                scale = noise_std * input_current if proximity[a] else 0.0
+                scale = const.noise_std * const.input_current if proximity[a] else 0.0
             inp[i] += scale * noise[a, i]
         da_held = da[a]
-        if da_impulse:
+        if const.da_impulse:
             d[a] += da[a]
             da_held = 0.0
         learns = learning[a]
 
         # B. Euler steps
-        for _ in range(n_steps):
+        for _ in range(const.n_steps):
             for j in range(n):
-                s[j] = sigmoid(y[a, j] + theta)
+                s[j] = sigmoid(y[a, j] + const.theta)
             for i in range(n):
                 acc = inp[i]
                 for j in range(n):
                     acc += w[a, j, i] * s[j]
                 y_new[i] = y[a, i] + k_y * (acc - y[a, i])            # Eq. 4.1
-                dy[i] = (y_new[i] - y[a, i]) * dy_scale
-            d[a] += h * (da_held - d[a] / tau_d)                      # Eq. 4.5
+                dy[i] = (y_new[i] - y[a, i]) * const.dy_scale
+            d[a] += const.h * (da_held - d[a] / const.tau_d)                # Eq. 4.5
             if abs(d[a]) < _TINY:     # flush: subnormal floats make every later step ~4x slower
                 d[a] = 0.0
             frozen = False
             for e in range(n_edges):
-                i, j = pre[e], post[e]
+                i, j = const.pre[e], const.post[e]
                 ca = dy[i] * abs(dy[j]) * y_new[j]                    # Eq. 4.3a
                 ca = math.atan(ca) if ca > 0.0 else 0.0               # Eq. 4.3b
-                c[a, i, j] += h * (ca - c[a, i, j] / tau_c)           # Eq. 4.4
+                c[a, i, j] += const.h * (ca - c[a, i, j] / const.tau_c)     # Eq. 4.4
                 if c[a, i, j] < _TINY:
                     c[a, i, j] = 0.0
-                if abs(w[a, i, j]) >= w_max:
+                if abs(w[a, i, j]) >= const.w_max:
                     frozen = True
             if learns:
                 for e in range(n_edges):                              # Eq. 4.6
-                    i, j = pre[e], post[e]
-                    if w_init[a, i, j] < 0.0 and not inhibitory_plasticity:
+                    i, j = const.pre[e], const.post[e]
+                    if w_init[a, i, j] < 0.0 and not const.inhibitory_plasticity:
                         continue
-                    dw = h * c[a, i, j] * d[a]    # change of the weight's magnitude
+                    dw = const.h * c[a, i, j] * d[a]    # change of the weight's magnitude
                     if dw > 0.0 and frozen:
                         continue
-                    if signed_weights:                # Eq. 4.6 on the signed value, within [w_init, w_max]
+                    if const.signed_weights:          # Eq. 4.6 on the signed value, within [w_init, w_max]
                         value = w[a, i, j] + dw
-                        w[a, i, j] = min(max(value, w_init[a, i, j]), w_max)
+                        w[a, i, j] = min(max(value, w_init[a, i, j]), const.w_max)
                         continue
                     lo = abs(w_init[a, i, j])
                     mag = abs(w[a, i, j]) + dw
                     if mag < lo:
                         mag = lo
-                    elif mag > w_max:
-                        mag = w_max
+                    elif mag > const.w_max:
+                        mag = const.w_max
                     w[a, i, j] = mag if w_init[a, i, j] > 0.0 else -mag
             for i in range(n):
                 y[a, i] = y_new[i]
@@ -176,9 +217,9 @@ def brain_tick(
         events[a] = EVENT_NONE
         if proximity[a]:
             if behaviour[a] == BEHAVIOUR_NONE:
-                resting_activation(w, a, theta, rest_iterations, rest)
-                chosen = select_behaviour(y[a, right_node], y[a, left_node], rest[right_node],
-                                          rest[left_node], theta_out, theta_diff)
+                resting_activation(w, a, const.theta, const.rest_iterations, rest)
+                chosen = select_behaviour(y[a, const.right_node], y[a, const.left_node], rest[const.right_node],
+                                          rest[const.left_node], const.theta_out, const.theta_diff)
                 behaviour[a] = chosen
                 events[a] = chosen       # EVENT_R == BEHAVIOUR_R, EVENT_L == BEHAVIOUR_L
         else:

@@ -242,7 +242,7 @@ def test_circling_a_still_partner_is_nothing(spin):
 def test_far_apart_is_nothing():
     obs = RewardObserver(1)
     _, outcome, _, _ = run(far_apart(), observer=obs)
-    assert (outcome == OUTCOME_NONE).all() and not obs.interacting.any()
+    assert (outcome == OUTCOME_NONE).all() and not obs.pair_interacting.any()
 
 
 # --- (8) reset -----------------------------------------------------------------------------
@@ -252,7 +252,7 @@ def test_reset_starts_a_new_interaction():
     obs = RewardObserver(2)
     first, second = seq[:60], seq[60:]               # reset at t = 6 s, in the middle of the circling
     ev0 = events(*run(first, first, observer=obs))
-    obs.reset(pairs=[0])
+    obs.reset(arenas=[0])
     ev1 = run(second, second, observer=obs, t0=len(first) * TICK)
     assert [e[1] for e in ev0] == [OUTCOME_DANCE]
     again = events(*ev1, pair=0)
@@ -367,22 +367,22 @@ def test_invalid_params_raise(change, message):
 
 
 def test_invalid_observer_and_poses_raise():
-    with pytest.raises(ValueError, match="n_pairs must be a positive integer"):
+    with pytest.raises(ValueError, match="n_arenas must be an integer >= 1"):
         RewardObserver(0)
     with pytest.raises(ValueError, match="tick_s must be a positive"):
         RewardObserver(1, tick_s=0)
     with pytest.raises(ValueError, match="must span at least 2 ticks"):
         RewardObserver(1, TaskParams(dance_window_s=0.1), tick_s=0.1)
-    with pytest.raises(ValueError, match="params must be a TaskParams"):
-        RewardObserver(1, params={"meet_distance": 0.1})
+    with pytest.raises(ValueError, match="task must be a TaskParams"):
+        RewardObserver(1, task={"meet_distance": 0.1})
     obs = RewardObserver(2)
-    with pytest.raises(ValueError, match=r"shape \(n_pairs, 2, 3\) = \(2, 2, 3\).*got \(2, 3\)"):
+    with pytest.raises(ValueError, match=r"shape \(n_arenas, robots_per_arena, 3\) = \(2, 2, 3\).*got \(2, 3\)"):
         obs.update(0.0, np.zeros((2, 3)))
     with pytest.raises(ValueError, match="got \\(3, 2, 3\\)"):
         obs.update(0.0, np.zeros((3, 2, 3)))
     bad = np.zeros((2, 2, 3))
     bad[1, 0, 2] = np.nan
-    with pytest.raises(ValueError, match=r"NaN or infinity \(pairs \[1\]\)"):
+    with pytest.raises(ValueError, match=r"NaN or infinity \(arenas \[1\]\)"):
         obs.update(0.0, bad)
     obs.update(0.0, np.zeros((2, 2, 3)) + [[[0, 0, 0], [1, 0, 0]]])
     with pytest.raises(ValueError, match="t must increase"):
