@@ -110,10 +110,13 @@ class TrackedProximity:
         elif speeds is not None and self._clock is not None:
             poses[seen] = self._advanced(poses[seen], np.asarray(speeds, dtype=np.float64)[seen],
                                          np.clip(self._clock() - times[seen], 0.0, self.max_age_s))
-        order = [robot] + [i for i in np.flatnonzero(seen) if i != robot]
         age = self._clock() - t if self._clock is not None else time.monotonic() - arrived
         self.stale += int(age > self.max_age_s)   # dead-reckoned for max_age_s at most (the tracker lost it)
-        d = ir.ray_distances(poses[order][None], self.arena_size, self.radius)[0, 0]
+        others = seen.copy()
+        others[robot] = False
+        # this robot's own rays, among every other tracked robot of the arena (as many as there are)
+        arena = np.concatenate([poses[robot:robot + 1], poses[others]])
+        d = ir.ray_distances(arena[None], self.arena_size, self.radius, robots=[0])[0, 0]
         self.latencies_s.append(age)
         return np.clip(ir.raw_from_distance(d, 0.0), 0, IR_MAX_RAW).astype(np.float64)
 

@@ -31,7 +31,8 @@ two e-pucks touching head-on read about 1720 on ps0/ps7 (8.1 mm along the
 ray); a wall touching the front reads about 2030 on ps0/ps7, 2330 on a
 side sensor; at most about 3300 for a sensor aimed square at the wall.
 
-Ray casting and counts are compiled loops over K arenas x M robots x 8 sensors.
+Ray casting and counts are compiled loops over K arenas x M robots x 8 sensors; a
+sensor's ray is tested only against the robots near enough to be within its range.
 Noise normals come from ``controller.rng`` (one counter-based stream per
 arena), so an arena's readings depend only on its own seed, never on the
 batch it runs in.
@@ -128,18 +129,32 @@ def sensor_rays(poses):
 
 
 @njit(cache=True, error_model="numpy")
-def _cast(poses, sizes, radius, max_range, positions, units, reflect, out):
-    """Compiled ray casting: out[k, m, s] = distance from sensor s of robot m in arena k to its first hit.
+def _cast(poses, sizes, radius, max_range, positions, units, reflect, casters, out):
+    """Compiled ray casting: out[k, i, s] = distance from sensor s of robot casters[i] in arena k to its first hit.
 
     Walls: where the ray leaves [0, W] x [0, H] (a sensor outside the rectangle is inside the wall: 0).
-    Other robots of the arena: circles (a sensor inside one: 0); the robot's own body is ignored.
-    A robot hit is at distance / reflect[k, o] (its reflection factor). Beyond max_range: inf.
+    Other robots of the arena: circles (a sensor inside one: 0); the robot's own body is ignored, and
+    so is every robot too far to be within max_range. A robot hit is at distance / reflect[k, o] (its
+    reflection factor). Beyond max_range: inf.
     """
     n_arenas, n_robots = poses.shape[0], poses.shape[1]
     r2 = radius * radius
+    # a robot whose centre is farther than this from another's cannot be within max_range of its sensors:
+    # skipping it before casting changes no reading (what lies beyond max_range reads inf either way)
+    reach = 0.0
+    for s in range(positions.shape[0]):
+        reach = max(reach, math.hypot(positions[s, 0], positions[s, 1]))
+    reach = (reach + max_range + radius) * (1.0 + 1e-9)     # a hair more, for rounding
+    near = np.empty(n_robots, dtype=np.int64)
     for k in range(n_arenas):
         width, height = sizes[k, 0], sizes[k, 1]
-        for m in range(n_robots):
+        for ci in range(casters.shape[0]):
+            m = casters[ci]
+            n_near = 0
+            for o in range(n_robots):
+                if o != m and math.hypot(poses[k, o, 0] - poses[k, m, 0], poses[k, o, 1] - poses[k, m, 1]) <= reach:
+                    near[n_near] = o
+                    n_near += 1
             c, sn = math.cos(poses[k, m, 2]), math.sin(poses[k, m, 2])
             for s in range(positions.shape[0]):
                 px, py = positions[s, 0], positions[s, 1]
@@ -156,9 +171,8 @@ def _cast(poses, sizes, radius, max_range, positions, units, reflect, out):
                     if dy != 0.0:
                         t = min(t, ((0.0 if dy < 0.0 else height) - oy) / dy)
                 factor = 1.0
-                for o in range(n_robots):
-                    if o == m:
-                        continue
+                for i in range(n_near):
+                    o = near[i]
                     fx, fy = ox - poses[k, o, 0], oy - poses[k, o, 1]
                     b = fx * dx + fy * dy
                     cc = fx * fx + fy * fy - r2
@@ -170,7 +184,7 @@ def _cast(poses, sizes, radius, max_range, positions, units, reflect, out):
                             hit = -b - math.sqrt(disc)
                             if 0.0 <= hit < t * factor:      # t * factor: the true distance
                                 t, factor = hit / reflect[k, o], reflect[k, o]
-                out[k, m, s] = math.inf if t > max_range else t
+                out[k, ci, s] = math.inf if t > max_range else t
 
 
 @njit(cache=True)
@@ -227,24 +241,28 @@ def reflectance_array(reflectance, n_arenas: int, n_robots: int) -> np.ndarray:
     return r
 
 
-def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M, reflectance=None):
+def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M, reflectance=None, robots=None):
     """Distance (m) from every sensor to what its ray hits first, as the IR sees it.
 
     ``poses`` (K, M, 3): (x, y, heading) of M robots in each of K arenas, in
     the arena's own frame. ``arena_size`` = (W, H), or (K, 2) per arena.
     ``reflectance``: None (every robot reflects as a wall) or the reflection
     factor of each robot, broadcast to (K, M); a robot hit at distance d
-    counts as d / factor. Returns (K, M, 8) float64; ``inf`` where nothing is
-    within ``max_range``.
+    counts as d / factor. ``robots``: the indices of the robots whose sensors
+    are wanted (None: all M), the others being only obstacles. Returns
+    (K, M or len(robots), 8) float64; ``inf`` where nothing is within ``max_range``.
     """
     poses = _checked_poses(poses)
     k = poses.shape[0]
     sizes = np.asarray(arena_size, dtype=np.float64)
     if sizes.shape != (k, 2) or not sizes.flags.c_contiguous:
         sizes = np.ascontiguousarray(np.broadcast_to(sizes, (k, 2)))
-    out = np.empty((k, poses.shape[1], N_IR))
+    casters = np.arange(poses.shape[1], dtype=np.int64) if robots is None else np.asarray(robots, dtype=np.int64).reshape(-1)
+    if casters.size and not (0 <= casters.min() and casters.max() < poses.shape[1]):
+        raise ValueError(f"robots must be indices below {poses.shape[1]}, got {casters.tolist()}")
+    out = np.empty((k, casters.size, N_IR))
     _cast(poses, sizes, float(robot_radius), float(max_range), SENSOR_POSITIONS, _UNIT_HEADINGS,
-          reflectance_array(reflectance, *poses.shape[:2]), out)
+          reflectance_array(reflectance, *poses.shape[:2]), casters, out)
     return out
 
 
@@ -259,7 +277,8 @@ def front_distance(poses, arena_size, robot_radius, max_range=TOF_MAX_RANGE_M):
     k = poses.shape[0]
     sizes = np.ascontiguousarray(np.broadcast_to(np.asarray(arena_size, dtype=np.float64), (k, 2)))
     out = np.empty((k, poses.shape[1], 1))
-    _cast(poses, sizes, float(robot_radius), float(max_range), TOF_POSITION, TOF_UNIT, np.ones(poses.shape[:2]), out)
+    _cast(poses, sizes, float(robot_radius), float(max_range), TOF_POSITION, TOF_UNIT, np.ones(poses.shape[:2]),
+          np.arange(poses.shape[1], dtype=np.int64), out)
     return out[..., 0]
 
 

@@ -61,6 +61,22 @@ def _local_poses(rec, robot_rows, offsets, per_arena, out):
         out[i, 2] = math.atan2(math.sin(rec[r, 0]), math.cos(rec[r, 0]))
 
 
+def start_positions(n_robots: int, arena_size, radius: float) -> np.ndarray:
+    """(n_robots, 2) where a new world puts an arena's robots: on the grid, evenly spaced from the walls
+    and each other, whose smallest spacing is the largest (ties: more columns; so one robot stands at
+    the centre and two in a row across the middle of a square arena). Every caller then places them."""
+    width, height = arena_size
+
+    def spacing(cols):
+        return min(width / (cols + 1), height / (math.ceil(n_robots / cols) + 1))
+    gap, cols = max((spacing(c), c) for c in range(1, n_robots + 1))
+    if gap < 2 * radius:
+        raise ValueError(f"an arena of {width} x {height} m is too small for {n_robots} e-pucks "
+                         f"(they would stand closer than {2 * radius} m)")
+    m, rows = np.arange(n_robots), math.ceil(n_robots / cols)
+    return np.stack([width * (m % cols + 1) / (cols + 1), height * (m // cols + 1) / (rows + 1)], axis=1)
+
+
 class _Block:
     """One pymunk Space holding a run of consecutive arenas, and its bodies' rows in pymunk's order."""
 
@@ -122,12 +138,12 @@ class World:
         pitch = _BASE * 2.0 ** -40 * math.ceil((width + gap) / (_BASE * 2.0 ** -40))
         self.offsets = np.array([[_BASE + k * pitch, _BASE] for k in range(n_arenas)])
         self._blocks = [_Block() for _ in range(0, n_arenas, ARENAS_PER_SPACE)]
+        starts = start_positions(robots_per_arena, self.arena_size, geometry.body_radius)
         for k in range(n_arenas):
             block = self._blocks[k // ARENAS_PER_SPACE]
             self._add_walls(block.space, self.offsets[k])
-            for m in range(robots_per_arena):
-                x = width * (m + 1) / (robots_per_arena + 1)
-                self._add_robot(block, self.offsets[k] + (x, height / 2), 0.0)
+            for xy in starts:
+                self._add_robot(block, self.offsets[k] + xy, 0.0)
         self.commands = np.zeros((self.n_robots, 2))   # (v m/s, omega rad/s) per robot
         self._poses = np.zeros((self.n_robots, 3))
         self._poses_valid = False

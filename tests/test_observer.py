@@ -387,3 +387,131 @@ def test_invalid_observer_and_poses_raise():
     obs.update(0.0, np.zeros((2, 2, 3)) + [[[0, 0, 0], [1, 0, 0]]])
     with pytest.raises(ValueError, match="t must increase"):
         obs.update(0.0, np.zeros((2, 2, 3)))
+
+
+# --- (12) several robots per arena ---------------------------------------------------------
+
+FAR = 3.0      # m between scenes put in one arena: farther than leave_distance plus any scene's extent
+
+
+def arena(n_robots, placed, n=None):
+    """One arena's poses (T, n_robots, 3): each (scene, (i, j)) in ``placed`` puts the scene's two robots
+    at indices i, j, every scene FAR from the others; robots in no scene stand still, FAR apart."""
+    n = n or min(len(s) for s, _ in placed)
+    out = np.zeros((n, n_robots, 3))
+    for r in range(n_robots):
+        out[:, r, :2] = (FAR * r, -FAR)
+    for s, (scene, (i, j)) in enumerate(placed):
+        seq = fit(scene, n).copy()
+        seq[..., 0] += FAR * s
+        out[:, i], out[:, j] = seq[:, 0], seq[:, 1]
+    return out
+
+
+def run_arenas(*arenas, params=TaskParams(), tick=TICK):
+    """Feed equal-length arenas (T, R, 3) to one observer; returns (times, judgements)."""
+    obs = RewardObserver(len(arenas), params, tick, robots_per_arena=arenas[0].shape[1])
+    poses = np.stack(arenas, axis=1)                  # (T, n_arenas, R, 3)
+    times = np.arange(len(poses)) * tick
+    return times, [obs.update(t, p) for t, p in zip(times, poses)]
+
+
+def pair_events(times, judged, arena_k, pair):
+    """[(t, outcome, direction, da)] of one pair of one arena."""
+    q = judged[0].pairs.index(pair)
+    return [(round(t, 6), int(j.pair_outcome[arena_k, q]), int(j.pair_direction[arena_k, q]),
+             float(j.pair_da[arena_k, q])) for t, j in zip(times, judged) if j.pair_outcome[arena_k, q]]
+
+
+def test_pairs_are_every_pair_of_an_arena_in_a_fixed_order():
+    assert RewardObserver(1).pairs == ((0, 1),)
+    assert RewardObserver(1, robots_per_arena=4).pairs == ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+    assert len(RewardObserver(1, robots_per_arena=32).pairs) == 32 * 31 // 2
+
+
+def test_two_pairs_dance_at_once_and_each_robot_gets_its_own_da():
+    scene = arena(4, [(dance(LEFT), (0, 2)), (dance(RIGHT, circle_s=6.0), (3, 1))])
+    times, judged = run_arenas(scene)
+    left, right = pair_events(times, judged, 0, (0, 2)), pair_events(times, judged, 0, (1, 3))
+    assert [e[1:] for e in left] == [(OUTCOME_DANCE, LEFT, 1.0)]
+    # (1, 3) holds robots (3, 1) of the scene: the same dance seen from the other robot, so the same sense
+    assert [e[1:] for e in right] == [(OUTCOME_DANCE, RIGHT, 1.0)]
+    assert left[0][0] == right[0][0]                  # both dances judged on the same tick
+    for other in ((0, 1), (0, 3), (1, 2), (2, 3)):
+        assert pair_events(times, judged, 0, other) == []
+    robot_da = np.array([j.robot_da[0] for j in judged])
+    pair_da = np.array([j.pair_da[0] for j in judged])
+    q = judged[0].pairs
+    np.testing.assert_array_equal(robot_da[:, 0], pair_da[:, q.index((0, 2))])
+    np.testing.assert_array_equal(robot_da[:, 2], pair_da[:, q.index((0, 2))])
+    np.testing.assert_array_equal(robot_da[:, 1], pair_da[:, q.index((1, 3))])
+    np.testing.assert_array_equal(robot_da[:, 3], pair_da[:, q.index((1, 3))])
+    assert robot_da.sum() == 4.0                      # one reward to each of the four robots
+
+
+def test_a_crash_between_two_robots_while_a_third_dances_with_a_fourth():
+    scene = arena(4, [(head_on(back_at=99), (2, 0)), (dance(LEFT), (1, 3))])
+    times, judged = run_arenas(scene)
+    assert [e[1:] for e in pair_events(times, judged, 0, (0, 2))] == [(OUTCOME_CRASH, 0, -0.5)]
+    assert [e[1:] for e in pair_events(times, judged, 0, (1, 3))] == [(OUTCOME_DANCE, LEFT, 1.0)]
+    robot_da = np.array([j.robot_da[0] for j in judged])
+    assert sorted(robot_da[:, 0][robot_da[:, 0] != 0]) == [-0.5] == sorted(robot_da[:, 2][robot_da[:, 2] != 0])
+    assert sorted(robot_da[:, 1][robot_da[:, 1] != 0]) == [1.0] == sorted(robot_da[:, 3][robot_da[:, 3] != 0])
+
+
+def test_a_robot_judged_in_two_pairs_gets_the_sum_of_their_da():
+    # robots 0 and 2 drive into robot 1 from both sides and stay in contact; 0 and 2 meet but never touch
+    seq = head_on(back_at=99)                         # (T, 2, 3): robot 0 from -x, robot 1 from +x
+    poses = np.zeros((len(seq), 3, 3))
+    poses[:, 0] = seq[:, 0]
+    poses[:, 1] = [seq[-1, 0, 0] + 2 * RADIUS + 0.001, 0.0, math.pi]   # standing where robot 0 stops, touching
+    poses[:, 2] = seq[:, 0] * [-1, 1, 1] + [2 * poses[0, 1, 0], 0, math.pi]   # robot 0 mirrored about robot 1
+    times, judged = run_arenas(poses)
+    crash_01 = pair_events(times, judged, 0, (0, 1))
+    crash_12 = pair_events(times, judged, 0, (1, 2))
+    assert [e[1] for e in crash_01] == [OUTCOME_CRASH] and crash_01 == crash_12
+    assert pair_events(times, judged, 0, (0, 2)) == []
+    at = [j for t, j in zip(times, judged) if round(t, 6) == crash_01[0][0]][0]
+    np.testing.assert_array_equal(at.robot_da[0], [-0.5, -1.0, -0.5])
+
+
+def test_a_pair_among_others_is_judged_as_it_is_alone():
+    scenes = [dance(LEFT), dance(RIGHT), head_on(), oblique_crash(LEFT), pass_by(0.03, seconds=20),
+              circle_still_partner(), dance(LEFT, circle_s=4.0), far_apart()]
+    n = 150
+    _, outcome, direction, da = run(*[fit(s, n) for s in scenes])
+    placed = [(0, 5), (3, 1), (2, 6), (4, 7)]         # four scenes per arena of 8 robots, in shuffled slots
+    times, judged = run_arenas(*[arena(8, list(zip(scenes[a:a + 4], placed)), n) for a in (0, 4)])
+    for s in range(len(scenes)):
+        k, q = s // 4, judged[0].pairs.index(tuple(sorted(placed[s % 4])))
+        # robots swapped (3, 1): the joining line turns the same way seen from either end
+        np.testing.assert_array_equal([j.pair_outcome[k, q] for j in judged], outcome[:, s])
+        np.testing.assert_array_equal([j.pair_direction[k, q] for j in judged], direction[:, s])
+        np.testing.assert_array_equal([j.pair_da[k, q] for j in judged], da[:, s])
+    assert sum(j.pair_outcome.astype(bool).sum() for j in judged) == np.count_nonzero(outcome)
+
+
+def test_two_robots_per_arena_keep_the_per_arena_fields_and_robot_da_repeats_them():
+    scenes = [dance(LEFT), head_on(), pass_by(0.03, seconds=20)]
+    n = min(len(s) for s in scenes)
+    obs = RewardObserver(len(scenes), TaskParams(repeat_dance_s=0.1), TICK, robots_per_arena=2)
+    poses = np.stack([fit(s, n) for s in scenes], axis=1)
+    for k, p in enumerate(poses):
+        judged = obs.update(k * TICK, p)
+        assert judged.pairs == ((0, 1),)
+        assert judged.da.shape == judged.outcome.shape == judged.interacting.shape == (len(scenes),)
+        np.testing.assert_array_equal(judged.pair_da[:, 0], judged.da)
+        np.testing.assert_array_equal(judged.robot_da.ravel(), np.repeat(judged.da, 2))
+    assert obs.pair_interacting.shape == (len(scenes), 1)
+
+
+def test_per_arena_fields_refuse_several_pairs():
+    judged = RewardObserver(2, robots_per_arena=3).update(0.0, np.arange(18.0).reshape(2, 3, 3))
+    assert judged.pair_da.shape == judged.pair_outcome.shape == (2, 3) and judged.robot_da.shape == (2, 3)
+    for name in ("da", "outcome", "direction", "interacting"):
+        with pytest.raises(ValueError, match=f"read pair_{name}"):
+            getattr(judged, name)
+    with pytest.raises(ValueError, match="robots_per_arena must be an integer >= 2"):
+        RewardObserver(1, robots_per_arena=1)
+    with pytest.raises(ValueError, match=r"\(1, 3, 3\).*got \(1, 2, 3\)"):
+        RewardObserver(1, robots_per_arena=3).update(0.0, np.zeros((1, 2, 3)))
