@@ -1,5 +1,6 @@
 """Arenas of more than two e-pucks: placement, contacts, IR between all robots, batch independence."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -128,3 +129,23 @@ def test_tracked_proximity_sees_every_tracked_robot_of_the_arena():
     tracked.update(1, 2.0, poses[0] + (2 * G.body_radius + 0.02, 0.0, np.pi))   # robot 1 now faces robot 0
     assert tracked.counts(0)[[0, 7]].min() > 2 * NOTHING and tracked.counts(1)[[0, 7]].min() > 2 * NOTHING
     assert tracked.counts(6).tolist() == [NOTHING] * 8 and tracked.unknown == 1
+
+
+def test_a_lab_of_six_robots_loads_with_a_start_pose_each(tmp_path):
+    from firmware_bridge.config import ConfigError, load_lab, require_start_poses
+
+    robot = (Path(__file__).resolve().parents[1] / "hw_configs/emulated_lab/robots/emu-0.toml").read_text()
+    for i in range(6):
+        (tmp_path / f"r{i}.toml").write_text(robot.replace('"emu-0"', f'"emu-{i}"').replace("marker_id = 0",
+                                                                                            f"marker_id = {i}"))
+    poses = "".join(f"[[start_poses]]\nx = {x}\ny = {y}\nheading_deg = 0\n\n"
+                    for x, y in start_positions(6, (2.0, 2.0), G.body_radius))
+    text = (f"robots = {[f'r{i}.toml' for i in range(6)]}\n".replace("'", '"')
+            + '[lab]\nname = "six"\n\n[arena]\nwidth_m = 2.0\nheight_m = 2.0\n\n')
+    (tmp_path / "lab.toml").write_text(text + poses)
+    lab = load_lab(tmp_path / "lab.toml")
+    require_start_poses(lab)
+    assert [r.id for r in lab.robots] == [f"emu-{i}" for i in range(6)] and len(lab.start_poses) == 6
+    (tmp_path / "lab.toml").write_text(text + poses.rsplit("[[start_poses]]", 1)[0])
+    with pytest.raises(ConfigError, match="start_poses: 5 given for 6 robots"):
+        require_start_poses(load_lab(tmp_path / "lab.toml"))
