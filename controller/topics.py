@@ -16,6 +16,23 @@ def robot_prefix(robot_id: str, arena: str | None = None) -> str:
     return f"epuck/{arena}/{robot_id}"
 
 
+def arena_of(prefix: str) -> str:
+    """The arena of a robot key prefix ``epuck/<arena>/<robot>``."""
+    parts = prefix.split("/")
+    if len(parts) != 3 or parts[0] != "epuck" or not all(parts):
+        raise ValueError(f"bad robot prefix {prefix!r}: expected epuck/<arena>/<robot>")
+    return parts[1]
+
+
+def arenas(prefixes) -> list[list[str]]:
+    """Robot prefixes grouped by arena, as many robots per arena as there are, arenas in order of first
+    appearance (the observer node's ``arenas``)."""
+    groups: dict[str, list[str]] = {}
+    for p in prefixes:
+        groups.setdefault(arena_of(p), []).append(p)
+    return list(groups.values())
+
+
 def topic(prefix: str, name: str) -> str:
     if name not in ROBOT_TOPICS:
         raise ValueError(f"unknown robot topic {name!r}; known: {', '.join(ROBOT_TOPICS)}")

@@ -145,6 +145,7 @@ def _cast(poses, sizes, radius, max_range, positions, units, reflect, casters, o
     for s in range(positions.shape[0]):
         reach = max(reach, math.hypot(positions[s, 0], positions[s, 1]))
     reach = (reach + max_range + radius) * (1.0 + 1e-9)     # a hair more, for rounding
+    reach2 = reach * reach
     near = np.empty(n_robots, dtype=np.int64)
     for k in range(n_arenas):
         width, height = sizes[k, 0], sizes[k, 1]
@@ -152,7 +153,8 @@ def _cast(poses, sizes, radius, max_range, positions, units, reflect, casters, o
             m = casters[ci]
             n_near = 0
             for o in range(n_robots):
-                if o != m and math.hypot(poses[k, o, 0] - poses[k, m, 0], poses[k, o, 1] - poses[k, m, 1]) <= reach:
+                ex, ey = poses[k, o, 0] - poses[k, m, 0], poses[k, o, 1] - poses[k, m, 1]
+                if o != m and ex * ex + ey * ey <= reach2:
                     near[n_near] = o
                     n_near += 1
             c, sn = math.cos(poses[k, m, 2]), math.sin(poses[k, m, 2])

@@ -149,3 +149,15 @@ def test_a_lab_of_six_robots_loads_with_a_start_pose_each(tmp_path):
     (tmp_path / "lab.toml").write_text(text + poses.rsplit("[[start_poses]]", 1)[0])
     with pytest.raises(ConfigError, match="start_poses: 5 given for 6 robots"):
         require_start_poses(load_lab(tmp_path / "lab.toml"))
+
+
+def test_robot_prefixes_group_by_arena_whatever_the_number_of_robots():
+    from controller.topics import arena_of, arenas, robot_prefix
+
+    ids = SimBackend(n_arenas=3, robots_per_arena=5).robot_ids
+    groups = arenas([robot_prefix(r) for r in ids])
+    assert [len(g) for g in groups] == [5, 5, 5] and groups[2][4] == "epuck/a2/r4"
+    assert arenas([robot_prefix(r, "lab") for r in ("epuck-3", "epuck-7", "epuck-9")]) == [
+        ["epuck/lab/epuck-3", "epuck/lab/epuck-7", "epuck/lab/epuck-9"]]
+    with pytest.raises(ValueError, match="expected epuck/<arena>/<robot>"):
+        arena_of("epuck/a0")
