@@ -63,7 +63,8 @@ def measure(robots: int, arenas: int, seconds: float, repeats: int) -> dict:
     total = statistics.median(sum(r["spent"].values()) for r in runs) / seconds / arenas * 1e3
     return {"robots": robots, "arenas": arenas, "ms_per_arena_sim_s": total,
             "ms_per_robot_sim_s": total / robots, "real_time_factor": 1e3 / total,
-            "parts_ms_per_arena_sim_s": per_sim_s, "judged_outcomes_median": statistics.median(r["outcomes"] for r in runs)}
+            "parts_ms_per_arena_sim_s": per_sim_s,
+            "judged_outcomes_median": statistics.median(r["outcomes"] for r in runs)}
 
 
 def main() -> None:
@@ -81,7 +82,8 @@ def main() -> None:
         return
     base = results[0]["ms_per_robot_sim_s"]
     print(f"{args.arenas} arena(s), {args.seconds:g} simulated s, median of {args.repeats}")
-    print("robots | ms per arena per sim s | x real time | ms per robot per sim s (ratio) | ir / agents / physics / observer")
+    print("robots | ms per arena per sim s | x real time | ms per robot per sim s (ratio) | "
+          "ir / agents / physics / observer")
     for r in results:
         p = r["parts_ms_per_arena_sim_s"]
         print(f"{r['robots']:6d} | {r['ms_per_arena_sim_s']:22.2f} | {r['real_time_factor']:11.0f} | "

@@ -21,10 +21,11 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+from controller.kernels import named_constants
 
 OUTCOME_NONE, OUTCOME_DANCE, OUTCOME_CRASH = 0, 1, 2
 LEFT, RIGHT = 1, -1        # counter-clockwise ("L") and clockwise ("R") dances
@@ -74,6 +75,22 @@ class TaskParams:
                   f"{name} must be None or > 0, got {getattr(self, name)!r}")
 
 
+class _OnePair:
+    """A per-arena field of a Judgement (2 robots per arena): the one column of its pair_ field."""
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, judged, owner=None):
+        if judged is None:
+            return self
+        if len(judged.pairs) != 1:
+            raise ValueError(f"Judgement.{self.name} is per arena, for 2 robots per arena; with "
+                             f"{judged.robot_da.shape[1]} robots read pair_{self.name} (one column per pair) "
+                             "or robot_da")
+        return getattr(judged, f"pair_{self.name}")[:, 0]
+
+
 @dataclass(frozen=True)
 class Judgement:
     """What the observer decided this tick, for each pair of robots of each arena and for each robot.
@@ -91,28 +108,10 @@ class Judgement:
     pair_interacting: np.ndarray  # bool (n_arenas, P): the pair is inside an interaction
     robot_da: np.ndarray          # float (n_arenas, R): each robot's DA, the sum over its pairs
 
-    def _only_pair(self, values: np.ndarray, name: str) -> np.ndarray:
-        if len(self.pairs) != 1:
-            raise ValueError(f"Judgement.{name} is per arena, for 2 robots per arena; with "
-                             f"{self.robot_da.shape[1]} robots read pair_{name} (one column per pair) or robot_da")
-        return values[:, 0]
-
-    @property
-    def outcome(self) -> np.ndarray:
-        return self._only_pair(self.pair_outcome, "outcome")
-
-    @property
-    def direction(self) -> np.ndarray:
-        return self._only_pair(self.pair_direction, "direction")
-
-    @property
-    def da(self) -> np.ndarray:
-        """DA to both robots of each arena's pair (2 robots per arena)."""
-        return self._only_pair(self.pair_da, "da")
-
-    @property
-    def interacting(self) -> np.ndarray:
-        return self._only_pair(self.pair_interacting, "interacting")
+    outcome = _OnePair()         # (n_arenas,), R = 2: the arena's pair's pair_outcome ...
+    direction = _OnePair()
+    da = _OnePair()              # ... DA to both robots of the arena's pair
+    interacting = _OnePair()
 
 
 def robot_pairs(robots_per_arena: int) -> tuple:
@@ -227,37 +226,22 @@ def _dance_directions(t, windows, bearing_min, heading_min, min_speed, out):
         out[k] = _dance_sense(t, windows[k], bearing_min, heading_min, min_speed)
 
 
-class ObserverConstants(NamedTuple):
-    """Everything the compiled observer kernel reads besides its state, by name (observer_constants)."""
-    meet_distance: float
-    leave_distance: float
-    crash_distance: float
-    dance_window_s: float
-    repeat_dance_s: float           # <= 0: one reward per interaction
-    repeat_crash_s: float           # <= 0: one punishment per interaction
-    repeat_crash_until_apart: bool
-    da_reward: float
-    da_punish: float
-    dance_bearing_rad: float
-    dance_heading_rad: float
-    min_speed: float
-    tick_s: float
-    window_n: int                   # samples spanning the dance window
-    hold_n: int                     # samples spanning the contact hold
-
-
-def observer_constants(params: TaskParams, tick_s: float) -> ObserverConstants:
-    """The kernel's constants for a task judged every tick_s seconds."""
-    return ObserverConstants(
-        meet_distance=params.meet_distance, leave_distance=params.leave_distance,
-        crash_distance=params.crash_distance, dance_window_s=params.dance_window_s,
-        repeat_dance_s=params.repeat_dance_s or -1.0, repeat_crash_s=params.repeat_crash_s or -1.0,
-        repeat_crash_until_apart=bool(params.repeat_crash_until_apart),
-        da_reward=params.da_reward, da_punish=params.da_punish,
-        dance_bearing_rad=math.radians(params.dance_bearing_deg),
-        dance_heading_rad=math.radians(params.dance_heading_deg), min_speed=params.min_speed,
-        tick_s=float(tick_s), window_n=round(params.dance_window_s / tick_s) + 1,
-        hold_n=round(params.crash_hold_s / tick_s) + 1)
+def observer_constants(params: TaskParams, tick_s: float) -> np.ndarray:
+    """The observer kernel's constants for a task judged every tick_s seconds, each by name
+    (controller.kernels.named_constants)."""
+    return named_constants({
+        "meet_distance": params.meet_distance, "leave_distance": params.leave_distance,
+        "crash_distance": params.crash_distance, "dance_window_s": params.dance_window_s,
+        "repeat_dance_s": params.repeat_dance_s or -1.0,          # <= 0: one reward per interaction
+        "repeat_crash_s": params.repeat_crash_s or -1.0,          # <= 0: one punishment per interaction
+        "repeat_crash_until_apart": bool(params.repeat_crash_until_apart),
+        "da_reward": params.da_reward, "da_punish": params.da_punish,
+        "dance_bearing_rad": math.radians(params.dance_bearing_deg),
+        "dance_heading_rad": math.radians(params.dance_heading_deg), "min_speed": params.min_speed,
+        "tick_s": float(tick_s),
+        "window_n": round(params.dance_window_s / tick_s) + 1,   # samples spanning the dance window
+        "hold_n": round(params.crash_hold_s / tick_s) + 1,       # samples spanning the contact hold
+    })
 
 
 @njit(cache=True)
@@ -272,9 +256,10 @@ def _touching(ring_dist, head, hold_n, crash_d):
 
 @njit(cache=True)
 def _judge(t, poses, head, ring_t, ring_poses, ring_dist, pairs, n_in, danced, crashed, last_dance_t, last_da_t,
-           c, outcome, direction, da, interacting, robot_da):
+           consts, outcome, direction, da, interacting, robot_da):
     """One observer update for every pair of every arena: store the newest poses at ring slot ``head``,
-    judge each pair, then sum each robot's DA over its pairs."""
+    judge each pair, then sum each robot's DA over its pairs. ``consts``: observer_constants."""
+    c = consts[0]
     window_n, hold_n, crash_d = c.window_n, c.hold_n, c.crash_distance
     size = ring_t.shape[0]
     order = np.empty(window_n, dtype=np.int64)
@@ -373,7 +358,7 @@ class RewardObserver:
         self.pairs = robot_pairs(self.robots_per_arena)
         self._pairs = np.array(self.pairs, dtype=np.int64)
         self._consts = observer_constants(task, self.tick_s)
-        size = max(self._consts.window_n, self._consts.hold_n)
+        size = int(max(self._consts["window_n"][0], self._consts["hold_n"][0]))
         shape = (self.n_arenas, len(self.pairs))
         self._poses = np.zeros((self.n_arenas, size, self.robots_per_arena, 3))   # ring, newest at self._head
         self._dist = np.zeros(shape + (size,))

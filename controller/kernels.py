@@ -16,8 +16,8 @@ debugging or coverage.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -73,56 +73,47 @@ def select_behaviour(yr, yl, rest_r, rest_l, theta_out, theta_diff):
     return BEHAVIOUR_NONE
 
 
-class BrainConstants(NamedTuple):
-    """Everything brain_tick reads besides the state, by name (built by brain_constants)."""
-    pre: np.ndarray                 # int64 (edges,): each edge's presynaptic node
-    post: np.ndarray                # int64 (edges,): ... and postsynaptic node
-    noisy_nodes: np.ndarray         # int64: the nodes that receive noise
-    input_node: int
-    right_node: int
-    left_node: int
-    h: float                        # Euler step (s)
-    tau: float
-    theta: float
-    input_current: float
-    n_steps: int                    # Euler steps per tick
-    noise_std: float
-    noise_measured: bool            # noise scaled by the signal each node receives
-    noise_initial_weights: bool     # ... through its initial weights (else its current ones)
-    noise_keep: float               # Ornstein-Uhlenbeck: exp(-tick / correlation time); 0: white
-    dy_scale: float                 # dy_time_unit_s / h
-    tau_c: float
-    tau_d: float
-    w_max: float
-    da_impulse: bool                # d += DA at the tick, else DA held over the tick
-    inhibitory_plasticity: bool
-    theta_out: float
-    theta_diff: float
-    rest_iterations: int
-    noise_input: bool               # noise against the input node's stimulus current
-    signed_weights: bool            # Eq. 4.6 on the signed value
+def named_constants(values: dict) -> np.ndarray:
+    """A compiled kernel's constants, each under its name: a one-element numpy structured array (a record;
+    a kernel reads ``consts[0].name``). Each field takes its value's dtype and shape, so numbers, flags
+    and index arrays travel together, and a kernel reads every one by name: no order to match by hand.
+    (A record array is also the cheapest argument for numba to dispatch on: one array.)"""
+    dtype = np.dtype([(name, np.asarray(v).dtype, np.shape(v)) for name, v in values.items()])
+    consts = np.zeros(1, dtype)
+    for name, v in values.items():
+        consts[name] = v
+    # plain Python (NUMBA_DISABLE_JIT=1) reads fields as attributes of a recarray's records
+    return consts.view(np.recarray) if numba.config.DISABLE_JIT else consts
 
 
-def brain_constants(network, params) -> BrainConstants:
-    """brain_tick's constants for a network (controller.network.Network) and BrainParams."""
+def brain_constants(network, params) -> np.ndarray:
+    """brain_tick's constants for a network (controller.network.Network) and BrainParams (named_constants)."""
     p = params
-    return BrainConstants(
-        pre=network.edges[0], post=network.edges[1],
-        noisy_nodes=np.flatnonzero(network.noisy_nodes).astype(np.int64),
-        input_node=network.input_node, right_node=network.right_node, left_node=network.left_node,
-        h=p.h, tau=p.tau, theta=p.theta, input_current=p.input_current, n_steps=p.steps_per_tick,
-        noise_std=p.noise_std, noise_measured=p.noise_measured,
-        noise_initial_weights=p.noise_signal_weights == "initial",
-        noise_keep=math.exp(-p.tick_s / p.noise_correlation_s) if p.noise_correlation_s > 0 else 0.0,
-        dy_scale=p.dy_time_unit_s / p.h, tau_c=p.tau_c, tau_d=p.tau_d, w_max=p.w_max,
-        da_impulse=p.da_shape == "impulse", inhibitory_plasticity=p.inhibitory_plasticity,
-        theta_out=p.theta_out, theta_diff=p.theta_diff, rest_iterations=p.rest_iterations,
-        noise_input=p.noise_reference == "input", signed_weights=p.weight_rule == "signed")
+    return named_constants({
+        "pre": network.edges[0],                        # each edge's presynaptic node
+        "post": network.edges[1],                       # ... and postsynaptic node
+        "noisy_nodes": np.flatnonzero(network.noisy_nodes).astype(np.int64),
+        "input_node": network.input_node, "right_node": network.right_node, "left_node": network.left_node,
+        "h": p.h, "tau": p.tau, "theta": p.theta, "input_current": p.input_current,
+        "n_steps": p.steps_per_tick,                    # Euler steps per tick
+        "noise_std": p.noise_std,
+        "noise_measured": p.noise_measured,             # noise scaled by the signal each node receives ...
+        "noise_initial_weights": p.noise_signal_weights == "initial",   # ... through its initial weights
+        # Ornstein-Uhlenbeck noise: exp(-tick / correlation time); 0: white
+        "noise_keep": math.exp(-p.tick_s / p.noise_correlation_s) if p.noise_correlation_s > 0 else 0.0,
+        "dy_scale": p.dy_time_unit_s / p.h, "tau_c": p.tau_c, "tau_d": p.tau_d, "w_max": p.w_max,
+        "da_impulse": p.da_shape == "impulse",         # d += DA at the tick, else DA held over the tick
+        "inhibitory_plasticity": p.inhibitory_plasticity,
+        "theta_out": p.theta_out, "theta_diff": p.theta_diff, "rest_iterations": p.rest_iterations,
+        "noise_input": p.noise_reference == "input",    # noise against the input node's stimulus current
+        "signed_weights": p.weight_rule == "signed",    # Eq. 4.6 on the signed value
+    })
 
 
 @njit(cache=True)
-def brain_tick(y, w, w_init, c, d, rng, noise, behaviour, engaged, proximity, da, learning, const, ticks, events):
-    """One control tick of every agent; ``const`` is the batch's BrainConstants (brain_constants)."""
+def brain_tick(y, w, w_init, c, d, rng, noise, behaviour, engaged, proximity, da, learning, consts, ticks, events):
+    """One control tick of every agent; ``consts``: the batch's constants (brain_constants)."""
+    const = consts[0]
     n_agents, n = y.shape
     n_edges = const.pre.shape[0]
     k_y = const.h / const.tau

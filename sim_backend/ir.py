@@ -259,7 +259,8 @@ def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M, reflec
     sizes = np.asarray(arena_size, dtype=np.float64)
     if sizes.shape != (k, 2) or not sizes.flags.c_contiguous:
         sizes = np.ascontiguousarray(np.broadcast_to(sizes, (k, 2)))
-    casters = np.arange(poses.shape[1], dtype=np.int64) if robots is None else np.asarray(robots, dtype=np.int64).reshape(-1)
+    casters = np.arange(poses.shape[1]) if robots is None else np.asarray(robots).reshape(-1)
+    casters = casters.astype(np.int64)
     if casters.size and not (0 <= casters.min() and casters.max() < poses.shape[1]):
         raise ValueError(f"robots must be indices below {poses.shape[1]}, got {casters.tolist()}")
     out = np.empty((k, casters.size, N_IR))
