@@ -4,7 +4,8 @@ One arena (or --arenas of them) of R learners in the pair experiment's 2 m x 2 m
 the world's grid with random headings and left to wander, meet and dance (no episode resets): per
 0.1 s tick the simulated IR, the brains and behaviours (controller.agent.Agents), the pymunk step
 and the reward observer judging every pair, with each robot's DA fed back. One process, one core;
-the time of each part is summed over the run, and every figure is the median over --repeats runs.
+the CPU time of each part is summed over the run, and every figure is the median over --repeats
+runs, the arena sizes taking turns within each repeat.
 Usage: python bench/arena_scaling.py [--robots 2,8,32] [--arenas 1] [--seconds 60] [--repeats 5] [--json]
 """
 from __future__ import annotations
@@ -57,14 +58,23 @@ def run_once(robots: int, arenas: int, seconds: float, seed: int) -> dict:
     return {"spent": spent, "outcomes": judged_outcomes}
 
 
-def measure(robots: int, arenas: int, seconds: float, repeats: int) -> dict:
-    runs = [run_once(robots, arenas, seconds, seed) for seed in range(repeats)]
-    per_sim_s = {part: statistics.median(r["spent"][part] for r in runs) / seconds / arenas * 1e3 for part in PARTS}
-    total = statistics.median(sum(r["spent"].values()) for r in runs) / seconds / arenas * 1e3
-    return {"robots": robots, "arenas": arenas, "ms_per_arena_sim_s": total,
-            "ms_per_robot_sim_s": total / robots, "real_time_factor": 1e3 / total,
-            "parts_ms_per_arena_sim_s": per_sim_s,
-            "judged_outcomes_median": statistics.median(r["outcomes"] for r in runs)}
+def measure(robots: list, arenas: int, seconds: float, repeats: int) -> list:
+    """Each arena size's figures; the sizes take turns within every repeat, so a change in the machine's
+    load touches them all alike."""
+    runs = {r: [] for r in robots}
+    for seed in range(repeats):
+        for r in robots:
+            runs[r].append(run_once(r, arenas, seconds, seed))
+    out = []
+    for r in robots:
+        per_sim_s = {part: statistics.median(x["spent"][part] for x in runs[r]) / seconds / arenas * 1e3
+                     for part in PARTS}
+        total = statistics.median(sum(x["spent"].values()) for x in runs[r]) / seconds / arenas * 1e3
+        out.append({"robots": r, "arenas": arenas, "ms_per_arena_sim_s": total,
+                    "ms_per_robot_sim_s": total / r, "real_time_factor": 1e3 / total,
+                    "parts_ms_per_arena_sim_s": per_sim_s,
+                    "judged_outcomes_median": statistics.median(x["outcomes"] for x in runs[r])})
+    return out
 
 
 def main() -> None:
@@ -76,7 +86,7 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     run_once(2, 1, 1.0, 0)                                        # compile every kernel first
-    results = [measure(int(r), args.arenas, args.seconds, args.repeats) for r in args.robots.split(",")]
+    results = measure([int(r) for r in args.robots.split(",")], args.arenas, args.seconds, args.repeats)
     if args.json:
         print(json.dumps(results, indent=2))
         return
