@@ -42,7 +42,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import chains.pair  # noqa: E402
+import chains.inprocess_rig  # noqa: E402
 from chains.observer import OUTCOME_DANCE, Judgement, RewardObserver, TaskParams  # noqa: E402
 from chains.pair import PairConfig, run_pairs  # noqa: E402
 from chains.vat import VatConfig, response_rates, run_vat  # noqa: E402
@@ -151,9 +151,9 @@ def build(overrides: dict) -> tuple[TaskParams, BrainParams, ActionParams]:
     cap = groups["proto"].get("reward_cap_s")
     if cap is not None:
         CappedRewardObserver.cap_s = float(cap)
-        chains.pair.RewardObserver = CappedRewardObserver
+        chains.inprocess_rig.RewardObserver = CappedRewardObserver
     else:
-        chains.pair.RewardObserver = RewardObserver
+        chains.inprocess_rig.RewardObserver = RewardObserver
     return TaskParams(**groups["task"]), BrainParams(**groups["brain"]), ActionParams(**groups["action"])
 
 

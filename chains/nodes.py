@@ -47,7 +47,8 @@ def world_main(connect, name: str, seeds, pair_config: dict | None = None, paren
     from .pair import PairConfig, make_world
 
     def rebuild(cfg: dict):
-        return make_world(cfg["seeds"], PairConfig(arena_size=tuple(cfg.get("arena_size", (2.0, 2.0)))))
+        return make_world(cfg["seeds"], PairConfig(arena_size=tuple(cfg.get("arena_size", (2.0, 2.0)))),
+                          int(cfg.get("robots_per_arena", 2)))
 
     should_stop = _stopper(parent)
     with _session(connect, zenoh_config=zenoh_config) as session:

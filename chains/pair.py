@@ -76,10 +76,10 @@ class PairRun:
     final_weights: np.ndarray | None = None
 
 
-def make_world(seeds, config: PairConfig) -> Backend:
+def make_world(seeds, config: PairConfig, robots_per_arena: int = 2) -> Backend:
     """The simulated world of a batch of runs: one arena per run, seeded by the run's seed."""
-    return backends.create("sim", n_arenas=len(seeds), robots_per_arena=2, arena_size=config.arena_size,
-                           arena_seeds=list(seeds))
+    return backends.create("sim", n_arenas=len(seeds), robots_per_arena=robots_per_arena,
+                           arena_size=config.arena_size, arena_seeds=list(seeds))
 
 
 def start_poses(config: PairConfig) -> tuple[tuple, tuple]:
