@@ -17,7 +17,7 @@ MODELS = ("e-puck1", "e-puck2")
 TRANSPORTS = ("serial", "can")
 PERCEPTIONS = ("ir", "tof", "tracker")     # where a robot's proximity input comes from (firmware_bridge.perception)
 SHELLS = ("clear", "skirt")                # what the robot shows the others' IR (sim_backend.ir.REFLECTANCE)
-EMULATED = "emulated"              # a port that starts a firmware emulator (firmware_bridge.emulator)
+EMULATED = "emulated"              # a port that starts a firmware emulator (firmware_bridge.emulators.emulator)
 # the e-puck body: 71 mm across (Webots model table; docs/reference epuck.md, "Body"), as sim_backend/epuck.py
 BODY_RADIUS_M = 0.0355
 

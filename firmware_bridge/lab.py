@@ -22,12 +22,12 @@ def open_lab(lab: LabConfig | str, timeout: float = 1.0, clock_scale: float = 1.
     model = lab.robots[0].model
     emulators, ports, world = [], [], None
     if any(robot.port == "emulated" for robot in lab.robots):
-        from .emulated_world import EmulatedWorld
+        from .emulators.emulated_world import EmulatedWorld
         world = EmulatedWorld(len(lab.robots), lab_arena_size(lab), lab_start_poses(lab) or None,
                               clock_scale=clock_scale, reflectance=[REFLECTANCE[r.shell] for r in lab.robots])
     for i, robot in enumerate(lab.robots):
         if robot.port == "emulated":
-            from .emulator import Epuck1Emulator
+            from .emulators.emulator import Epuck1Emulator
             emulators.append(Epuck1Emulator(seed=i, model=model, world=world, robot=i))
             ports.append(emulators[-1].port)
         else:

@@ -6,7 +6,7 @@ from controller import backends
 from controller.conformance import CHECKS
 
 def emulated(model="e-puck1", n=2):
-    from firmware_bridge.emulator import Epuck1Emulator
+    from firmware_bridge.emulators.emulator import Epuck1Emulator
 
     emulators = [Epuck1Emulator(seed=i, model=model) for i in range(n)]
 
@@ -17,7 +17,7 @@ def emulated(model="e-puck1", n=2):
 
 
 def can_emulated(n=2):
-    from firmware_bridge.can_emulator import CanEpuck2Emulator, unique_channel
+    from firmware_bridge.emulators.can_emulator import CanEpuck2Emulator, unique_channel
 
     channel = unique_channel()
     emulators = [CanEpuck2Emulator(channel, node_id=42 + i, seed=i) for i in range(n)]
@@ -96,7 +96,7 @@ def test_the_bus_carries_exactly_what_the_in_process_path_passes():
 
 
 def test_the_emulated_robot_moves_and_stops():
-    from firmware_bridge.emulator import Epuck1Emulator
+    from firmware_bridge.emulators.emulator import Epuck1Emulator
     emu = Epuck1Emulator(seed=1)
     b = backends.create("epuck1", ports=[emu.port], on_close=emu.stop)
     try:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from firmware_bridge.backend import Backoff, HardwareBackend, LinkError
-from firmware_bridge.emulator import Epuck1Emulator
+from firmware_bridge.emulators.emulator import Epuck1Emulator
 
 FAST = Backoff(attempts=3, base_s=0.1, max_s=0.4)
 

@@ -15,7 +15,7 @@ from firmware_bridge.calibrate import baseline, set_ir_baseline
 from firmware_bridge.cli import main
 from firmware_bridge.config import ConfigError, load_robot
 from firmware_bridge.drivers import Driver
-from firmware_bridge.emulator import Epuck1Emulator
+from firmware_bridge.emulators.emulator import Epuck1Emulator
 from firmware_bridge.lab import open_lab
 from firmware_bridge.link import Epuck1Link
 

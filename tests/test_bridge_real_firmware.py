@@ -1,5 +1,5 @@
 """What real e-puck firmwares do that a tidy protocol does not (issue 12), against the emulator
-that follows them (firmware_bridge/emulator.py; sources in docs/firmware-bridge.md)."""
+that follows them (firmware_bridge/emulators/emulator.py; sources in docs/firmware-bridge.md)."""
 from __future__ import annotations
 
 import os
@@ -14,7 +14,7 @@ from firmware_bridge import protocol as p
 from firmware_bridge.backend import HardwareBackend
 from firmware_bridge.cli import main, probe
 from firmware_bridge.drivers import Driver
-from firmware_bridge.emulator import Epuck1Emulator
+from firmware_bridge.emulators.emulator import Epuck1Emulator
 from firmware_bridge.link import Epuck1Link, LinkError, ModelMismatch, no_version_reply
 
 QUIET = 0.3          # shorter than the 0.5 s default: a pty has no Bluetooth latency

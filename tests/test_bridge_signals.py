@@ -22,7 +22,7 @@ with stop_on_signals(b):
 
 
 def emulator_process(conn):
-    from firmware_bridge.emulator import Epuck1Emulator
+    from firmware_bridge.emulators.emulator import Epuck1Emulator
     emu = Epuck1Emulator(seed=1)
     conn.send(emu.port)
     while True:

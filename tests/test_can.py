@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 
 from firmware_bridge import aseba
 from firmware_bridge.backend import LinkError
-from firmware_bridge.can_emulator import CanEpuck2Emulator, unique_channel
-from firmware_bridge.can_emulator import STOCK_VARIABLES
+from firmware_bridge.emulators.can_emulator import CanEpuck2Emulator, unique_channel
+from firmware_bridge.emulators.can_emulator import STOCK_VARIABLES
 from firmware_bridge.can_transport import CanEpuck2Backend, VariableMap
 
 PROPERTY = {"deadline": None, "database": None, "suppress_health_check": [HealthCheck.too_slow]}

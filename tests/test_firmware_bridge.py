@@ -8,7 +8,7 @@ import pytest
 from firmware_bridge import protocol as p
 from firmware_bridge.backend import NO_RECONNECT, HardwareBackend, LinkError
 from firmware_bridge.cli import main
-from firmware_bridge.emulator import Epuck1Emulator
+from firmware_bridge.emulators.emulator import Epuck1Emulator
 
 
 def test_protocol_bytes():

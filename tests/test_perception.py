@@ -14,8 +14,8 @@ from controller.proximity import DEFAULT_THRESHOLD
 from firmware_bridge.calibrate import PARTNER_GAPS_M, sim_detection_gap
 from firmware_bridge.cli import calibrate_partner, main
 from firmware_bridge.config import load_robot
-from firmware_bridge.emulated_world import EmulatedWorld
-from firmware_bridge.emulator import Epuck1Emulator
+from firmware_bridge.emulators.emulated_world import EmulatedWorld
+from firmware_bridge.emulators.emulator import Epuck1Emulator
 from firmware_bridge.lab import open_lab
 from firmware_bridge.perception import NOTHING, TrackedProximity, partner_gain, tof_counts
 from sim_backend import ir

@@ -31,8 +31,8 @@ import numpy as np
 
 from sim_backend.backend import SimBackend
 
-from . import aseba
-from .can_transport import DEFAULT_NODE_ID, PROX, MOTOR_LEFT, MOTOR_RIGHT
+from .. import aseba
+from ..can_transport import DEFAULT_NODE_ID, PROX, MOTOR_LEFT, MOTOR_RIGHT
 
 VM_VARIABLES_SIZE = 59 + 256
 # e-puck2_main-processor src/aseba_vm/skel_user.c vmDescription, in order (NUM_COLOR_LED = NB_AXIS = 3,

@@ -1,7 +1,7 @@
 """One simulated world for several emulated e-pucks, on a (scaled) wall clock.
 
 Emulated robots of one lab must see and bump into each other, so their firmware emulators
-(firmware_bridge.emulator) drive robots of one shared simulator. The world catches up with the
+(firmware_bridge.emulators.emulator) drive robots of one shared simulator. The world catches up with the
 wall clock whenever an emulator touches it; ``clock_scale`` > 1 runs it that many times faster
 than real time (a dry run of a lab experiment need not take hours). The true poses are there
 for the simulated overhead camera, never for the experiment.

@@ -42,7 +42,7 @@ import tty
 import numpy as np
 
 
-from . import protocol as p
+from .. import protocol as p
 from .emulated_world import EmulatedWorld
 
 # Asercom.c case 'V' / Asercom2.c case 'V': the version line, then "HW version: %X" (from EEPROM)
