@@ -16,7 +16,6 @@ retried; a node that stays silent is a ``LinkError`` naming the node and what wa
 """
 from __future__ import annotations
 
-import atexit
 import threading
 import time
 from collections import Counter
@@ -25,10 +24,11 @@ from dataclasses import dataclass
 import can
 import numpy as np
 
-from controller.backend import IR_MAX_RAW, MAX_WHEEL_SPEED, N_IR, Backend
+from controller.backend import IR_MAX_RAW, MAX_WHEEL_SPEED, N_IR
 
 from . import aseba
-from .backend import HardwareBackend, LinkError, close_robots
+from .link import LinkError
+from .robot_backend import RobotBackend
 
 CAN_BITRATE = 1_000_000
 DEFAULT_NODE_ID = 42          # e-puck2_main-processor aseba_node.c: parameter "id", default 42
@@ -215,22 +215,22 @@ class AsebaCanLink:
                 self.problems["undecodable messages"] += 1
 
 
-class CanEpuck2Backend(Backend):
+class CanEpuck2Backend(RobotBackend):
     """e-puck2s reached as Aseba nodes ``node_ids`` on one CAN bus (registered as ``epuck2-can``).
 
     ``interface``/``channel`` go to ``can.Bus`` (``socketcan``/``can0`` for a USB-CAN adapter,
-    ``virtual``/any name for the emulator); extra keyword arguments go there too.
+    ``virtual``/any name for the emulator); extra keyword arguments go there too. Watchdog,
+    clock, IR baseline and gain and perception ('ir' or 'tracker') are RobotBackend's.
     """
 
     name = "epuck2-can"
-    capabilities = frozenset()
-    unsupported = HardwareBackend.unsupported
 
     def __init__(self, node_ids=(DEFAULT_NODE_ID,), interface: str = "socketcan", channel="can0",
                  bitrate: int | None = CAN_BITRATE, ids=None, host_id: int = DEFAULT_HOST_ID,
                  timeout: float = 0.2, retries: int = 3, describe_s: float = DESCRIBE_S,
                  watchdog_s: float | None = 1.0, verify_writes: bool = True, on_close=None,
-                 ignore_config: bool = False, **bus_kwargs):
+                 ignore_config: bool = False, clock_scale: float = 1.0, ir_baseline=None, ir_gain=None,
+                 perception=None, **bus_kwargs):
         self.node_ids = tuple(int(n) for n in node_ids)
         if not self.node_ids:
             raise ValueError("CanEpuck2Backend needs at least one node id")
@@ -239,13 +239,11 @@ class CanEpuck2Backend(Backend):
                 raise ValueError(f"Aseba CAN node ids are 0..{aseba.MAX_NODE_ID}, got {node}")
         if len(set(self.node_ids)) != len(self.node_ids) or host_id in self.node_ids:
             raise ValueError(f"node ids must be distinct and differ from host_id {host_id}: {self.node_ids}")
-        if watchdog_s is not None and not watchdog_s > 0:
-            raise ValueError("watchdog_s must be > 0 or None")
         if not timeout > 0 or retries < 0:
             raise ValueError("timeout must be > 0 and retries >= 0")
-        self._ids = tuple(ids or [f"node{n}" for n in self.node_ids])
-        if len(self._ids) != len(self.node_ids):
-            raise ValueError(f"{len(self._ids)} ids for {len(self.node_ids)} node ids")
+        super().__init__(ids or [f"node{n}" for n in self.node_ids], len(self.node_ids), watchdog_s=watchdog_s,
+                         on_close=on_close, clock_scale=clock_scale, ir_baseline=ir_baseline, ir_gain=ir_gain,
+                         perception=perception)
         self.verify_writes = verify_writes
         where = f"CAN {interface}:{channel}"
         if bitrate is not None:
@@ -255,41 +253,16 @@ class CanEpuck2Backend(Backend):
         except (can.CanError, NotImplementedError, OSError, ValueError) as exc:   # NotImplementedError: unknown name
             raise LinkError(f"cannot open {where}: {exc}") from None
         self._link = AsebaCanLink(bus, host_id, timeout, retries, where)
-        self._closed = False
-        self._on_close = on_close
         try:
             self._link.list_nodes(self.node_ids)
             described = self._link.describe(self.node_ids, describe_s)
             self.variables = {node: VariableMap.from_description(described[node], f"{where} node {node}")
                               for node in self.node_ids}
-            self.read_proximity()                      # every node answers, or a LinkError names the silent ones
+            self._read_sensors()                       # every node answers, or a LinkError names the silent ones
         except LinkError:
             bus.shutdown()
             raise
-        self._t0 = time.monotonic()
-        self._last_command = time.monotonic()
-        self._moving = False
-        self._watchdog = None
-        atexit.register(self.close)                    # a normal interpreter exit stops the wheels too
-        if watchdog_s is not None:
-            self._watchdog_s = watchdog_s
-            self._watchdog = threading.Thread(target=self._watch, name="epuck2-can-watchdog", daemon=True)
-            self._watchdog.start()
-
-    def _watch(self) -> None:
-        """Stop the robots when no wheel command has come for watchdog_s (the VM keeps its targets)."""
-        while not self._closed:
-            time.sleep(min(0.05, self._watchdog_s / 4))
-            if self._moving and time.monotonic() - self._last_command > self._watchdog_s:
-                try:
-                    self._send_speeds(np.zeros((self.n_robots, 2)))
-                except LinkError:
-                    pass
-                self._moving = False
-
-    @property
-    def robot_ids(self) -> tuple[str, ...]:
-        return self._ids
+        self._start()
 
     def _by_layout(self, nodes):
         """(VariableMap, nodes) groups: nodes built alike are read in one exchange."""
@@ -298,13 +271,13 @@ class CanEpuck2Backend(Backend):
             groups.setdefault(self.variables[node], []).append(node)
         return groups.items()
 
-    def read_proximity(self) -> np.ndarray:
+    def _read_sensors(self):
         words = {}
         with self._link.lock:
             for v, nodes in self._by_layout(self.node_ids):
                 words.update(self._link.read(nodes, v.prox, N_IR))
         raw = np.array([words[node] for node in self.node_ids], dtype=np.int32)
-        return np.clip(raw, 0, IR_MAX_RAW)      # a VM word is signed 16-bit; the contract is 0..4095
+        return np.clip(raw, 0, IR_MAX_RAW), {}   # a VM word is signed 16-bit; the contract is 0..4095
 
     def _read_targets(self, nodes) -> dict[int, tuple[int, int]]:
         held = {}
@@ -341,17 +314,6 @@ class CanEpuck2Backend(Backend):
         raise LinkError(f"{self._link.where}: Aseba node(s) {sorted(wanted)} did not take their wheel targets "
                         f"after {self._link.retries + 1} attempts")
 
-    def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
-        self._last_command = time.monotonic()
-        self._moving = bool(np.any(speeds != 0))
-        self._send_speeds(speeds)
-
-    def time(self) -> float:
-        return time.monotonic() - self._t0
-
-    def advance(self, dt: float) -> None:
-        if dt > 0:
-            time.sleep(dt)
-
-    def close(self) -> None:
-        close_robots(self, self._link.bus.shutdown)    # wheels to zero (read back) before letting go
+    def _release(self) -> None:
+        with self._link.lock:                          # not under a watchdog attempt still retrying
+            self._link.bus.shutdown()

@@ -393,20 +393,53 @@ def test_an_unknown_can_interface_is_a_link_error():
     ({"node_ids": [300]}, "0..255"),
     ({"node_ids": []}, "at least one node id"),
     ({"watchdog_s": 0}, "watchdog_s"),
+    ({"perception": ["tof"]}, "'tof' is not available on the epuck2-can backend"),
+    ({"ids": ["a", "a"]}, "distinct robot ids"),
 ])
 def test_bad_configuration_is_refused_before_opening_the_bus(kwargs, problem):
     with pytest.raises(ValueError, match=problem):
         CanEpuck2Backend(interface="virtual", channel=unique_channel(), ignore_config=True, **kwargs)
 
 
+def wait_until(condition, limit_s: float) -> float:
+    start = time.monotonic()
+    while not condition():
+        if time.monotonic() - start > limit_s:
+            raise AssertionError(f"not within {limit_s} s")
+        time.sleep(0.01)
+    return time.monotonic() - start
+
+
 def test_the_watchdog_stops_a_robot_left_without_commands(rig):
     backend, (emu,) = rig(1, watchdog_s=0.2)
     backend.set_wheel_speeds([[400, 400]])
     assert emu.speeds.tolist() == [400, 400]
-    deadline = time.monotonic() + 2.0
-    while emu.speeds.any() and time.monotonic() < deadline:
-        time.sleep(0.02)
+    wait_until(lambda: not emu.speeds.any(), 2.0)
     assert emu.speeds.tolist() == [0, 0] and emu.memory[67] == 0
+    assert backend.watchdog_stops == 1
+
+
+def test_the_watchdog_keeps_trying_while_the_node_is_silent_then_stops_it(rig):
+    """As on serial: a failed stop leaves the watchdog armed, so the robot is stopped once it answers."""
+    backend, (emu,) = rig(1, watchdog_s=0.1, timeout=0.05, retries=0)
+    backend.set_wheel_speeds([[400, 400]])
+    emu.pause(0.6)                           # silent: each stop attempt (write, read back) fails
+    time.sleep(0.45)
+    assert emu.speeds.tolist() == [400, 400] and backend.watchdog_stops == 0
+    stopped = wait_until(lambda: not emu.speeds.any(), 2.0)
+    print(f"stopped {stopped:.2f} s after the first failed attempts")
+    assert emu.speeds.tolist() == [0, 0] and backend.watchdog_stops == 1
+
+
+def test_a_failed_wheel_command_leaves_the_watchdog_armed(rig):
+    backend, (emu,) = rig(1, watchdog_s=0.1, timeout=0.05, retries=0)
+    backend.set_wheel_speeds([[300, 300]])
+    emu.pause(0.3)
+    with pytest.raises(LinkError):
+        backend.stop()                       # the robot may still be driving: it is
+    assert emu.speeds.tolist() == [300, 300]
+    wait_until(lambda: not emu.speeds.any(), 2.0)
+    assert backend.watchdog_stops == 1
 
 
 def test_without_the_watchdog_the_robot_keeps_going(rig):
