@@ -1,12 +1,17 @@
 """The conformance suite every backend must pass (the pattern of Nengo's and
-PettingZoo's in-package test suites).
+PettingZoo's in-package test suites), shipped so a third-party backend runs it too.
 
 Each check takes ``make``, a zero-argument callable returning a fresh backend
 with at least one robot, and raises AssertionError on a violation. Checks of
 optional features run when the backend declares the feature in
 ``capabilities``; otherwise they assert that using it raises NotSupported
-with the declared reason. ``tests/test_backend_conformance.py`` runs every
-check on every backend; a new backend adds its factory there.
+with the declared reason.
+
+This module is also a pytest plugin (``pytest_plugins = ["controller.conformance"]``):
+a test that asks for ``conformance_check`` runs once per check, and calls it with
+its own ``backend_factory`` fixture (docs/backends.md has the five-line example).
+``tests/test_backend_conformance.py`` runs it on every one of our backends by name.
+The plugin needs no pytest import, so controller stays free of test dependencies.
 """
 from __future__ import annotations
 
@@ -136,3 +141,9 @@ def _assert_not_supported(b, feature, call) -> None:
 
 CHECKS = [check_declarations, check_robot_ids, check_proximity, check_wheel_speed_validation, check_clock,
           check_stop_and_close, check_place_and_poses, check_determinism]
+
+
+def pytest_generate_tests(metafunc) -> None:
+    """The plugin: every test asking for ``conformance_check`` runs once per check, named after it."""
+    if "conformance_check" in metafunc.fixturenames:
+        metafunc.parametrize("conformance_check", CHECKS, ids=[check.__name__ for check in CHECKS])
