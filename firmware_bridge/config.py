@@ -17,6 +17,10 @@ MODELS = ("e-puck1", "e-puck2")
 TRANSPORTS = ("serial", "can")
 PERCEPTIONS = ("ir", "tof", "tracker")     # where a robot's proximity input comes from (firmware_bridge.perception)
 SHELLS = ("clear", "skirt")                # what the robot shows the others' IR (sim_backend.ir.REFLECTANCE)
+# the backends a lab can name (controller.backends), and the robots each drives: (model, transport.kind)
+LAB_BACKENDS = {"epuck1": ("e-puck1", "serial"), "epuck2": ("e-puck2", "serial"), "epuck2-can": ("e-puck2", "can")}
+DEFAULT_CAN_NODE_ID = 42           # e-puck2_main-processor aseba_node.c: parameter "id", default 42
+DEFAULT_CAN_INTERFACE = "socketcan"
 EMULATED = "emulated"              # a port that starts a firmware emulator (firmware_bridge.emulators.emulator)
 # the e-puck body: 71 mm across (Webots model table; docs/reference epuck.md, "Body"), as sim_backend/epuck.py
 BODY_RADIUS_M = 0.0355
@@ -51,6 +55,8 @@ class RobotTable(_Table):
 class TransportTable(_Table):
     kind: Literal["serial", "can"]
     port: NonEmpty                 # serial port / pyserial URL, "emulated", or the CAN channel
+    node_id: Annotated[int, Meta(ge=0, le=255)] | None = None    # CAN: the robot's Aseba node id (default 42)
+    interface: NonEmpty | None = None                            # CAN: python-can interface (default socketcan)
 
 
 class CalibrationTable(_Table):
@@ -105,6 +111,7 @@ class LabFile(_Table):
     arena: ArenaTable
     start_poses: tuple[StartPose, ...] = ()
     zenoh: ZenohTable = ZenohTable()
+    backend: Literal[tuple(LAB_BACKENDS)] | None = None     # default: from the robots' model and transport
 
 
 # ---- what the rest of the toolkit reads ---------------------------------------------------------
@@ -124,6 +131,8 @@ class RobotConfig:
     shell: str = "clear"          # [perception] shell
     ir_partner_curve: tuple | None = None     # ((gap_m, counts), ...) from calibrate --partner
     ir_partner_threshold: int | None = None   # counts at the simulator's detection gap (calibrate --partner)
+    node_id: int | None = None    # CAN only: [transport] node_id (the Aseba node id)
+    interface: str | None = None  # CAN only: [transport] interface (python-can)
 
     @property
     def ir_offsets(self) -> tuple:
@@ -141,6 +150,7 @@ class LabConfig:
     zenoh_mode: str
     zenoh_connect: tuple
     robots: tuple                 # RobotConfig, ...
+    backend: str = "epuck1"       # the controller.backends name that drives the robots (LAB_BACKENDS)
 
 
 def load_robot(path) -> RobotConfig:
@@ -150,9 +160,18 @@ def load_robot(path) -> RobotConfig:
         raise ConfigError(f"{path}: calibration.ir_offsets: renamed to calibration.ir_baseline "
                           "(rerun python -m firmware_bridge calibrate, or rename the key)")
     f = _convert(path, data, RobotFile)
-    return RobotConfig(path=path, **msgspec.structs.asdict(f.robot), transport=f.transport.kind,
-                       port=f.transport.port, **msgspec.structs.asdict(f.calibration),
-                       perception=f.perception.source, shell=f.perception.shell)
+    t = f.transport
+    if t.kind == "can":
+        node_id, interface = (DEFAULT_CAN_NODE_ID if t.node_id is None else t.node_id,
+                              t.interface or DEFAULT_CAN_INTERFACE)
+    else:
+        for key in ("node_id", "interface"):
+            if getattr(t, key) is not None:
+                raise ConfigError(f"{path}: transport.{key}: only for kind = \"can\", this robot is {t.kind!r}")
+        node_id = interface = None
+    return RobotConfig(path=path, **msgspec.structs.asdict(f.robot), transport=t.kind,
+                       port=t.port, **msgspec.structs.asdict(f.calibration),
+                       perception=f.perception.source, shell=f.perception.shell, node_id=node_id, interface=interface)
 
 
 def load_lab(path) -> LabConfig:
@@ -174,6 +193,9 @@ def load_lab(path) -> LabConfig:
         a, b = robots[i], robots[j]
         if a.transport == b.transport == "serial" and a.port == b.port != EMULATED:
             raise fail(f"robots[{j}]", f"{b.path.name} has the same transport.port ({b.port!r}) as {a.path.name}")
+        if a.transport == b.transport == "can" and a.node_id == b.node_id:
+            raise fail(f"robots[{j}]", f"{b.path.name} has the same transport.node_id ({b.node_id}) as "
+                                       f"{a.path.name}; robots on one CAN bus need their own")
     if f.start_poses and len(f.start_poses) < len(robots):
         raise fail("start_poses", _too_few_poses(len(f.start_poses), len(robots)))
     r = BODY_RADIUS_M
@@ -190,7 +212,17 @@ def load_lab(path) -> LabConfig:
         path=path, name=f.lab.name, arena_size_m=(width, height),
         corners_px=tuple(f.arena.corners_px or ()),
         start_poses=tuple((p.x, p.y, math.radians(p.heading_deg)) for p in f.start_poses),
-        zenoh_mode=f.zenoh.mode, zenoh_connect=tuple(f.zenoh.connect), robots=robots)
+        zenoh_mode=f.zenoh.mode, zenoh_connect=tuple(f.zenoh.connect), robots=robots,
+        backend=f.backend or default_backend(path, robots[0]))
+
+
+def default_backend(lab_path: Path, robot: RobotConfig) -> str:
+    """The backend that drives robots of this model over this transport (the lab file may name one)."""
+    for name, kind in LAB_BACKENDS.items():
+        if kind == (robot.model, robot.transport):
+            return name
+    raise ConfigError(f"{lab_path}: backend: no backend drives {robot.model} robots over {robot.transport} "
+                      f"({robot.path.name}); the lab backends are {', '.join(LAB_BACKENDS)}")
 
 
 def _too_few_poses(given: int, robots: int) -> str:
@@ -273,5 +305,9 @@ def _field_type(kind, part):
         kind = kind.__origin__
     if isinstance(kind, type) and issubclass(kind, msgspec.Struct) and isinstance(part, str):
         hints = {f.name: f.type for f in msgspec.structs.fields(kind)}
-        return hints.get(part)
+        kind = hints.get(part)
+        options = [k for k in getattr(kind, "__args__", ()) if k is not type(None)]
+        if len(options) == 1 and getattr(options[0], "__origin__", None) is Literal:   # Literal[...] | None
+            return options[0]
+        return kind
     return None

@@ -1,17 +1,31 @@
-"""Opening a configured lab: a HardwareBackend over the lab's robots (emulated ones started here)."""
+"""Opening a configured lab: the backend the lab file names (controller.backends), over the lab's
+robots (emulated ones started here)."""
 from __future__ import annotations
 
-from sim_backend.ir import REFLECTANCE
+from controller import backends
 
-from .backend import HardwareBackend
-from .config import ConfigError, LabConfig, load_lab, require_start_poses
+from .config import EMULATED, LAB_BACKENDS, ConfigError, LabConfig, load_lab, require_start_poses
 from .perception import TrackedProximity, partner_gain, subscribe_tracked
+from .robot_backend import RobotBackend
 
 
-def open_lab(lab: LabConfig | str, timeout: float = 1.0, clock_scale: float = 1.0,
-             **backend_options) -> HardwareBackend:
-    """All robots must be serial and of one model; each robot's ir_baseline, perception source and
-    partner-calibration gain are applied (robots with perception 'tracker' need ``backend.tracked``).
+def _serial_link(lab: LabConfig) -> dict:
+    return {"ports": [r.port for r in lab.robots]}
+
+
+def _can_link(lab: LabConfig) -> dict:
+    first = lab.robots[0]                          # one bus per lab (load_runnable_lab)
+    return {"node_ids": [r.node_id for r in lab.robots], "interface": first.interface, "channel": first.port}
+
+
+LINK = {"serial": _serial_link, "can": _can_link}       # the backend's link arguments, by transport.kind
+
+
+def open_lab(lab: LabConfig | str, timeout: float | None = None, clock_scale: float = 1.0,
+             **backend_options) -> RobotBackend:
+    """``backends.create(lab.backend, ...)`` over the lab's robots: their ids, links, ir_baseline,
+    perception source and partner-calibration gain (robots with perception 'tracker' need
+    ``backend.tracked``). ``timeout``: per reply, the backend's default if None.
 
     Robots whose port is "emulated" are firmware emulators sharing one simulated world (the
     lab's arena and start poses) on a clock running ``clock_scale`` times real time; the
@@ -19,52 +33,55 @@ def open_lab(lab: LabConfig | str, timeout: float = 1.0, clock_scale: float = 1.
     robot reflects the others' IR as its ``[perception] shell`` says (sim_backend.ir.REFLECTANCE).
     """
     lab = load_runnable_lab(lab)
-    model = lab.robots[0].model
-    emulators, ports, world = [], [], None
-    if any(robot.port == "emulated" for robot in lab.robots):
-        from .emulators.emulated_world import EmulatedWorld
-        world = EmulatedWorld(len(lab.robots), lab_arena_size(lab), lab_start_poses(lab) or None,
-                              clock_scale=clock_scale, reflectance=[REFLECTANCE[r.shell] for r in lab.robots])
-    for i, robot in enumerate(lab.robots):
-        if robot.port == "emulated":
-            from .emulators.emulator import Epuck1Emulator
-            emulators.append(Epuck1Emulator(seed=i, model=model, world=world, robot=i))
-            ports.append(emulators[-1].port)
-        else:
-            ports.append(robot.port)
-
-    def stop_emulators():
-        for e in emulators:
-            e.stop()
+    transport = LAB_BACKENDS[lab.backend][1]
+    link, emulated = LINK[transport](lab), None
+    if any(robot.port == EMULATED for robot in lab.robots):
+        from .emulators import lab_robots
+        emulated = lab_robots.start(lab, transport, link, clock_scale)
+        link = emulated.link
+    options = {"timeout": timeout} if timeout is not None else {}
     try:
-        backend = HardwareBackend(ports, ids=[r.id for r in lab.robots], timeout=timeout, on_close=stop_emulators,
-                                  model=model, ir_baseline=[r.ir_baseline for r in lab.robots],
-                                  perception=[r.perception for r in lab.robots],
-                                  ir_gain=[partner_gain(r.ir_partner_threshold) for r in lab.robots],
-                                  clock_scale=clock_scale if world is not None else 1.0, **backend_options)
-        backend.emulated_world = world
-        return backend
+        backend = backends.create(
+            lab.backend, **link, ids=[r.id for r in lab.robots], ir_baseline=[r.ir_baseline for r in lab.robots],
+            perception=[r.perception for r in lab.robots],
+            ir_gain=[partner_gain(r.ir_partner_threshold) for r in lab.robots],
+            clock_scale=clock_scale if emulated is not None else 1.0,
+            on_close=emulated.stop if emulated is not None else None, **options, **backend_options)
     except Exception:
-        stop_emulators()
+        if emulated is not None:
+            emulated.stop()
         raise
+    backend.emulated_world = emulated.world if emulated is not None else None
+    return backend
 
 
 def load_runnable_lab(lab: LabConfig | str, episodes: bool = False) -> LabConfig:
-    """The lab config, checked also for what opening it needs (serial robots of one model) and, with
-    ``episodes``, what running experiments needs (a start pose per robot); ConfigError if not."""
+    """The lab config, checked also for what opening it needs (every robot of the model and transport
+    its backend drives; a CAN lab on one bus) and, with ``episodes``, what running experiments needs
+    (a start pose per robot); ConfigError if not."""
     lab = load_lab(lab) if not isinstance(lab, LabConfig) else lab
     if episodes:
         require_start_poses(lab)
+    model, transport = LAB_BACKENDS[lab.backend]
     for robot in lab.robots:
-        if robot.transport != "serial":
-            raise ConfigError(f"{robot.path}: transport.kind: only serial robots open as a HardwareBackend")
-    models = {robot.model for robot in lab.robots}
-    if len(models) > 1:
-        raise ConfigError(f"{lab.path}: robots: one HardwareBackend drives one model, got {sorted(models)}")
+        for key, value, wanted in (("transport.kind", robot.transport, transport), ("robot.model", robot.model, model)):
+            if value != wanted:
+                raise ConfigError(f"{robot.path}: {key}: is {value!r}, but the lab's backend {lab.backend!r} drives "
+                                  f"{model} robots over {transport} (lab.toml backend, or the first robot's)")
+        if robot.perception == "tof" and lab.backend != "epuck2":
+            raise ConfigError(f"{robot.path}: perception.source: 'tof' needs e-puck2s on serial (backend epuck2), "
+                              f"this lab's backend is {lab.backend!r}")
+    if transport == "can":
+        first = lab.robots[0]
+        for robot in lab.robots[1:]:
+            if (robot.port, robot.interface) != (first.port, first.interface):
+                raise ConfigError(f"{robot.path}: transport.port: a CAN lab's robots share one bus: "
+                                  f"{robot.interface}:{robot.port} differs from {first.path.name}'s "
+                                  f"{first.interface}:{first.port} (all 'emulated', or all the same channel)")
     return lab
 
 
-def watch_tracked_poses(session, backend: HardwareBackend, lab: LabConfig) -> list:
+def watch_tracked_poses(session, backend: RobotBackend, lab: LabConfig) -> list:
     """For robots with perception 'tracker': their proximity from the tracker's pose topics (the
     subscriptions are returned; they end with the session)."""
     if "tracker" not in backend.perception:
@@ -78,7 +95,3 @@ def watch_tracked_poses(session, backend: HardwareBackend, lab: LabConfig) -> li
 
 def lab_arena_size(lab: LabConfig) -> tuple:
     return tuple(lab.arena_size_m)
-
-
-def lab_start_poses(lab: LabConfig) -> list:
-    return [tuple(p) for p in lab.start_poses]

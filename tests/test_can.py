@@ -5,7 +5,9 @@ Hypothesis properties run 200 + 200 + 300 + 100 = 800 generated examples in tota
 no deadline; database off so runs do not depend on earlier failures).
 """
 import math
+import shutil
 import time
+from pathlib import Path
 
 import can
 import numpy as np
@@ -13,12 +15,17 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from controller import backends
 from firmware_bridge import aseba
+from firmware_bridge.config import ConfigError, load_lab
+from firmware_bridge.lab import load_runnable_lab, open_lab
 from firmware_bridge.backend import LinkError
 from firmware_bridge.emulators.can_emulator import CanEpuck2Emulator, unique_channel
 from firmware_bridge.emulators.can_emulator import STOCK_VARIABLES
 from firmware_bridge.can_transport import CanEpuck2Backend, VariableMap
 
+pytest_plugins = ["controller.conformance"]
+CAN_LAB = Path(__file__).resolve().parents[1] / "hw_configs" / "emulated_lab_can" / "lab.toml"
 PROPERTY = {"deadline": None, "database": None, "suppress_health_check": [HealthCheck.too_slow]}
 
 
@@ -251,9 +258,12 @@ def test_wheel_commands_reach_the_motor_targets(rig):
     backend.set_wheel_speeds([[500, -300], [5000, 12.4]])
     assert a.speeds.tolist() == [500, -300] and b.speeds.tolist() == [1000, 12]
     assert a.memory[67] == 500 and a.memory[68] == -300                # right after gyro, as described
+    backend.stop()
+    backend.advance(0.5)                       # both drove for the ms between the commands; let them settle
+    a_start, b_stopped = a.world.poses()[1][0], b.world.poses()[1][0]
     backend.set_wheel_speeds([[400, 400], [0, 0]])
     backend.advance(0.5)
-    assert a.body.poses()[0, 0] > 0.52 and abs(b.body.poses()[0, 0] - 0.5) < 1e-9
+    assert a.world.poses()[1][0, 0] - a_start[0] > 0.02 and np.allclose(b.world.poses()[1][0], b_stopped, atol=1e-9)
 
 
 def test_variable_addresses_come_from_the_node_description(rig):
@@ -414,9 +424,8 @@ def test_the_watchdog_stops_a_robot_left_without_commands(rig):
     backend, (emu,) = rig(1, watchdog_s=0.2)
     backend.set_wheel_speeds([[400, 400]])
     assert emu.speeds.tolist() == [400, 400]
-    wait_until(lambda: not emu.speeds.any(), 2.0)
+    wait_until(lambda: backend.watchdog_stops == 1, 2.0)       # counted once the stop is read back
     assert emu.speeds.tolist() == [0, 0] and emu.memory[67] == 0
-    assert backend.watchdog_stops == 1
 
 
 def test_the_watchdog_keeps_trying_while_the_node_is_silent_then_stops_it(rig):
@@ -426,9 +435,9 @@ def test_the_watchdog_keeps_trying_while_the_node_is_silent_then_stops_it(rig):
     emu.pause(0.6)                           # silent: each stop attempt (write, read back) fails
     time.sleep(0.45)
     assert emu.speeds.tolist() == [400, 400] and backend.watchdog_stops == 0
-    stopped = wait_until(lambda: not emu.speeds.any(), 2.0)
+    stopped = wait_until(lambda: backend.watchdog_stops == 1, 2.0)
     print(f"stopped {stopped:.2f} s after the first failed attempts")
-    assert emu.speeds.tolist() == [0, 0] and backend.watchdog_stops == 1
+    assert emu.speeds.tolist() == [0, 0]
 
 
 def test_a_failed_wheel_command_leaves_the_watchdog_armed(rig):
@@ -438,8 +447,8 @@ def test_a_failed_wheel_command_leaves_the_watchdog_armed(rig):
     with pytest.raises(LinkError):
         backend.stop()                       # the robot may still be driving: it is
     assert emu.speeds.tolist() == [300, 300]
-    wait_until(lambda: not emu.speeds.any(), 2.0)
-    assert backend.watchdog_stops == 1
+    wait_until(lambda: backend.watchdog_stops == 1, 2.0)
+    assert emu.speeds.tolist() == [0, 0]
 
 
 def test_without_the_watchdog_the_robot_keeps_going(rig):
@@ -455,3 +464,85 @@ def test_close_stops_the_robots(rig):
     backend.close()
     assert all(e.speeds.tolist() == [0, 0] for e in emulators)
     backend.close()                                                 # idempotent
+
+
+# ---- a lab of CAN e-puck2s ------------------------------------------------------------------
+def test_the_emulated_can_lab_opens_through_the_registry(monkeypatch):
+    created = []
+    create = backends.create
+    monkeypatch.setattr(backends, "create", lambda name, **kw: created.append(name) or create(name, **kw))
+    with open_lab(CAN_LAB) as backend:
+        assert created == ["epuck2-can"] and isinstance(backend, CanEpuck2Backend)
+        assert backend.robot_ids == ("emu-0", "emu-1") and backend.node_ids == (42, 43)
+        t, poses = backend.emulated_world.poses()
+        assert np.allclose(poses[:, :2], [[0.875, 1.0], [1.125, 1.0]])      # the lab's start poses
+        backend.set_wheel_speeds([[300, 300], [300, 300]])                    # towards each other
+        backend.advance(0.5)
+        backend.stop()
+        moved = backend.emulated_world.poses()[1][:, 0] - poses[:, 0]
+        assert moved[0] > 0.01 and moved[1] < -0.01
+        far = backend.read_proximity()
+        backend.emulated_world.place(0, (0.96, 1.0, 0.0))
+        backend.emulated_world.place(1, (1.04, 1.0, math.pi))                # shells 9 mm apart
+        near = backend.read_proximity()
+        assert far.max() < 300 < near[:, 0].min()        # skirts: each sees the other above the open-arena level
+
+
+def test_the_emulated_can_lab_passes_the_conformance_suite(conformance_check):
+    conformance_check(lambda: open_lab(CAN_LAB))
+
+
+def can_lab(tmp_path, robot_edit=None, lab_edit=None) -> Path:
+    lab = tmp_path / "lab"
+    shutil.copytree(CAN_LAB.parent, lab)
+    for path, edit in ((lab / "robots" / "emu-1.toml", robot_edit), (lab / "lab.toml", lab_edit)):
+        if edit:
+            path.write_text(edit(path.read_text()))
+    return lab / "lab.toml"
+
+
+def test_a_lab_of_can_robots_defaults_to_the_can_backend(tmp_path):
+    path = can_lab(tmp_path, lab_edit=lambda t: t.replace('backend = "epuck2-can"', ""))
+    lab = load_lab(path)
+    assert lab.backend == "epuck2-can" and [r.node_id for r in lab.robots] == [42, 43]
+    assert load_lab(CAN_LAB.parent.parent / "emulated_lab" / "lab.toml").backend == "epuck1"
+    assert load_lab(CAN_LAB.parent.parent / "emulated_lab_tof" / "lab.toml").backend == "epuck2"
+
+
+@pytest.mark.parametrize("robot_edit, lab_edit, message", [
+    (None, lambda t: t.replace('"epuck2-can"', '"epuck2-cann"'),
+     "lab.toml: backend: must be one of epuck1, epuck2, epuck2-can, got 'epuck2-cann'"),
+    (lambda t: t.replace("node_id = 43", "node_id = 42"), None,
+     "lab.toml: robots[1]: emu-1.toml has the same transport.node_id (42) as emu-0.toml"),
+    (lambda t: t.replace("node_id = 43", "node_id = 256"), None, "emu-1.toml: transport.node_id: must be int <= 255"),
+    (lambda t: t.replace('kind = "can"', 'kind = "serial"'), None,
+     "emu-1.toml: transport.node_id: only for kind = \"can\", this robot is 'serial'"),
+    (lambda t: t.replace('kind = "can"', 'kind = "serial"').replace("node_id = 43", ""), None,
+     "emu-1.toml: transport.kind: is 'serial', but the lab's backend 'epuck2-can' drives e-puck2 robots over can"),
+    (lambda t: t.replace('model = "e-puck2"', 'model = "e-puck1"'), None,
+     "emu-1.toml: robot.model: is 'e-puck1', but the lab's backend 'epuck2-can'"),
+    (lambda t: t.replace('port = "emulated"', 'port = "can0"'), None,
+     "emu-1.toml: transport.port: a CAN lab's robots share one bus: socketcan:can0 differs from emu-0.toml's"),
+    (lambda t: t.replace('source = "ir"', 'source = "tof"'), None,
+     "emu-1.toml: perception.source: 'tof' needs e-puck2s on serial (backend epuck2)"),
+])
+def test_a_can_lab_that_cannot_open_is_refused_naming_file_and_key(tmp_path, robot_edit, lab_edit, message):
+    with pytest.raises(ConfigError) as err:
+        load_runnable_lab(can_lab(tmp_path, robot_edit, lab_edit))
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.realtime
+def test_a_lab_dry_run_on_can_epuck2s():
+    """The whole lab path (lab node, simulated camera, tracker, observer, homing) on the CAN lab:
+    two R experts dance in both episodes and nothing crashes, as on the serial emulated lab."""
+    from chains.lab_pairs import lab_stack, run_pairs_lab
+    from chains.pair import PairConfig
+
+    with lab_stack(CAN_LAB, clock_scale=2.0) as stack:
+        runs, _ = run_pairs_lab(stack, [0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"], log=lambda _: None)
+        statuses = [stack.control(p, {"op": "status"}) for p in stack.prefixes]
+    kinds = [k for _, _, k, _ in runs[0].outcomes]
+    assert kinds.count("dance") >= 50 and "crash" not in kinds
+    assert {e for _, e, _, _ in runs[0].outcomes} == {0, 1}
+    assert all(s["dropped"] == 0 for s in statuses), statuses

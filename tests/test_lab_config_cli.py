@@ -35,7 +35,7 @@ def broken_lab(tmp_path, robot_edit=None, lab_edit=None) -> Path:
      "lab.toml: start_poses: 0 given for 2 robots"),
     ("chain", None, lambda t: t.replace("x = 1.125", "x = 0.9"), "lab.toml: start_poses[1]: (0.9, 1.0) overlaps"),
     ("chain", lambda t: t.replace('kind = "serial"', 'kind = "can"'), None,
-     "robots/emu-1.toml: transport.kind: only serial robots"),
+     "robots/emu-1.toml: transport.kind: is 'can', but the lab's backend 'epuck1' drives e-puck1 robots over serial"),
 ])
 def test_a_bad_lab_config_is_one_line_and_leaves_no_folder(tmp_path, experiment, robot_edit, lab_edit, expected):
     lab = broken_lab(tmp_path, robot_edit, lab_edit)

@@ -11,7 +11,8 @@ it); ``"exposed"`` (default) adds ``prox.horizontal[8]``, ``motor.left.target`` 
 ``motor.right.target`` after ``gyro``, as the build in docs/firmware-bridge.md does; a list of
 (name, size) pairs describes any other layout. Proximity words are refreshed from a simulated
 e-puck (``sim_backend``) before each read; the motor targets (steps/s, clipped to +-1000) drive it
-in wall-clock time.
+in wall-clock time. Alone, the robot is in a 1 m arena; ``world``/``robot`` make it robot ``robot``
+of an EmulatedWorld shared with other emulators (an emulated lab).
 
 Fault switches: ``lose_replies`` and ``garble`` (probability per reply), ``lose_next(n)``
 (the next n replies are lost, for exact tests), ``delay_s`` (a slow node), ``pause(seconds)``
@@ -29,10 +30,9 @@ from collections import Counter
 import can
 import numpy as np
 
-from sim_backend.backend import SimBackend
-
 from .. import aseba
 from ..can_transport import DEFAULT_NODE_ID, PROX, MOTOR_LEFT, MOTOR_RIGHT
+from .emulated_world import EmulatedWorld
 
 VM_VARIABLES_SIZE = 59 + 256
 # e-puck2_main-processor src/aseba_vm/skel_user.c vmDescription, in order (NUM_COLOR_LED = NB_AXIS = 3,
@@ -57,7 +57,8 @@ def unique_channel(prefix: str = "epuck2-can") -> str:
 class CanEpuck2Emulator:
     def __init__(self, channel: str, node_id: int = DEFAULT_NODE_ID, seed: int = 0, firmware="exposed",
                  lose_replies: float = 0.0, garble: float = 0.0, delay_s: float = 0.0,
-                 description_s: float = 0.4):
+                 description_s: float = 0.4, world: EmulatedWorld | None = None, robot: int = 0,
+                 interface: str = "virtual"):
         self.channel, self.node_id = channel, node_id
         layout = {"stock": STOCK_VARIABLES, "exposed": EXPOSED_VARIABLES}.get(firmware, firmware)
         self.described = tuple(aseba.NamedVariableDescription(size, name) for name, size in layout)
@@ -65,8 +66,9 @@ class CanEpuck2Emulator:
         self.description_s = description_s
         self.memory = np.zeros(VM_VARIABLES_SIZE, dtype=np.int16)
         self.memory[0] = node_id                                   # _id
-        self.body = SimBackend(n_arenas=1, robots_per_arena=1, arena_size=(1.0, 1.0), seed=seed)
-        self.body.place(0, (0.5, 0.5, 0.0))
+        self.world = world or EmulatedWorld(1, (1.0, 1.0), [(0.5, 0.5, 0.0)], seed=seed)
+        self.robot = robot
+        self.body = self.world.sim
         self.speeds = np.zeros(2)
         self.lose_replies, self.garble, self.delay_s = lose_replies, garble, delay_s
         self.received: Counter = Counter()     # message kinds handled, plus "malformed frames"
@@ -74,35 +76,29 @@ class CanEpuck2Emulator:
         self._faults = np.random.default_rng(seed + 7919)         # the emulator's faults, not the robot's noise
         self._silent_until = 0.0
         self._reassembler = aseba.Reassembler()
-        self._bus = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+        self._bus = can.Bus(interface=interface, channel=channel, ignore_config=True)
         self._stop = threading.Event()
-        self._t0 = time.monotonic()
         self._thread = threading.Thread(target=self._run, name=f"epuck2-can-emulator-{node_id}", daemon=True)
         self._thread.start()
 
     # ---- body -----------------------------------------------------------------------------
-    def _catch_up(self) -> None:
-        dt = self.body.world.physics_dt
-        while self.body.time() + dt <= time.monotonic() - self._t0:
-            self.body.advance(dt)
-
     def _apply_motor_targets(self) -> None:
         if MOTOR_LEFT not in self.addresses or MOTOR_RIGHT not in self.addresses:
             return                                          # a stock VM: writes land in free memory, nothing moves
         left, right = self.addresses[MOTOR_LEFT][0], self.addresses[MOTOR_RIGHT][0]
         self.speeds[:] = np.clip([self.memory[left], self.memory[right]], -1000, 1000)
-        self.body.set_wheel_speeds(self.speeds[None, :])
+        self.world.set_speeds(self.robot, *self.speeds)
 
     def _refresh_proximity(self) -> None:
         if PROX in self.addresses:
             at = self.addresses[PROX][0]
-            self.memory[at:at + 8] = self.body.read_proximity()[0]
+            self.memory[at:at + 8] = self.world.proximity(self.robot)
 
     # ---- protocol -------------------------------------------------------------------------
     def _run(self) -> None:
         while not self._stop.is_set():
             frame = self._bus.recv(timeout=0.02)
-            self._catch_up()
+            self.world.catch_up()                 # the body moves between frames too
             if frame is None or time.monotonic() < self._silent_until:
                 continue
             try:
