@@ -219,7 +219,8 @@ class CanEpuck2Backend(RobotBackend):
     """e-puck2s reached as Aseba nodes ``node_ids`` on one CAN bus (registered as ``epuck2-can``).
 
     ``interface``/``channel`` go to ``can.Bus`` (``socketcan``/``can0`` for a USB-CAN adapter,
-    ``virtual``/any name for the emulator); extra keyword arguments go there too. Watchdog,
+    ``virtual``/any name for the emulator, ``serial`` and the channel ``emulate --can`` prints); extra
+    keyword arguments go there too, and ``bus_options`` for those whose names are ours (``timeout``). Watchdog,
     clock, IR baseline and gain and perception ('ir' or 'tracker') are RobotBackend's.
     """
 
@@ -230,7 +231,7 @@ class CanEpuck2Backend(RobotBackend):
                  timeout: float = 0.2, retries: int = 3, describe_s: float = DESCRIBE_S,
                  watchdog_s: float | None = 1.0, verify_writes: bool = True, on_close=None,
                  ignore_config: bool = False, clock_scale: float = 1.0, ir_baseline=None, ir_gain=None,
-                 perception=None, **bus_kwargs):
+                 perception=None, bus_options: dict | None = None, **bus_kwargs):
         self.node_ids = tuple(int(n) for n in node_ids)
         if not self.node_ids:
             raise ValueError("CanEpuck2Backend needs at least one node id")
@@ -248,6 +249,7 @@ class CanEpuck2Backend(RobotBackend):
         where = f"CAN {interface}:{channel}"
         if bitrate is not None:
             bus_kwargs["bitrate"] = bitrate
+        bus_kwargs.update(bus_options or {})     # options whose names are also ours, e.g. the serial interface's timeout
         try:
             bus = can.Bus(interface=interface, channel=channel, ignore_config=ignore_config, **bus_kwargs)
         except (can.CanError, NotImplementedError, OSError, ValueError) as exc:   # NotImplementedError: unknown name

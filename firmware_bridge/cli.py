@@ -1,9 +1,13 @@
-"""`python -m firmware_bridge probe|calibrate`: is this robot there and working; measure its IR baseline.
+"""`python -m firmware_bridge probe|calibrate|emulate`: is this robot there and working; measure its IR
+baseline; an emulated robot to connect to.
 
 probe: connects, prints the firmware version, the 8 proximity values and the result of a short
 wheel test (the step counters must move the commanded way), leaves the wheels stopped.
 calibrate: with nothing in the robot's IR range, reads N proximity samples and writes the
 per-sensor median into the robot's TOML file as [calibration] ir_baseline.
+emulate: an emulated e-puck1 or e-puck2 on a pseudo-terminal (``--can``: an e-puck2 Aseba node on
+python-can's serial interface over a pseudo-terminal pair), with the emulator's fault switches; prints
+where to connect and runs until Ctrl-C (firmware_bridge/emulators/serve.py).
 Any failure: one line on stderr saying what to check, exit code 1 (no traceback).
 """
 from __future__ import annotations
@@ -136,7 +140,24 @@ def main(argv=None) -> int:
     ca.add_argument("--timeout", type=float, default=1.0)
     ca.add_argument("--partner", action="store_true",
                     help="record the robot-to-robot IR curve with a second robot at known gaps (prompts for each)")
+    em = sub.add_parser("emulate", help="an emulated robot on a pseudo-terminal, until Ctrl-C")
+    em.add_argument("--model", choices=MODELS, default="e-puck1")
+    em.add_argument("--protocol", choices=PROTOCOLS, default="binary",
+                    help="the probe command printed (the emulator answers both, as the firmware does)")
+    em.add_argument("--can", action="store_true", help="an e-puck2 Aseba node on CAN (python-can serial interface)")
+    em.add_argument("--node-id", type=int, default=42, help="--can: the Aseba node id (default 42)")
+    em.add_argument("--firmware", choices=("exposed", "stock"), default="exposed",
+                    help="--can: 'stock' describes no proximity or motor variables, as the published firmware")
+    em.add_argument("--seed", type=int, default=0)
+    em.add_argument("--lose-replies", type=_probability, default=0.0, metavar="P", help="lose each reply with P")
+    em.add_argument("--garble", type=_probability, default=0.0, metavar="P", help="garble each reply with P")
+    em.add_argument("--delay-s", type=float, default=0.0, metavar="S", help="each reply S seconds late")
+    em.add_argument("--lose-first", action="store_true", help="serial: drop the first command (Bluetooth)")
+    em.add_argument("--drop-after", type=int, metavar="N", help="serial: the link drops after N commands")
+    em.add_argument("--stuck-wheels", action="store_true", help="serial: speeds taken, wheels still (flat battery)")
     args = parser.parse_args(argv)
+    if args.command == "emulate":
+        return emulate(parser, args)
     try:
         if args.command == "calibrate":
             if args.samples < 1:
@@ -163,4 +184,39 @@ def main(argv=None) -> int:
     except Exception as exc:       # no traceback for the operator: say what broke
         print(f"{args.command} failed: unexpected {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _probability(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a probability in 0..1, got {text}")
+    return value
+
+
+SERIAL_ONLY = ("lose_first", "drop_after", "stuck_wheels")
+
+
+def emulate(parser, args) -> int:
+    from .emulators import serve
+
+    if args.delay_s < 0:
+        parser.error("--delay-s must be >= 0")
+    faults = {"lose_replies": args.lose_replies, "garble": args.garble, "delay_s": args.delay_s}
+    if args.can:
+        if args.model != "e-puck2":
+            parser.error("--can: only e-puck2s have their Aseba VM on CAN; give --model e-puck2")
+        given = [f"--{name.replace('_', '-')}" for name in SERIAL_ONLY if getattr(args, name)]
+        if given:
+            parser.error(f"{given[0]}: a fault of the serial emulator, not of the CAN one")
+        if not 0 <= args.node_id <= 255:
+            parser.error(f"--node-id: Aseba CAN node ids are 0..255, got {args.node_id}")
+        parts, lines = serve.can_robot(args.node_id, args.seed, {**faults, "firmware": args.firmware})
+    else:
+        if args.firmware != "exposed" or args.node_id != 42:
+            parser.error("--firmware and --node-id are options of the CAN emulator: add --can")
+        faults.update({name: getattr(args, name) for name in SERIAL_ONLY})
+        parts, lines = serve.serial_robot(args.model, args.protocol, args.seed, faults)
+    serve.run_until_interrupted(parts if isinstance(parts, tuple) else (parts,), lines,
+                                lambda line: print(line, flush=True))
     return 0

@@ -58,7 +58,7 @@ class CanEpuck2Emulator:
     def __init__(self, channel: str, node_id: int = DEFAULT_NODE_ID, seed: int = 0, firmware="exposed",
                  lose_replies: float = 0.0, garble: float = 0.0, delay_s: float = 0.0,
                  description_s: float = 0.4, world: EmulatedWorld | None = None, robot: int = 0,
-                 interface: str = "virtual"):
+                 interface: str = "virtual", bus_options: dict | None = None):
         self.channel, self.node_id = channel, node_id
         layout = {"stock": STOCK_VARIABLES, "exposed": EXPOSED_VARIABLES}.get(firmware, firmware)
         self.described = tuple(aseba.NamedVariableDescription(size, name) for name, size in layout)
@@ -76,7 +76,7 @@ class CanEpuck2Emulator:
         self._faults = np.random.default_rng(seed + 7919)         # the emulator's faults, not the robot's noise
         self._silent_until = 0.0
         self._reassembler = aseba.Reassembler()
-        self._bus = can.Bus(interface=interface, channel=channel, ignore_config=True)
+        self._bus = can.Bus(interface=interface, channel=channel, ignore_config=True, **(bus_options or {}))
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"epuck2-can-emulator-{node_id}", daemon=True)
         self._thread.start()
