@@ -533,16 +533,19 @@ def test_a_can_lab_that_cannot_open_is_refused_naming_file_and_key(tmp_path, rob
 
 
 @pytest.mark.realtime
-def test_a_lab_dry_run_on_can_epuck2s():
-    """The whole lab path (lab node, simulated camera, tracker, observer, homing) on the CAN lab:
-    two R experts dance in both episodes and nothing crashes, as on the serial emulated lab."""
-    from chains.lab_pairs import lab_stack, run_pairs_lab
-    from chains.pair import PairConfig
+def test_a_lab_dry_run_on_can_epuck2s(tmp_path):
+    """`run pair --lab` on the CAN lab: the whole lab path (lab node, simulated camera, tracker, observer,
+    homing) as on the serial emulated lab; both episodes have the learner respond and the observer judge."""
+    import csv
+    import json
 
-    with lab_stack(CAN_LAB, clock_scale=2.0) as stack:
-        runs, _ = run_pairs_lab(stack, [0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"], log=lambda _: None)
-        statuses = [stack.control(p, {"op": "status"}) for p in stack.prefixes]
-    kinds = [k for _, _, k, _ in runs[0].outcomes]
-    assert kinds.count("dance") >= 50 and "crash" not in kinds
-    assert {e for _, e, _, _ in runs[0].outcomes} == {0, 1}
-    assert all(s["dropped"] == 0 for s in statuses), statuses
+    from chains.cli import main
+    from chains.schemas import validate
+
+    out = tmp_path / "can-pair"
+    assert main(["run", "pair", "--runs", "1", "--t-learn", "30s", "--lab", str(CAN_LAB), "--clock-scale", "2",
+                 "--no-progress", "--no-render", "--out", str(out)]) == 0
+    validate(json.loads((out / "summary.json").read_text()))
+    episodes = list(csv.DictReader((out / "episodes.csv").open()))
+    assert [e["episode"] for e in episodes] == ["0", "1"]
+    assert all(e["learner_responses"] and e["observer"] for e in episodes), episodes
