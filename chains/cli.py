@@ -6,30 +6,59 @@ import sys
 from pathlib import Path
 
 from . import flag_types as ft
-from .durations import seconds, seconds_list
-from .flag_types import generation_count, positive_int
-from .run_folders import RUN_RECORD, RunFolderError, check_writable, claimed, read_record, staged
+from .durations import seconds
+from .flag_types import positive_int
+from .run_folders import RUN_RECORD, RunFolderError, check_writable, read_record
 
 EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence", "thesis")
+RESUMABLE = ("chain", "long-chain", "thesis")
 
 
-def add_bus_flag(parser, lab: bool = False) -> None:
-    parser.add_argument("--bus", action="store_true",
-                        help="run every component (world, controllers, observer) as a separate process "
-                             "over Zenoh on loopback; same numbers, slower (docs/bus.md)")
+def common_flags(runs: int | None, what: str) -> argparse.ArgumentParser:
+    """The flags every experiment takes: how many ``what`` (None: no --runs), the first seed, where, the brain."""
+    parent = argparse.ArgumentParser(add_help=False)
+    if runs is not None:
+        parent.add_argument("--runs", type=ft.run_count, default=runs, help=f"independent {what} (default {runs})")
+    parent.add_argument("--seed", type=ft.seed, default=0, help="seed of the first run; run i uses seed+i")
+    parent.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
+    parent.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE",
+                        help="override a brain constant (docs/model.md)")
+    parent.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parent
+
+
+def episode_flags(defaults) -> argparse.ArgumentParser:
+    """The episode length and the observer's DA values of the embodied experiments."""
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument("--t-reset", type=seconds, default=defaults.t_reset_s, help="episode length (default 15s)")
+    parent.add_argument("--da-reward", type=ft.finite_float, default=defaults.da_reward,
+                        help="DA on a dance (default %(default)g)")
+    parent.add_argument("--da-punish", type=ft.finite_float, default=defaults.da_punish,
+                        help="DA on a crash (default %(default)g)")
+    return parent
+
+
+def execution_flags(bus: bool = True, lab: bool = False) -> argparse.ArgumentParser:
+    """Where the runs execute: worker processes, a Dask cluster, the Zenoh bus, a lab (same numbers but the lab's)."""
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
+    parent.add_argument("--dask", metavar="ADDRESS",
+                        help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
+    if bus:
+        parent.add_argument("--bus", action="store_true",
+                            help="run every component (world, controllers, observer) as a separate process "
+                                 "over Zenoh on loopback; same numbers, slower (docs/bus.md)")
     if lab:
-        parser.add_argument("--lab", metavar="LAB_TOML",
+        parent.add_argument("--lab", metavar="LAB_TOML",
                             help="run in the lab of this config: robots through the firmware bridge, the overhead "
                                  "tracker, homing resets (hw_configs/emulated_lab/lab.toml: a dry run; docs/lab.md)")
-        parser.add_argument("--clock-scale", type=ft.positive_float, default=None, metavar="K",
+        parent.add_argument("--clock-scale", type=ft.positive_float, default=None, metavar="K",
                             help="with an emulated lab: run its clock K times faster than real time (default 1)")
-        parser.add_argument("--zenoh-clients", metavar="DIR",
+        parent.add_argument("--zenoh-clients", metavar="DIR",
                             help="with --bus or --lab: run over a secured router (TLS, passwords, access control); "
                                  "DIR holds each user's client config, written by "
                                  "`python -m controller.bus_security lab-files` (docs/bus-security.md)")
-
-
-RESUMABLE = ("chain", "long-chain", "thesis")
+    return parent
 
 
 def experiment_module(experiment: str):
@@ -38,12 +67,9 @@ def experiment_module(experiment: str):
     return importlib.import_module(f".{ {'long-chain': 'chain'}.get(experiment, experiment)}_command", __package__)
 
 
-def run_record(args) -> dict:
-    """What `resume` needs to continue the run: its arguments and command line."""
-    from .results import command_line
-
-    return {"argv": sys.argv[1:] if getattr(args, "argv", None) is None else args.argv,
-            "command_line": command_line(), "args": {k: v for k, v in vars(args).items() if k != "argv"}}
+def options_class(experiment: str):
+    options = experiment_module(experiment).OPTIONS
+    return options[experiment] if isinstance(options, dict) else options
 
 
 def finish(command, summary: dict, out) -> int:
@@ -52,24 +78,29 @@ def finish(command, summary: dict, out) -> int:
     return 0
 
 
-def run_experiment(args) -> int:
-    """``run EXPERIMENT`` with checked flags: into a claimed folder (resumable) or a staged one (the rest)."""
-    from argparse import Namespace
+def options_of(args):
+    """The experiment options of parsed ``run`` flags (or of the --config file they name)."""
+    if getattr(args, "options", None) is not None:
+        return args.options
+    command = experiment_module(args.experiment)
+    return command.options(args, ft.parse_assignments(args.set, options_class(args.experiment).base_brain))
 
+
+def run_experiment(args) -> int:
+    """``run EXPERIMENT`` (or ``run --config FILE``) with checked flags: the experiment function of its options."""
     from controller.state import StateError
 
+    from . import experiments
+    from .results import command_line
+
     out = Path(args.out)
-    check_lab_config(getattr(args, "lab", None))
-    check_zenoh_clients(args)
+    options = options_of(args)
+    check_lab_config(getattr(options, "lab", None))
+    check_zenoh_clients(options)
     try:
         check_writable(out)
-        command = experiment_module(args.experiment)
-        params = ft.parse_assignments(args.set, getattr(command, "BASE_BRAIN", None))
-        if getattr(command, "RESUMABLE", False):
-            with claimed(out, run_record(args)):
-                return finish(command, command.run(args, params), out)
-        with staged(out) as work:
-            summary = command.run(Namespace(**{**vars(args), "out": str(work)}), params)
+        result = experiments.run(options, out, progress=not args.no_progress,
+                                 command=command_line(getattr(args, "argv", None)))
     except RunFolderError as exc:
         raise SystemExit(f"error: {exc}") from None
     except StateError as exc:       # saving refuses a state that is no longer finite
@@ -79,11 +110,35 @@ def run_experiment(args) -> int:
         if not isinstance(exc, lab_and_bus_failures()):
             raise
         raise SystemExit(f"error: {exc}; {left_behind(args)}") from None
-    return finish(command, summary, out)
+    return finish(experiment_module(options.experiment), result.summary, out)
+
+
+def legacy_options(out: Path, record: dict):
+    """The options of a run record written before run folders held experiment.toml (its parsed flags)."""
+    from argparse import Namespace
+
+    experiment = record["args"].get("experiment")
+    if experiment not in RESUMABLE:
+        raise RunFolderError(f"{out / RUN_RECORD}: not a chain, long-chain or thesis run")
+    # a flag added since the run started takes its default
+    args = Namespace(**{**vars(parse(["run", experiment, "--out", str(out)])), **record["args"]})
+    return experiment_module(experiment).options(
+        args, ft.parse_assignments(args.set, options_class(experiment).base_brain))
+
+
+def bring_up_to_date(out: Path, record: dict, options) -> None:
+    """An older run folder gets the record of today and its experiment.toml, so that it resumes as any other."""
+    from controller import state_io
+
+    from . import experiments
+    from .results import write_json
+
+    write_json(out / RUN_RECORD, experiments.run_record(options, record.get("command_line")))
+    state_io.atomic_write_bytes(out / experiments.EXPERIMENT_FILE, experiments.experiment_file(options))
 
 
 def resume(args) -> int:
-    from argparse import Namespace
+    from . import experiments
 
     out = Path(args.dir)
     if not (out / RUN_RECORD).exists():
@@ -91,22 +146,23 @@ def resume(args) -> int:
                          "thesis runs resume)")
     try:
         record = read_record(out)
-        experiment = record["args"].get("experiment")
-        if experiment not in RESUMABLE:
-            raise RunFolderError(f"{out / RUN_RECORD}: not a chain, long-chain or thesis run")
-        # a flag added since the run started takes its default
-        run_args = Namespace(**{**vars(parse(["run", experiment, "--out", str(out)])), **record["args"]})
-        run_args.out = args.dir
-        run_args.no_progress = args.no_progress or run_args.no_progress
-        run_args.command_line = record.get("command_line")
-        run_args.resuming = True
-        command = experiment_module(run_args.experiment)
-        params = ft.parse_assignments(run_args.set, getattr(command, "BASE_BRAIN", None))
+        if (out / experiments.EXPERIMENT_FILE).exists():
+            options = experiments.read_experiment_file(out / experiments.EXPERIMENT_FILE)
+            if not options.resumable:
+                raise RunFolderError(f"{out / RUN_RECORD}: not a chain, long-chain or thesis run")
+        else:
+            options = legacy_options(out, record)
     except (RunFolderError, ValueError, AttributeError, TypeError) as exc:
         raise SystemExit(f"error: {out / RUN_RECORD}: cannot resume from it ({exc})") from None
-    check_lab_config(getattr(run_args, "lab", None))      # the lab or router may have changed since
-    check_zenoh_clients(run_args)
-    return finish(command, command.run(run_args, params), out)
+    check_lab_config(getattr(options, "lab", None))      # the lab or router may have changed since
+    check_zenoh_clients(options)
+    if not (out / experiments.EXPERIMENT_FILE).exists():
+        bring_up_to_date(out, record, options)
+    try:
+        result = experiments.run(options, out, progress=not args.no_progress, command=record.get("command_line"))
+    except RunFolderError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    return finish(experiment_module(options.experiment), result.summary, out)
 
 
 def check_lab_config(path) -> None:
@@ -209,93 +265,33 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m chains", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run an experiment")
-    exp = run.add_subparsers(dest="experiment", required=True)
+    run.add_argument("--config", metavar="FILE",
+                     help="run the experiment of this TOML file (a run folder's experiment.toml reruns that run; "
+                          "docs/api.md); with --out, instead of an experiment's name and flags")
+    run.add_argument("--out", dest="config_out", type=ft.non_empty_path, metavar="DIR",
+                     help="with --config: the output directory")
+    run.add_argument("--no-progress", dest="config_no_progress", action="store_true", help="with --config: no progress bar")
+    exp = run.add_subparsers(dest="experiment")
+    from .experiments import ChainOptions, EmergenceOptions, LongChainOptions, PairOptions, VatOptions
+    from . import chain_command, emergence_command, pair_command, thesis_command, vat_command
 
-    vat = exp.add_parser("vat", help="brain-in-a-vat learning test (thesis §4.1.3)")
-    vat.add_argument("--runs", type=ft.run_count, default=10, help="independent runs (default 10)")
-    vat.add_argument("--seed", type=ft.seed, default=0, help="seed of the first run; run i uses seed+i")
-    vat.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
-    vat.add_argument("--rewarded", choices=("R", "L", "both"), default="R",
-                     help="rewarded response (default R, as in the thesis; both = alternate)")
-    vat.add_argument("--minutes", type=ft.finite_float, default=10.0, help="simulated minutes (default 10)")
-    vat.add_argument("--no-learning", action="store_true", help="freeze the weights (baseline)")
-    vat.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE",
-                     help="override a brain parameter (see docs/model.md)")
-    vat.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-    pair = exp.add_parser("pair", help="isolated learner-expert pairs (thesis §4.2)")
-    pair.add_argument("--runs", type=ft.run_count, default=10, help="independent pairs (default 10)")
-    pair.add_argument("--t-learn", type=seconds_list, default=[12 * 60.0],
-                      help="learning time(s), e.g. 12m or 5m,7m,10m,12m (default 12m)")
-    pair.add_argument("--seed", type=ft.seed, default=0, help="seed of the first run; run i uses seed+i")
-    pair.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
-    pair.add_argument("--expert", choices=("R", "L", "both"), default="both",
-                      help="expert direction (default both: half R, half L)")
-    pair.add_argument("--no-learning", action="store_true", help="freeze the learner's weights (baseline)")
-    pair.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
-    pair.add_argument("--da-reward", type=ft.finite_float, default=1.0, help="DA on a dance (default 1)")
-    pair.add_argument("--da-punish", type=ft.finite_float, default=-0.5, help="DA on a crash (default -0.5)")
-    pair.add_argument("--repeat-dance", type=seconds, default=None, metavar="DURATION",
-                      help="reward a continuing dance again every DURATION (default 0.1s: every tick)")
-    pair.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
-    pair.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
-    add_bus_flag(pair, lab=True)
-    pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
-    pair.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE", help="override a brain parameter")
-    pair.add_argument("--no-progress", action="store_true", help="no progress bar")
-    for name, help_text, generations, t_learn in (
-            ("chain", "transmission chains (thesis Chapter 5)", 10, 12 * 60.0),
-            ("long-chain", "long chains without an expert (thesis §6.2)", 50, 15 * 60.0)):
-        chain = exp.add_parser(name, help=help_text)
-        chain.add_argument("--runs", type=ft.run_count, default=10 if name == "chain" else 4,
-                           help="independent chains")
-        chain.add_argument("--generations", type=generation_count, default=generations,
-                           help="generations per chain, counted as the thesis does: agents A0..A(N-1), "
-                                "so N - 1 learners (default %(default)s)")
-        chain.add_argument("--t-learn", type=seconds, default=t_learn, help="learning time per generation")
-        chain.add_argument("--seed", type=ft.seed, default=0, help="seed of the first chain; chain i uses seed+i")
-        chain.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
-        if name == "chain":
-            chain.add_argument("--no-expert", action="store_true", help="agent 0 is a naive learner, not an expert")
-            chain.add_argument("--initial", choices=("R", "L", "both"), default="both",
-                               help="the expert's direction (default both: half R, half L)")
-        else:
-            chain.set_defaults(no_expert=True, initial=None)
-        chain.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
-        chain.add_argument("--da-reward", type=ft.finite_float, default=1.0)
-        chain.add_argument("--da-punish", type=ft.finite_float, default=-0.5)
-        chain.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
-        chain.add_argument("--dask", metavar="ADDRESS",
-                           help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
-        add_bus_flag(chain, lab=True)
-        chain.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE", help="override a brain parameter")
-        chain.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-    emergence = exp.add_parser("emergence", help="two naive learners discover dancing (thesis §6.1)")
-    emergence.add_argument("--runs", type=ft.run_count, default=20, help="pairs (default 20)")
-    emergence.add_argument("--t-learn", type=seconds, default=3600.0, help="interaction time (default 60m)")
-    emergence.add_argument("--seed", type=ft.seed, default=0)
-    emergence.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
-    emergence.add_argument("--threshold", type=ft.open_fraction, default=0.9,
-                           help="discovered when the pair's mean R or L rate over 2 min exceeds this (Fig. 6.3: 0.8)")
-    emergence.add_argument("--t-reset", type=seconds, default=15.0)
-    emergence.add_argument("--da-reward", type=ft.finite_float, default=1.0)
-    emergence.add_argument("--da-punish", type=ft.finite_float, default=-0.5)
-    emergence.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
-    emergence.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster (docs/scaling.md)")
-    add_bus_flag(emergence)
-    emergence.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE")
-    emergence.add_argument("--no-progress", action="store_true")
-
+    vat = exp.add_parser("vat", help=vat_command.HELP, parents=[common_flags(VatOptions.runs, "runs")])
+    vat_command.add_flags(vat)
+    pair = exp.add_parser("pair", help=pair_command.HELP, parents=[
+        common_flags(PairOptions.runs, "pairs"), episode_flags(PairOptions), execution_flags(lab=True)])
+    pair_command.add_flags(pair)
+    for name, defaults in (("chain", ChainOptions), ("long-chain", LongChainOptions)):
+        chain = exp.add_parser(name, help=chain_command.HELP[name], parents=[
+            common_flags(defaults.runs, "chains"), episode_flags(defaults), execution_flags(lab=True)])
+        chain_command.add_flags(chain, name)
+    emergence = exp.add_parser("emergence", help=emergence_command.HELP, parents=[
+        common_flags(EmergenceOptions.runs, "pairs"), episode_flags(EmergenceOptions), execution_flags()])
+    emergence_command.add_flags(emergence)
+    thesis = exp.add_parser("thesis", help=thesis_command.HELP, parents=[common_flags(None, ""),
+                                                                        execution_flags(bus=False)])
+    thesis_command.add_flags(thesis)
     parser.run_parsers = exp.choices          # name -> parser, for errors across flags (parse)
-    thesis = exp.add_parser("thesis", help="every experiment of Chapters 4-6 and report.md")
-    thesis.add_argument("--out", required=True, type=ft.non_empty_path, help="output directory")
-    thesis.add_argument("--seed", type=ft.seed, default=0)
-    thesis.add_argument("--scale", type=ft.thesis_scale, default=1.0, help="fraction of the thesis's run counts (default 1)")
-    thesis.add_argument("--workers", type=positive_int, default=1)
-    thesis.add_argument("--dask", metavar="ADDRESS")
-    thesis.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE")
-    thesis.add_argument("--no-progress", action="store_true")
+    parser.run_parser = run
 
     brain = sub.add_parser("brain", help="get or set a robot controller's neural state over Zenoh")
     brain.add_argument("action", choices=("get", "set"))
@@ -333,21 +329,41 @@ def build_parser() -> argparse.ArgumentParser:
 def parse(argv: list[str], inner: bool = False):
     """The parsed command line, every flag checked alone and against the others (usage error: exit 2).
 
-    ``inner``: a command inside a running one (`run thesis`), whose Ctrl-C the outer command reports."""
+    ``inner``: a command inside a running one, whose Ctrl-C the outer command reports."""
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
         if args.command == "run":
-            base = getattr(experiment_module(args.experiment), "BASE_BRAIN", None)
-            problem = ft.check_run_flags(args, base)
-            if problem:
-                parser.run_parsers[args.experiment].error(problem)
+            check_run(parser, args)
         return args
     except KeyboardInterrupt:
         if inner:
             raise
         print("interrupted", file=sys.stderr)        # while loading the experiment's modules: nothing started
         raise SystemExit(130) from None
+
+
+def check_run(parser, args) -> None:
+    """`run EXPERIMENT FLAGS` checked across its flags, or `run --config FILE --out DIR` with the file's options
+    loaded (``args.options``); a usage error otherwise."""
+    if args.experiment is not None:
+        if args.config or args.config_out or args.config_no_progress:
+            parser.run_parser.error("--config replaces an experiment and its flags: give one or the other")
+        problem = ft.check_run_flags(args, options_class(args.experiment).base_brain)
+        if problem:
+            parser.run_parsers[args.experiment].error(problem)
+        return
+    if not args.config:
+        parser.run_parser.error(f"give an experiment ({', '.join(EXPERIMENTS)}) or --config FILE")
+    if not args.config_out:
+        parser.run_parser.error("--config needs --out DIR")
+    from .experiments import read_experiment_file
+    try:
+        args.options = read_experiment_file(args.config)
+    except ValueError as exc:
+        parser.run_parser.error(f"--config {exc}")
+    args.experiment, args.out, args.no_progress, args.set = (args.options.experiment, args.config_out,
+                                                             args.config_no_progress, [])
 
 
 def dispatch(args) -> int:
@@ -400,6 +416,7 @@ def main(argv=None) -> int:
 
         return diagnose_main(argv[1:])
     args = parse(argv)
+    args.argv = argv
     try:
         return dispatch(args)
     except KeyboardInterrupt:

@@ -103,12 +103,11 @@ def run(args) -> dict:
         run_emergence(seeds, config, brain, args.threshold, progress=update, pool=pool, chunks=chunks, keep_runs=runs)
     ends = [t for t, _ in runs[0].episode_success]
     pairs = [pair_mechanism(r, ends, config.t_reset_s, args.threshold) for r in runs]
+    config_record = {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
+                     "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
+                     "brain": brain.to_dict(), "runs": args.runs, "threshold": args.threshold}
     summary = {
-        "experiment": "diagnose emergence", "command": results.command_line(), "seed": args.seed,
-        "versions": results.versions(),
-        "config": {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
-                   "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
-                   "brain": brain.to_dict(), "runs": args.runs, "threshold": args.threshold},
+        **results.header("diagnose emergence", results.command_line(), config_record), "seed": args.seed,
         **summarise_mechanism(pairs),
         "examples": [runs[k].seed for k in example_pairs(pairs)],
         "per_pair": [{"seed": p.seed, "discovered_s": p.discovered_s, "discovered_80_s": p.discovered_80_s,

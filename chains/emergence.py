@@ -15,11 +15,15 @@ investigation"). That rule is kept as ``rule="any-agent-raw"`` for comparison.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import statistics
 from dataclasses import dataclass
+from pathlib import Path
 
+from . import results
 from .chain import tail_rates
+from .figures import emergence_figure
 from .pair import PairConfig, success_series
 
 ROLLING = 10          # §4.2.1: an agent's rate after an episode is over its last 10 responses
@@ -111,7 +115,7 @@ def run_emergence(seeds, config: PairConfig = PairConfig(t_learn_s=3600.0), brai
                   threshold: float = 0.9, progress=None, pool=None, chunks: int = 1,
                   bus: bool = False, rule: str = "pair", keep_runs: list | None = None) -> list[Discovery]:
     """Discovery of every pair; ``keep_runs`` (a list) receives the PairRuns, e.g. for rate timelines."""
-    from .pair_command import run_condition
+    from .batches import run_condition
 
     seeds = list(seeds)
     runs, _, _ = run_condition(seeds, ["learner"] * len(seeds), config, brain_params, pool, chunks,
@@ -120,3 +124,39 @@ def run_emergence(seeds, config: PairConfig = PairConfig(t_learn_s=3600.0), brai
     if keep_runs is not None:
         keep_runs.extend(runs)
     return [Discovery(r.seed, *discovery(r, ends, threshold, rule=rule)) for r in runs]
+
+
+def summarise(found: list[Discovery], header: dict) -> dict:
+    """The summary.json of an emergence run: when and in which direction its pairs discovered dancing."""
+    times = sorted(d.discovered_s for d in found if d.discovered_s is not None)
+    return {
+        **header,
+        "discovered": len(times),
+        "first_s": times[0] if times else None,
+        "median_s": median_discovery_time(times, len(found)),
+        "last_s": times[-1] if len(times) == len(found) else None,
+        "directions": {d: sum(x.direction == d for x in found) for d in ("R", "L")},
+        "pairs": [dataclasses.asdict(d) for d in found],
+        "files": ["emergence.png", "pairs.csv", "rates.csv"],
+    }
+
+
+def config_of(options, config: PairConfig, params) -> dict:
+    """The resolved configuration an emergence summary records."""
+    return {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
+            "task": dataclasses.asdict(config.task), "brain": params.to_dict(), "runs": options.runs,
+            "threshold": options.threshold,
+            "discovery": "pair's mean R or L rate over the last 2 min > threshold (docs/metrics.md)"}
+
+
+def write_files(out: Path, summary: dict, found: list[Discovery], runs, t_learn_s: float) -> None:
+    """pairs.csv, rates.csv, emergence.png, and summary.json last."""
+    results.write_csv(out / "pairs.csv", ["seed", "discovered_s", "direction"],
+                      ([d.seed, d.discovered_s, d.direction] for d in found))
+    ends = [t for t, _ in runs[0].episode_success] if runs else []
+    results.write_csv(out / "rates.csv", ["seed", "t_s", "pair_R", "pair_L", "pair_N"],
+                      ([r.seed, t, round(x["R"], 4), round(x["L"], 4), round(x["N"], 4)]
+                       for r in runs for t, x in pair_rates(r, ends)))
+    times = sorted(d.discovered_s for d in found if d.discovered_s is not None)
+    emergence_figure(times, len(found), summary["directions"], t_learn_s, out / "emergence.png")
+    results.write_json(out / "summary.json", summary)

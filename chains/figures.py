@@ -58,3 +58,17 @@ def vat_figure(results, network, w_max: float, minutes: float, path: Path) -> No
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def emergence_figure(times, n_pairs: int, directions: dict, t_learn_s: float, path: Path) -> None:
+    """The share of pairs that discovered dancing by each time (Fig. 6.2's curve)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    grid = np.linspace(0, t_learn_s, 200)
+    ax.plot(grid / 60, [sum(t <= g for t in times) / n_pairs for g in grid], lw=2)
+    ax.set_xlabel("simulated time (min)")
+    ax.set_ylabel("share of pairs that discovered dancing")
+    ax.set_ylim(0, 1.02)
+    ax.set_title(f"{n_pairs} naive pairs; R {directions['R']}, L {directions['L']}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

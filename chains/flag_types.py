@@ -160,39 +160,55 @@ def parse_assignments(pairs: list[str], base: BrainParams | None = None) -> Brai
         params = base.replace(**changes)
     except ValueError as exc:
         raise ValueError(f"--set: {exc}") from None
-    if abs(params.tick_s - CONTROL_TICK_S) > 1e-9:
-        raise ValueError(f"--set: h x steps_per_tick = {params.tick_s:g} s; it must stay {CONTROL_TICK_S} s, the "
-                         "control tick of every experiment")
-    if params.h > params.tau:
-        raise ValueError(f"--set: h = {params.h:g} s exceeds tau = {params.tau:g} s; the Euler step of Eq. 4.1 "
-                         "then overshoots and the network diverges: keep h <= tau")
+    problem = brain_problem(params)
+    if problem:
+        raise ValueError(f"--set: {problem}")
     return params
 
 
-def largest_seed(args) -> int:
-    """The largest generator seed a run derives from --seed and --runs (chains.chain.generation_seed,
-    chains.pair.agent_layout)."""
-    if args.experiment == "thesis":
-        from .thesis_command import plan
-        runs = max(int(argv[argv.index("--runs") + 1]) for _, argv in plan(args.scale))
-        return 2 * ((args.seed + runs - 1) * 1009 + 50) + 1
-    last = args.seed + args.runs - 1
-    if args.experiment in ("chain", "long-chain"):
-        return 2 * (last * 1009 + args.generations) + 1
+def brain_problem(params: BrainParams) -> str | None:
+    """What makes a valid BrainParams unfit for the experiments (None: nothing)."""
+    if abs(params.tick_s - CONTROL_TICK_S) > 1e-9:
+        return (f"h x steps_per_tick = {params.tick_s:g} s; it must stay {CONTROL_TICK_S} s, the control tick of "
+                "every experiment")
+    if params.h > params.tau:
+        return (f"h = {params.h:g} s exceeds tau = {params.tau:g} s; the Euler step of Eq. 4.1 then overshoots and "
+                "the network diverges: keep h <= tau")
+    return None
+
+
+def largest_seed(run) -> int:
+    """The largest generator seed a run derives from its seed and runs (chains.chain.generation_seed,
+    chains.pair.agent_layout); ``run``: the parsed flags or the options (chains.experiments) of an experiment."""
+    if run.experiment == "thesis":
+        from .thesis import plan
+        runs = max(options.runs for _, options in plan(run.scale))
+        return 2 * ((run.seed + runs - 1) * 1009 + 50) + 1
+    last = run.seed + run.runs - 1
+    if run.experiment in ("chain", "long-chain"):
+        return 2 * (last * 1009 + run.generations) + 1
     return 2 * last + 1
+
+
+def problem_across(run) -> str | None:
+    """What is wrong across the settings of one run, whether flags or options (None: nothing)."""
+    if getattr(run, "lab", None) is not None:
+        if getattr(run, "bus", False):
+            return "--bus and --lab exclude each other: --lab runs over the bus of its lab config already"
+    elif getattr(run, "clock_scale", None) is not None:
+        return "--clock-scale needs --lab (it scales an emulated lab's clock)"
+    if run.experiment == "vat" and run.minutes < 1:
+        return "argument --minutes: must be at least 1 (rates are measured over the last minute)"
+    if largest_seed(run) > MAX_SEED:
+        return f"argument --seed: {run.seed} derives generator seeds beyond 2^63 - 1 for this run; use a smaller --seed"
+    return None
 
 
 def check_run_flags(args, base: BrainParams | None = None) -> str | None:
     """What is wrong across the flags of ``run EXPERIMENT`` (None: nothing)."""
-    if getattr(args, "lab", None) is not None:
-        if getattr(args, "bus", False):
-            return "--bus and --lab exclude each other: --lab runs over the bus of its lab config already"
-    elif getattr(args, "clock_scale", None) is not None:
-        return "--clock-scale needs --lab (it scales an emulated lab's clock)"
-    if args.experiment == "vat" and args.minutes < 1:
-        return "argument --minutes: must be at least 1 (rates are measured over the last minute)"
-    if largest_seed(args) > MAX_SEED:
-        return f"argument --seed: {args.seed} derives generator seeds beyond 2^63 - 1 for this run; use a smaller --seed"
+    problem = problem_across(args)
+    if problem:
+        return problem
     try:
         parse_assignments(args.set, base)
     except ValueError as exc:

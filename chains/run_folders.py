@@ -15,7 +15,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from controller.state_io import _umask
+from controller.state_io import _umask, atomic_write_bytes
 
 from .results import write_json
 
@@ -85,16 +85,21 @@ def _comparable(run_args: dict) -> dict:
 
 
 @contextmanager
-def claimed(out: Path, record: dict):
-    """A resumable run works in ``out`` (``claim``); if it fails before writing anything but its record (a bad
-    lab config, say), the folder it created goes again. An interrupt keeps it: `resume` can start it."""
+def claimed(out: Path, record: dict, files: dict[str, bytes] | None = None):
+    """A resumable run works in ``out`` (``claim``), ``files`` (name -> bytes) written beside its record when it
+    claims the folder; if it fails before writing anything else (a bad lab config, say), the folder it created goes
+    again. An interrupt keeps it: `resume` can start it."""
+    files = files or {}
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     claim(out, record)
+    for name, data in files.items():
+        if not (out / name).exists():
+            atomic_write_bytes(out / name, data)
     try:
         yield out
     except (Exception, SystemExit):
-        if created and [p.name for p in out.iterdir()] == [RUN_RECORD]:
+        if created and {p.name for p in out.iterdir()} <= {RUN_RECORD, *files}:
             shutil.rmtree(out, ignore_errors=True)
         raise
 

@@ -7,7 +7,10 @@ All runs of an experiment step together as one batch of brains.
 """
 from __future__ import annotations
 
+import dataclasses
+import statistics
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -15,7 +18,8 @@ from controller.brain import Brain
 from controller.kernels import EVENT_L, EVENT_NONE, EVENT_NULL, EVENT_R
 from controller.params import BrainParams
 
-from .metrics import response_rates  # noqa: F401  (re-exported: the vat's rates use it)
+from . import figures, results
+from .metrics import response_rates
 
 EVENT_LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
 
@@ -33,7 +37,7 @@ class VatConfig:
 
 
 @dataclass
-class VatResult:
+class VatRun:
     seed: int
     rewarded: str
     responses: list = field(default_factory=list)       # (t_s, letter)
@@ -52,7 +56,7 @@ def _ticks(seconds: float, tick_s: float) -> int:
 
 
 def run_vat(seeds, rewarded, config: VatConfig = VatConfig(), params: BrainParams | None = None,
-            progress=None) -> tuple[list[VatResult], Brain]:
+            progress=None) -> tuple[list[VatRun], Brain]:
     """Run one vat per seed; ``rewarded[i]`` is "R" or "L" for run i."""
     seeds = [int(s) for s in seeds]
     rewarded = list(rewarded)
@@ -70,7 +74,7 @@ def run_vat(seeds, rewarded, config: VatConfig = VatConfig(), params: BrainParam
     reward_event = np.array([EVENT_R if r == "R" else EVENT_L for r in rewarded])
     punish_event = np.array([EVENT_L if r == "R" else EVENT_R for r in rewarded])
     pending = np.zeros((delay + 1, n_runs))       # ring buffer of future DA deliveries
-    results = [VatResult(seed=s, rewarded=r) for s, r in zip(seeds, rewarded)]
+    results = [VatRun(seed=s, rewarded=r) for s, r in zip(seeds, rewarded)]
     samples_t, samples_w = [], []
     reached = np.zeros(n_runs, dtype=bool)
     w_max = p.w_max
@@ -108,3 +112,60 @@ def run_vat(seeds, rewarded, config: VatConfig = VatConfig(), params: BrainParam
         res.weights = w_arr[i]
         res.final_weights = brain.state.w[i].copy()
     return results, brain
+
+
+def summarise(runs: list[VatRun], brain: Brain, config: VatConfig, header: dict) -> dict:
+    """The summary.json of a vat experiment: per run its rates, when a weight reached w_max, its final weights."""
+    t_end = config.minutes * 60.0
+    run_rows = []
+    for res in runs:
+        run_rows.append({
+            "seed": res.seed,
+            "rewarded": res.rewarded,
+            "rates_last_minute": response_rates(res.responses, t_end - 60.0, t_end),
+            "rates_first_minute": response_rates(res.responses, 0.0, 60.0),
+            "t_wmax_s": res.t_wmax_s,
+            "first_wmax_weight": res.first_wmax_weight,
+            "n_responses": len(res.responses),
+            "final_weights": {
+                brain.network.weight_name(i, j): float(res.final_weights[i, j])
+                for i, j in zip(*brain.network.edges)
+            },
+        })
+    learned = [r for r in run_rows if r["rates_last_minute"][r["rewarded"]] == 1.0]
+    t_wmax = [r["t_wmax_s"] for r in run_rows if r["t_wmax_s"] is not None]
+    return {
+        **header,
+        "aggregate": {
+            "runs": len(run_rows),
+            "runs_fully_learned": len(learned),
+            "runs_reaching_wmax": len(t_wmax),
+            "median_t_wmax_s": statistics.median(t_wmax) if t_wmax else None,
+            "mean_rewarded_rate_last_minute": statistics.fmean(
+                r["rates_last_minute"][r["rewarded"]] or 0.0 for r in run_rows),
+        },
+        "runs": run_rows,
+        "files": {"figure": "vat.png", "responses": "responses.csv", "runs": "runs.csv",
+                  "final_states": "final_states.npz"},
+    }
+
+
+def config_of(config: VatConfig, params: BrainParams, brain: Brain, runs: int, rewarded: str) -> dict:
+    """The resolved configuration a vat summary records."""
+    return {"experiment": dataclasses.asdict(config), "brain": params.to_dict(), "network": brain.network.to_dict(),
+            "runs": runs, "rewarded": rewarded}
+
+
+def write_files(out: Path, summary: dict, runs: list[VatRun], brain: Brain, config: VatConfig) -> None:
+    """summary.json, responses.csv, runs.csv, final_states.npz and vat.png (docs/files.md)."""
+    run_rows = summary["runs"]
+    results.write_json(out / "summary.json", summary)
+    results.write_csv(out / "responses.csv", ["seed", "rewarded", "t_s", "response"],
+                      ([r.seed, r.rewarded, t, x] for r in runs for t, x in r.responses))
+    names = [brain.network.weight_name(i, j) for i, j in zip(*brain.network.edges)]
+    results.write_csv(out / "runs.csv", ["seed", "rewarded", "R_last_min", "L_last_min", "N_last_min", "t_wmax_s", *names],
+                      ([r["seed"], r["rewarded"], *(r["rates_last_minute"][x] for x in "RLN"), r["t_wmax_s"],
+                        *r["final_weights"].values()] for r in run_rows))
+    brain.save(out / "final_states.npz", meta={"experiment": "vat", "seeds": [r.seed for r in runs],
+                                               "rewarded": [r.rewarded for r in runs]})
+    figures.vat_figure(runs, brain.network, brain.params.w_max, config.minutes, out / "vat.png")

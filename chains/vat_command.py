@@ -1,73 +1,24 @@
-"""`python -m chains run vat`: run, summarise, write files and the figure."""
+"""`python -m chains run vat`: its flags, the options they make (chains.experiments.VatOptions), its report."""
 from __future__ import annotations
 
-import dataclasses
-import statistics
-from pathlib import Path
+from . import flag_types as ft
+from .experiments import VatOptions
 
-from controller.params import BrainParams
-
-from . import figures, results
-from .progress import progress_bar
-from .vat import VatConfig, response_rates, run_vat
+HELP = "brain-in-a-vat learning test (thesis §4.1.3)"
+OPTIONS = VatOptions
 
 
-def run(args, params: BrainParams) -> dict:
-    out = Path(args.out)
-    config = VatConfig(minutes=args.minutes, learning=not args.no_learning)
-    seeds = [args.seed + i for i in range(args.runs)]
-    rewarded = results.directions(args.rewarded, args.runs)
-    n_ticks = round(config.minutes * 60 / params.tick_s)
-    with progress_bar(n_ticks, f"vat x{args.runs}", enabled=not args.no_progress) as update:
-        runs, brain = run_vat(seeds, rewarded, config, params, progress=update)
+def add_flags(parser) -> None:
+    parser.add_argument("--rewarded", choices=("R", "L", "both"), default=VatOptions.rewarded,
+                        help="rewarded response (default R, as in the thesis; both = alternate)")
+    parser.add_argument("--minutes", type=ft.finite_float, default=VatOptions.minutes,
+                        help="simulated minutes (default %(default)g)")
+    parser.add_argument("--no-learning", action="store_true", help="freeze the weights (baseline)")
 
-    t_end = config.minutes * 60.0
-    run_rows = []
-    for res in runs:
-        run_rows.append({
-            "seed": res.seed,
-            "rewarded": res.rewarded,
-            "rates_last_minute": response_rates(res.responses, t_end - 60.0, t_end),
-            "rates_first_minute": response_rates(res.responses, 0.0, 60.0),
-            "t_wmax_s": res.t_wmax_s,
-            "first_wmax_weight": res.first_wmax_weight,
-            "n_responses": len(res.responses),
-            "final_weights": {
-                brain.network.weight_name(i, j): float(res.final_weights[i, j])
-                for i, j in zip(*brain.network.edges)
-            },
-        })
-    learned = [r for r in run_rows if r["rates_last_minute"][r["rewarded"]] == 1.0]
-    t_wmax = [r["t_wmax_s"] for r in run_rows if r["t_wmax_s"] is not None]
-    summary = {
-        "experiment": "vat",
-        "command": results.command_line(),
-        "seed": args.seed,
-        "config": {"experiment": dataclasses.asdict(config), "brain": params.to_dict(),
-                   "network": brain.network.to_dict(), "runs": args.runs, "rewarded": args.rewarded},
-        "versions": results.versions(),
-        "aggregate": {
-            "runs": len(run_rows),
-            "runs_fully_learned": len(learned),
-            "runs_reaching_wmax": len(t_wmax),
-            "median_t_wmax_s": statistics.median(t_wmax) if t_wmax else None,
-            "mean_rewarded_rate_last_minute": statistics.fmean(
-                r["rates_last_minute"][r["rewarded"]] or 0.0 for r in run_rows),
-        },
-        "runs": run_rows,
-        "files": {"figure": "vat.png", "responses": "responses.csv", "runs": "runs.csv",
-                  "final_states": "final_states.npz"},
-    }
-    results.write_json(out / "summary.json", summary)
-    results.write_csv(out / "responses.csv", ["seed", "rewarded", "t_s", "response"],
-                      ([r.seed, r.rewarded, t, x] for r in runs for t, x in r.responses))
-    names = [brain.network.weight_name(i, j) for i, j in zip(*brain.network.edges)]
-    results.write_csv(out / "runs.csv", ["seed", "rewarded", "R_last_min", "L_last_min", "N_last_min", "t_wmax_s", *names],
-                      ([r["seed"], r["rewarded"], *(r["rates_last_minute"][x] for x in "RLN"), r["t_wmax_s"],
-                        *r["final_weights"].values()] for r in run_rows))
-    brain.save(out / "final_states.npz", meta={"experiment": "vat", "seeds": seeds, "rewarded": rewarded})
-    figures.vat_figure(runs, brain.network, params.w_max, config.minutes, out / "vat.png")
-    return summary
+
+def options(args, brain) -> VatOptions:
+    return VatOptions(runs=args.runs, seed=args.seed, rewarded=args.rewarded, minutes=args.minutes,
+                      learning=not args.no_learning, brain=brain)
 
 
 def report(summary: dict) -> str:

@@ -12,7 +12,8 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from chains import durations, thesis_command
+from chains import durations, thesis
+from chains.experiments import ChainOptions, PairOptions
 from chains.cli import main
 from chains.stats import binomial_p, sign_test, wilson_interval
 from controller.params import BrainParams
@@ -224,13 +225,13 @@ def command_lines():
 
 
 def tiny_plan(scale):
-    return [("pairs", ["pair", "--runs", "1", "--t-learn", "1s", "--no-render"]),
-            ("chain_1m", ["chain", "--runs", "1", "--generations", "2", "--t-learn", "1s"])]
+    return [("pairs", PairOptions(runs=1, t_learn_s=(1.0,), render=False)),
+            ("chain_1m", ChainOptions(runs=1, generations=2, t_learn_s=1.0))]
 
 
 def check_command_line(argv):
     with tempfile.TemporaryDirectory() as tmp, pytest.MonkeyPatch.context() as patch:
-        patch.setattr(thesis_command, "plan", tiny_plan)      # the thesis's own plan runs for hours
+        patch.setattr(thesis, "plan", tiny_plan)      # the thesis's own plan runs for hours
         out = Path(tmp) / "out"
         extra = ["--no-render"] if argv[1] == "pair" else []
         code, stdout, err = run_cli([*argv, *extra, "--no-progress", "--out", str(out)])

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from chains import chain_command, vat_command
+from chains import chain_summary, vat
 from chains.cli import main
 from controller import state_io
 
@@ -51,7 +51,7 @@ def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path):
 
 
 def test_an_out_that_cannot_be_a_folder_is_refused_before_any_work(tmp_path, monkeypatch):
-    monkeypatch.setattr(vat_command, "run", lambda *a: pytest.fail("the run started"))
+    monkeypatch.setattr(vat, "run_vat", lambda *a, **k: pytest.fail("the run started"))
     (tmp_path / "file").write_text("x")
     for out, words in ((tmp_path / "file", "is a file"), (tmp_path / "file" / "sub", "is a file")):
         with pytest.raises(SystemExit, match=words):
@@ -59,11 +59,11 @@ def test_an_out_that_cannot_be_a_folder_is_refused_before_any_work(tmp_path, mon
 
 
 def test_a_failed_or_interrupted_run_leaves_nothing_at_out(tmp_path, monkeypatch, capsys):
-    def half_written(args, params):
-        (Path(args.out) / "summary.json").write_text("{")
+    def half_written(folder, *rest):
+        (Path(folder) / "summary.json").write_text("{")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(vat_command, "run", half_written)
+    monkeypatch.setattr(vat, "write_files", half_written)
     assert main(VAT + ["--out", str(tmp_path / "out")]) == 130
     assert "interrupted: nothing was written to" in capsys.readouterr().err
     assert not (tmp_path / "out").exists() and no_staging_left(tmp_path)
@@ -113,7 +113,7 @@ def test_a_checkpoint_of_the_two_file_format_still_resumes(tmp_path):
     state_io.save(out / "checkpoint_states.npz", states, network, params, meta={"generation": meta["generation"]})
     (out / "checkpoint.json").write_text(json.dumps({"generation": meta["generation"], "chains": meta["chains"]}))
     (out / "checkpoint.npz").unlink()
-    assert chain_command.load_checkpoint(out)[0] == 2
+    assert chain_summary.load_checkpoint(out)[0] == 2
     assert main(["resume", str(out), "--no-progress"]) == 0
     assert json.loads((out / "summary.json").read_text())["chains"] == whole["chains"]
 
@@ -218,8 +218,8 @@ def test_ctrl_c_stops_cleanly_says_where_to_resume_and_leaves_no_half_written_fi
         assert proc.returncode in (130, -signal.SIGINT) and words in err and "Traceback" not in err, err
         assert _all_exit(kids)
         assert no_staging_left(tmp_path)
-        if out.exists():              # the chain: its run record only, no summary without its files
-            assert sorted(p.name for p in out.iterdir()) == ["run.json"]
+        if out.exists():              # the chain: its run record and experiment file only, no summary without its files
+            assert sorted(p.name for p in out.iterdir()) == ["experiment.toml", "run.json"]
     finally:
         _stop(proc)
 
@@ -232,40 +232,47 @@ def test_a_resumable_run_that_fails_before_its_first_step_leaves_no_folder(tmp_p
     assert not out.exists()
 
 
-def test_resume_gives_a_flag_the_record_does_not_know_its_default(tmp_path):
+def test_a_record_from_before_experiment_files_resumes_a_flag_it_does_not_know_at_its_default(tmp_path):
+    """A run folder of an older version: run.json holds the parsed flags, no experiment.toml; resume takes it, a
+    flag added since at its default, and brings the folder up to date."""
+    from chains.cli import parse
+
     out = tmp_path / "c"
     assert main(CHAIN + ["--out", str(out)]) == 0
     whole = json.loads((out / "summary.json").read_text())
-    record = json.loads((out / "run.json").read_text())
-    del record["args"]["clock_scale"], record["args"]["t_reset"]          # as a record from an older version
-    (out / "run.json").write_text(json.dumps(record))
+    args = vars(parse(CHAIN + ["--out", str(out)]))
+    del args["clock_scale"], args["t_reset"]                # flags that older versions did not have
+    (out / "run.json").write_text(json.dumps({"argv": [], "command_line": "python -m chains run chain", "args": args}))
+    (out / "experiment.toml").unlink()
     assert main(["resume", str(out), "--no-progress"]) == 0
     assert json.loads((out / "summary.json").read_text())["chains"] == whole["chains"]
+    assert (out / "experiment.toml").exists()
+    assert json.loads((out / "run.json").read_text())["args"]["experiment"] == "chain"
 
 
 def test_a_run_whose_brain_diverges_is_one_line_and_leaves_no_result(tmp_path, monkeypatch):
     from controller.state import StateError
 
-    def diverged(args, params):
-        (Path(args.out) / "responses.csv").write_text("seed\n")
+    def diverged(folder, *rest):
+        (Path(folder) / "responses.csv").write_text("seed\n")
         raise StateError("y: contains NaN or infinite values")
 
-    monkeypatch.setattr(vat_command, "run", diverged)
+    monkeypatch.setattr(vat, "write_files", diverged)
     with pytest.raises(SystemExit, match=r"^error: the run's neural states are invalid .*NaN.*diverge"):
         main(VAT + ["--out", str(tmp_path / "out")])
     assert not (tmp_path / "out").exists() and no_staging_left(tmp_path)
 
 
-@pytest.mark.parametrize("module, argv, where", [
-    (vat_command, VAT, "nothing was written to"),
-    (chain_command, CHAIN, "keeps every finished step; continue with `python -m chains resume")])
-def test_a_lab_or_bus_failure_midway_is_one_line_saying_what_is_kept(tmp_path, monkeypatch, module, argv, where):
+@pytest.mark.parametrize("module, step, argv, where", [
+    (vat, "write_files", VAT, "nothing was written to"),
+    (chain_summary, "save_checkpoint", CHAIN, "keeps every finished step; continue with `python -m chains resume")])
+def test_a_lab_or_bus_failure_midway_is_one_line_saying_what_is_kept(tmp_path, monkeypatch, module, step, argv, where):
     from chains.lab_pairs import LabError
 
-    def needs_a_hand(args, params):
-        (Path(args.out) / "checkpoint.npz").write_bytes(b"a finished generation")
+    def needs_a_hand(folder, *rest):
+        (Path(folder) / "checkpoint.npz").write_bytes(b"a finished generation")
         raise LabError("epuck/lab/emu-0 could not drive home to its start pose: it needs a hand")
 
-    monkeypatch.setattr(module, "run", needs_a_hand)
+    monkeypatch.setattr(module, step, needs_a_hand)
     with pytest.raises(SystemExit, match=f"^error: epuck/lab/emu-0 could not drive home.*; .*{where}"):
         main(argv + ["--out", str(tmp_path / "out")])

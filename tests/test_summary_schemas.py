@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from chains import schemas, thesis_command
+from chains import schemas, thesis
+from chains.experiments import ChainOptions, EmergenceOptions, LongChainOptions, PairOptions
 from chains.cli import main
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "files.md"
@@ -17,10 +18,10 @@ SCHEMA_DIR = Path(schemas.__file__).parent
 
 def tiny_thesis(scale):
     """The thesis programme's shape (a pair sweep, chains, emergence, a long chain) at sizes of seconds."""
-    return [("pairs", ["pair", "--runs", "2", "--t-learn", "15s,30s", "--no-render"]),
-            ("chain_1m", ["chain", "--runs", "2", "--generations", "3", "--t-learn", "30s"]),
-            ("emergence", ["emergence", "--runs", "2", "--t-learn", "150s"]),
-            ("long_chain_12m", ["long-chain", "--runs", "1", "--generations", "3", "--t-learn", "30s"])]
+    return [("pairs", PairOptions(runs=2, t_learn_s=(15.0, 30.0), render=False)),
+            ("chain_1m", ChainOptions(runs=2, generations=3, t_learn_s=30.0)),
+            ("emergence", EmergenceOptions(runs=2, t_learn_s=150.0)),
+            ("long_chain_12m", LongChainOptions(runs=1, generations=3, t_learn_s=30.0))]
 
 
 RUNS = {
@@ -38,8 +39,8 @@ def run_folders(tmp_path_factory):
     root = tmp_path_factory.mktemp("summaries")
     folders = {}
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(thesis_command, "plan", tiny_thesis)
-        patch.setattr(thesis_command, "CHAIN_TIMES", ["1m"])
+        patch.setattr(thesis, "plan", tiny_thesis)
+        patch.setattr(thesis, "CHAIN_TIMES", ["1m"])
         for name, argv in RUNS.items():
             folders[name] = root / name.replace(" ", "_")
             assert main([*argv, "--out", str(folders[name]), "--no-progress"]) == 0

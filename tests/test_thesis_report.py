@@ -1,7 +1,7 @@
-"""The `run thesis` report (chains/thesis_command.py) from hand-made sub-experiment summaries."""
+"""The `run thesis` report (chains/thesis.py) from hand-made sub-experiment summaries."""
 import json
 
-from chains.thesis_command import report_markdown
+from chains.thesis import report_markdown
 
 
 def write(path, data):
@@ -34,19 +34,20 @@ def test_report_shows_medians_over_all_pairs_and_the_long_chains_swaps(tmp_path)
 def test_run_thesis_end_to_end_on_a_tiny_plan(tmp_path, monkeypatch):
     """The programme runner itself, on a plan of the thesis's shape with tiny sizes: every sub-experiment's
     summary, the report and the programme figures (Figs. 5.4, 5.5, 6.2, 6.3, Table 5.1)."""
-    from chains import thesis_command
+    from chains import thesis
     from chains.cli import main
+    from chains.experiments import ChainOptions, EmergenceOptions, LongChainOptions, PairOptions
 
     def tiny(scale):
-        return [("pairs", ["pair", "--runs", "2", "--t-learn", "1m,2m", "--no-render"]),
-                ("chain_1m", ["chain", "--runs", "2", "--generations", "3", "--t-learn", "1m"]),
-                ("chain_2m", ["chain", "--runs", "2", "--generations", "3", "--t-learn", "2m"]),
-                ("emergence", ["emergence", "--runs", "2", "--t-learn", "3m"]),
-                ("emergence_da1_-0.5", ["emergence", "--runs", "2", "--t-learn", "3m", "--threshold", "0.8"]),
-                ("long_chain_12m", ["long-chain", "--runs", "2", "--generations", "3", "--t-learn", "1m"])]
+        return [("pairs", PairOptions(runs=2, t_learn_s=(60.0, 120.0), render=False)),
+                ("chain_1m", ChainOptions(runs=2, generations=3, t_learn_s=60.0)),
+                ("chain_2m", ChainOptions(runs=2, generations=3, t_learn_s=120.0)),
+                ("emergence", EmergenceOptions(runs=2, t_learn_s=180.0)),
+                ("emergence_da1_-0.5", EmergenceOptions(runs=2, t_learn_s=180.0, threshold=0.8)),
+                ("long_chain_12m", LongChainOptions(runs=2, generations=3, t_learn_s=60.0))]
 
-    monkeypatch.setattr(thesis_command, "plan", tiny)
-    monkeypatch.setattr(thesis_command, "CHAIN_TIMES", ["1m", "2m"])
+    monkeypatch.setattr(thesis, "plan", tiny)
+    monkeypatch.setattr(thesis, "CHAIN_TIMES", ["1m", "2m"])
     out = tmp_path / "thesis"
     assert main(["run", "thesis", "--out", str(out), "--no-progress"]) == 0
     summary = json.loads((out / "summary.json").read_text())

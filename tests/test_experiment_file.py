@@ -1,0 +1,123 @@
+"""`python -m chains run --config FILE`: every run folder's experiment.toml reruns it with the same results, a bad
+experiment file is one line naming the file and the key, and the summary header records what made the run."""
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from chains import experiments, results
+from chains.cli import main
+from chains.results import HEADER_FIELDS
+
+TINY = {
+    "vat": ["run", "vat", "--runs", "2", "--minutes", "1.5", "--rewarded", "both", "--seed", "4"],
+    "pair": ["run", "pair", "--runs", "2", "--t-learn", "20s,30s", "--seed", "2", "--no-render", "--da-punish", "-1",
+             "--set", "tau_c=3"],
+    "chain": ["run", "chain", "--runs", "1", "--generations", "3", "--t-learn", "30s", "--initial", "L"],
+    "long-chain": ["run", "long-chain", "--runs", "1", "--generations", "3", "--t-learn", "20s", "--seed", "5"],
+    "emergence": ["run", "emergence", "--runs", "2", "--t-learn", "150s", "--threshold", "0.8", "--seed", "1"],
+}
+
+
+def folder_contents(folder: Path) -> dict:
+    """Every file of a run folder by relative path: summaries without their header fields, data files as bytes
+    (figures left out: matplotlib's PNGs are not promised byte-stable)."""
+    out = {}
+    for path in sorted(folder.rglob("*")):
+        rel = path.relative_to(folder).as_posix()
+        if path.suffix == ".png" or not path.is_file():
+            continue
+        if path.name == "summary.json":
+            summary = json.loads(path.read_text())
+            out[rel] = {k: v for k, v in summary.items() if k not in HEADER_FIELDS}
+        elif path.name == "run.json":
+            out[rel] = json.loads(path.read_text())["args"]
+        else:
+            out[rel] = path.read_bytes()
+    return out
+
+
+@pytest.mark.parametrize("experiment", sorted(TINY))
+def test_a_run_folder_reproduces_from_its_own_experiment_file(tmp_path, experiment):
+    first, again = tmp_path / "first", tmp_path / "again"
+    assert main([*TINY[experiment], "--no-progress", "--out", str(first)]) == 0
+    assert main(["run", "--config", str(first / "experiment.toml"), "--out", str(again), "--no-progress"]) == 0
+    before, after = folder_contents(first), folder_contents(again)
+    assert set(before) == set(after)
+    assert "experiment.toml" in before and any(name.endswith(".csv") for name in before)
+    for name in before:
+        assert before[name] == after[name], name
+    summary = json.loads((again / "summary.json").read_text())
+    assert summary["command"].startswith("python -m chains run --config ")
+
+
+def test_the_experiment_file_holds_the_flags_as_options(tmp_path):
+    out = tmp_path / "p"
+    assert main([*TINY["pair"], "--no-progress", "--out", str(out)]) == 0
+    options = experiments.read_experiment_file(out / "experiment.toml")
+    assert isinstance(options, experiments.PairOptions)
+    assert (options.runs, options.seed, options.t_learn_s, options.da_punish, options.render) == (2, 2, (20.0, 30.0),
+                                                                                                  -1.0, False)
+    assert options.brain.tau_c == 3.0 and options.brain.dy_time_unit_s == 0.05     # the pair brain, --set applied
+
+
+BAD_FILES = [
+    ('experiment = "dance-off"\n', "experiment = 'dance-off': must be one of vat, pair"),
+    ('experiment = "vat"\nrunz = 3\n', "unknown key(s) runz for vat"),
+    ('experiment = "vat"\nruns = "3"\n', "runs: Expected `int`, got `str`"),
+    ('experiment = "vat"\nruns = 0\n', "runs: must be >= 1"),
+    ('experiment = "pair"\nt_learn_s = [60.0, 60.0]\n', "t_learn_s: give each duration once"),
+    ('experiment = "pair"\nt_reset_s = 0.05\n', "t_reset_s: "),
+    ('experiment = "pair"\nbus = true\nlab = "lab.toml"\n', "--bus and --lab exclude each other"),
+    ('experiment = "emergence"\nthreshold = 1.5\n', "threshold: '1.5': must lie strictly between 0 and 1"),
+    ('experiment = "vat"\n[brain]\ntau_q = 1.0\n', "brain: unknown brain constant(s) tau_q"),
+    ('experiment = "vat"\n[brain]\ntau = -1.0\n', "BrainParams.tau must be > 0"),
+    ('experiment = "vat"\n[brain]\nh = 0.02\n', "h x steps_per_tick"),
+    ('experiment = "vat"\nruns = [\n', "not a TOML file"),
+]
+
+
+@pytest.mark.parametrize("text, words", BAD_FILES, ids=[w.split(":")[0][:30] for _, w in BAD_FILES])
+def test_a_bad_experiment_file_is_one_usage_line_naming_the_file_and_key(tmp_path, capsys, text, words):
+    file = tmp_path / "bad.toml"
+    file.write_text(text)
+    with pytest.raises(SystemExit) as exit_:
+        main(["run", "--config", str(file), "--out", str(tmp_path / "out")])
+    assert exit_.value.code == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert error.startswith("python -m chains run: error: --config ") and str(file) in error and words in error, error
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["run", "--config", "x.toml"], "--config needs --out DIR"),
+    (["run"], "give an experiment"),
+    (["run", "--config", "x.toml", "--out", "o", "vat", "--out", "o"], "--config replaces an experiment"),
+    (["run", "--config", "missing.toml", "--out", "o"], "missing.toml: cannot read it"),
+])
+def test_config_and_its_flags_are_checked(tmp_path, capsys, monkeypatch, argv, words):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2 and words in capsys.readouterr().err
+
+
+def test_the_header_names_the_toolkit_and_its_revision_or_null(monkeypatch):
+    head = results.header("vat", None, {"runs": 1})
+    assert list(head) == ["experiment", "toolkit", "command", "config", "versions"]
+    assert head["toolkit"]["version"] == results.versions()["epuck-transmission"]
+    assert head["toolkit"]["revision"] is None or isinstance(head["toolkit"]["revision"], str)
+
+    def no_git(*args, **kwargs):
+        raise FileNotFoundError("git")
+    results.revision.cache_clear()
+    monkeypatch.setattr(subprocess, "run", no_git)
+    monkeypatch.setattr(results, "_direct_url_commit", lambda: None)
+    try:
+        assert results.revision() is None                       # no git, no PEP 610 record: null, never an error
+        monkeypatch.setattr(results, "_direct_url_commit", lambda: "0123abc")
+        results.revision.cache_clear()
+        assert results.revision() == "0123abc"                  # installed from a repository: its commit
+    finally:
+        results.revision.cache_clear()
