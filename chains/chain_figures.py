@@ -6,7 +6,7 @@ from pathlib import Path
 
 from . import metrics
 from .durations import label
-from .figures import plt
+from .figures import plt, save
 
 
 def chain_figure(chains, path: Path, t_learn: float) -> None:
@@ -26,10 +26,7 @@ def chain_figure(chains, path: Path, t_learn: float) -> None:
                    "grey: no expert, the rate of R)", fontsize=10)
     ax_w.set_ylabel("w_L / w_R")
     ax_w.set_xlabel("generation")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)
 
 
 def inheritance_figure(chains, path: Path, t_learn: float) -> None:
@@ -56,6 +53,4 @@ def inheritance_figure(chains, path: Path, t_learn: float) -> None:
         ax.set_ylabel("learner (generation N+1)")
         ax.set_title(f"{name}, R2 of y = x: " + ("n/a" if r2 is None else f"{r2:.2f}"), fontsize=9)
     fig.suptitle(f"Inheritance dynamics, t_learn {label(t_learn)}, {len(chains)} chain(s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, dpi=100)

@@ -119,47 +119,13 @@ def run(args) -> dict:
                                           *summary["episode_kinds"], "band_share"],
                       ([row[k] for k in ("seed", "discovered_s", "discovered_80_s", "lag_80_90_s", "episodes_before",
                                          *summary["episode_kinds"], "band_share")] for row in summary["per_pair"]))
+    from .emergence_figures import draw_fig6_1
+
     draw_fig6_1(out / "fig6_1.png", [runs[k] for k in example_pairs(pairs)], [pairs[k] for k in example_pairs(pairs)],
                 ends)
     (out / "report.md").write_text(report_markdown(summary))
     results.write_json(out / "summary.json", summary)
     return summary
-
-
-def draw_fig6_1(path: Path, runs, pairs, ends) -> None:
-    """Fig. 6.1: (a, b) agent0's R and L rates over 20-episode windows, (c, d) its pathway weights w_R, w_L."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from .diagnose import pathway_series, window_rates
-
-    fig, axes = plt.subplots(2, max(1, len(runs)), figsize=(6 * max(1, len(runs)), 6), squeeze=False)
-    minutes = np.array(ends) / 60
-    for col, (run, pair) in enumerate(zip(runs, pairs)):
-        rates = window_rates(run.agent0_responses, len(ends))
-        top, bottom = axes[0, col], axes[1, col]
-        top.plot(minutes, rates[:, 0], color="tab:red", label="Right")
-        top.plot(minutes, rates[:, 1], color="tab:blue", label="Left")
-        top.set_ylim(0, 1.02)
-        top.set_ylabel("response rate (20 episodes)")
-        found = "never" if pair.discovered_s is None else f"{pair.discovered_s / 60:.1f} min"
-        top.set_title(f"({'ab'[col % 2]}) pair seed {run.seed}: discovered {found}")
-        paths = pathway_series(run.agent0_episode_weights)
-        bottom.plot(np.concatenate([[0], minutes]), paths[:, 0], color="tab:red", label="w_R")
-        bottom.plot(np.concatenate([[0], minutes]), paths[:, 1], color="tab:blue", label="w_L")
-        bottom.set_ylabel("pathway weight (product)")
-        bottom.set_xlabel("simulated time (min)")
-        bottom.set_title(f"({'cd'[col % 2]}) agent0's w_R = w12·w24, w_L = w13·w35")
-        for ax in (top, bottom):
-            if pair.discovered_s is not None:
-                ax.axvline(pair.discovered_s / 60, color="grey", ls="--", lw=1)
-            ax.legend(loc="upper left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _fmt(value, digits: int = 3) -> str:

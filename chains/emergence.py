@@ -23,7 +23,6 @@ from pathlib import Path
 
 from . import results
 from .chain import tail_rates
-from .figures import emergence_figure
 from .pair import PairConfig, success_series
 
 ROLLING = 10          # §4.2.1: an agent's rate after an episode is over its last 10 responses
@@ -157,6 +156,8 @@ def write_files(out: Path, summary: dict, found: list[Discovery], runs, t_learn_
     results.write_csv(out / "rates.csv", ["seed", "t_s", "pair_R", "pair_L", "pair_N"],
                       ([r.seed, t, round(x["R"], 4), round(x["L"], 4), round(x["N"], 4)]
                        for r in runs for t, x in pair_rates(r, ends)))
+    from .emergence_figures import emergence_figure
+
     times = sorted(d.discovered_s for d in found if d.discovered_s is not None)
     emergence_figure(times, len(found), summary["directions"], t_learn_s, out / "emergence.png")
     results.write_json(out / "summary.json", summary)

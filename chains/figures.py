@@ -1,4 +1,7 @@
-"""Figures of the experiments (matplotlib, written headless to PNG)."""
+"""The figures' one style (matplotlib, headless, PNG; ``save``) and the vat's figure (Fig. 4.8).
+
+Every figures module (pair_figures, chain_figures, emergence_figures, programme_figures) draws with this
+module's ``plt`` and writes with ``save``."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -10,6 +13,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 COLOURS = {"R": "tab:red", "L": "tab:green", "N": "tab:gray"}
+
+
+def save(fig, path: Path, dpi: int = 110) -> None:
+    """Lay the figure out, write it to ``path`` (its folder made if needed) and free it."""
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
 
 
 def vat_figure(results, network, w_max: float, minutes: float, path: Path) -> None:
@@ -54,21 +65,5 @@ def vat_figure(results, network, w_max: float, minutes: float, path: Path) -> No
     ax_r.set_xlabel("simulated time (min)")
     ax_r.set_ylabel("response rate per minute")
     ax_r.legend(loc="center right", fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)
 
-
-def emergence_figure(times, n_pairs: int, directions: dict, t_learn_s: float, path: Path) -> None:
-    """The share of pairs that discovered dancing by each time (Fig. 6.2's curve)."""
-    fig, ax = plt.subplots(figsize=(6, 4))
-    grid = np.linspace(0, t_learn_s, 200)
-    ax.plot(grid / 60, [sum(t <= g for t in times) / n_pairs for g in grid], lw=2)
-    ax.set_xlabel("simulated time (min)")
-    ax.set_ylabel("share of pairs that discovered dancing")
-    ax.set_ylim(0, 1.02)
-    ax.set_title(f"{n_pairs} naive pairs; R {directions['R']}, L {directions['L']}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

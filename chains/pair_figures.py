@@ -3,13 +3,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .figures import COLOURS  # noqa: E402
+from .figures import COLOURS, plt, save
 
 THESIS_SUCCESS = {5: (0.65, 0.17), 7: (0.78, 0.18), 10: (0.95, 0.10), 12: (0.99, 0.05)}  # Fig. 4.12/4.13
 
@@ -43,9 +39,7 @@ def run_figure(run, network, config, path: Path) -> None:
     ax_w.set_ylabel("weight")
     ax_w.set_xlabel("simulated time (min)")
     ax_w.legend(fontsize=8, ncol=4)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)
 
 
 def success_vs_time_figure(conditions, path: Path) -> None:
@@ -65,6 +59,4 @@ def success_vs_time_figure(conditions, path: Path) -> None:
     ax.set_ylabel("mean final success")
     ax.set_ylim(0, 1.05)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)

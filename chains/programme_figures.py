@@ -8,27 +8,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from . import metrics  # noqa: E402
-from .programmes import chain_sets, pooled_discovery_times  # noqa: E402
-from .thesis_values import (CHAIN_TIMES, REWARD_CONDITIONS, THESIS_EMERGENCE, THESIS_TABLE_51,  # noqa: E402
-                            condition_folder)
+from . import metrics
+from .figures import plt, save
+from .programmes import chain_sets, pooled_discovery_times
+from .thesis_values import CHAIN_TIMES, REWARD_CONDITIONS, THESIS_EMERGENCE, THESIS_TABLE_51, condition_folder
 
 FILES = {"fail_rate": "fig5_4_fail_rate.png", "half_life": "fig5_5_half_life.png",
          "emergence": "fig6_2_emergence.png", "conditions": "fig6_3_reward_conditions.png",
          "r2": "table5_1_r2.png"}
-
-
-def _save(fig, path: Path) -> None:
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def fail_rate_figure(rates: dict, path: Path, title: str) -> None:
@@ -42,7 +31,7 @@ def fail_rate_figure(rates: dict, path: Path, title: str) -> None:
     ax.set_ylim(-0.02, 1.02)
     ax.legend(title="t_learn", fontsize=8, ncol=2)
     ax.set_title(title, fontsize=10)
-    _save(fig, path)
+    save(fig, path)
 
 
 def half_life_figure(half_lives: dict, n_generations: int, path: Path, title: str) -> None:
@@ -57,7 +46,7 @@ def half_life_figure(half_lives: dict, n_generations: int, path: Path, title: st
     ax.set_xlabel("t_learn")
     ax.set_ylabel("half-life (generations)")
     ax.set_title(title, fontsize=10)
-    _save(fig, path)
+    save(fig, path)
 
 
 def discovery_figure(curves: dict, t_max_s: float, path: Path, title: str, thesis_marks: bool = True) -> None:
@@ -79,7 +68,7 @@ def discovery_figure(curves: dict, t_max_s: float, path: Path, title: str, thesi
     ax.set_ylim(-0.02, 1.02)
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=10)
-    _save(fig, path)
+    save(fig, path)
 
 
 def r2_figure(times: list, ours: dict, thesis: dict, path: Path, title: str) -> None:
@@ -99,7 +88,7 @@ def r2_figure(times: list, ours: dict, thesis: dict, path: Path, title: str) -> 
     ax.set_ylim(max(-3.0, ax.get_ylim()[0]), 1.1)
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=10)
-    _save(fig, path)
+    save(fig, path)
 
 
 def draw_programmes(programmes, out: Path, prefix: str = "", what: str = "") -> list[str]:
