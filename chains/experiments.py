@@ -203,18 +203,21 @@ OPTIONS = {cls.experiment: cls for cls in (VatOptions, PairOptions, ChainOptions
 
 @dataclass
 class Result:
+    """What an experiment function returns: the summary and, in its subclass, the results in memory."""
     summary: dict                  # what the run folder's summary.json holds
     folder: Path | None            # the run folder (None: run without ``out``)
 
 
 @dataclass
 class VatResult(Result):
+    """``experiments.vat``'s result."""
     runs: list[VatRun]             # per run: responses, weights over time, when w_max was reached
     brain: Brain                   # the batch of brains at the end (one row per run)
 
 
 @dataclass
 class PairCondition:
+    """One learning time of a pair experiment."""
     t_learn_s: float
     summary: dict                  # the summary.json of this learning time (its sub-folder in a sweep)
     runs: list[PairRun]            # per pair: responses, judged outcomes, success after each episode
@@ -223,22 +226,26 @@ class PairCondition:
 
 @dataclass
 class PairResult(Result):
+    """``experiments.pair``'s result; ``summary`` is the sweep's when there are several learning times."""
     conditions: list[PairCondition]     # one per learning time, in the order of ``t_learn_s``
 
 
 @dataclass
 class ChainResult(Result):
+    """``experiments.chain``'s and ``long_chain``'s result."""
     chains: list[Chain]            # per chain its agents (rates, success, weight ratio, final neural state)
 
 
 @dataclass
 class EmergenceResult(Result):
+    """``experiments.emergence``'s result."""
     discoveries: list[Discovery]   # per pair: when (s, None: never) and in which direction it discovered dancing
     runs: list[PairRun]
 
 
 @dataclass
 class ThesisResult(Result):
+    """``experiments.thesis``'s result."""
     summaries: dict[str, dict]     # each sub-experiment's summary, by its sub-folder
 
 
