@@ -23,6 +23,8 @@ def seconds(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a duration (examples: 90s, 12m, 1h)") from None
     if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"{text!r}: a duration must be positive and finite")
+    if not math.isfinite(value / TICK_S):
+        raise argparse.ArgumentTypeError(f"{text!r}: too long a duration to count in 0.1 s control ticks")
     if value < TICK_S or abs(round(value / TICK_S) * TICK_S - value) > 1e-6:
         raise argparse.ArgumentTypeError(f"{text!r}: a duration must be a whole number of 0.1 s control ticks")
     return value

@@ -249,3 +249,10 @@ def check_command_line(argv):
 @given(argv=command_lines())
 def test_every_command_line_is_a_completed_run_or_a_one_line_error(argv):
     check_command_line(argv)
+
+
+def test_a_duration_too_long_to_count_in_ticks_is_a_usage_error(tmp_path):
+    """Found by the property above: a --t-learn near the largest float overflowed counting its ticks."""
+    code, _, err = run_cli(["run", "chain", "--runs", "1", "--generations", "2", "--t-learn", "1.797693134862316e+307",
+                            "--no-progress", "--out", str(tmp_path / "out")])
+    assert code == 2 and "argument --t-learn" in error_line(err) and "too long" in err

@@ -121,3 +121,24 @@ def test_the_header_names_the_toolkit_and_its_revision_or_null(monkeypatch):
         assert results.revision() == "0123abc"                  # installed from a repository: its commit
     finally:
         results.revision.cache_clear()
+
+
+def test_an_interrupted_programme_resumes_keeping_its_finished_steps(tmp_path, monkeypatch):
+    """A thesis programme run from Python, its chain step and top summary lost as an interrupt leaves them:
+    `resume` keeps the finished pair step as it was and completes the chain from its checkpoint."""
+    from chains import thesis
+
+    monkeypatch.setattr(thesis, "plan", lambda scale: [
+        ("pairs", experiments.PairOptions(runs=1, t_learn_s=(30.0,), render=False)),
+        ("chain_1m", experiments.ChainOptions(runs=1, generations=3, t_learn_s=20.0))])
+    monkeypatch.setattr(thesis, "CHAIN_TIMES", ["1m"])
+    out = tmp_path / "programme"
+    first = experiments.thesis(experiments.ThesisOptions(seed=2), out=out)
+    assert set(first.summaries) == {"pairs", "chain_1m"} and first.summary["config"]["seed"] == 2
+    pairs, chain = (out / "pairs" / "summary.json").read_bytes(), folder_contents(out / "chain_1m")
+    (out / "chain_1m" / "summary.json").unlink()
+    (out / "summary.json").unlink()
+    assert main(["resume", str(out), "--no-progress"]) == 0
+    assert (out / "pairs" / "summary.json").read_bytes() == pairs
+    assert folder_contents(out / "chain_1m") == chain
+    assert json.loads((out / "summary.json").read_text())["wall_s"]["pairs"] is None     # its time was not kept
