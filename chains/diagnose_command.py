@@ -16,12 +16,12 @@ from pathlib import Path
 from controller.behaviours import ActionParams
 from controller.params import BrainParams
 
+from . import flag_types as ft
 from . import results
-from .flag_types import non_negative_int, positive_int
 from .durations import seconds
 from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig
 
-GROUPS = {"pair": PairConfig, "task": type(PAIR_TASK), "action": ActionParams, "set": BrainParams}
+GROUPS = {"pair": PairConfig, "task": type(PAIR_TASK), "action": ActionParams}    # --set: the brain, as `run` takes it
 
 
 def parse_field(cls, flag: str, assignment: str) -> tuple[str, object]:
@@ -59,7 +59,7 @@ def configs(args) -> tuple[PairConfig, BrainParams]:
         task = dataclasses.replace(PAIR_TASK, da_reward=args.da_reward, da_punish=args.da_punish, **changes["task"])
         action = dataclasses.replace(ActionParams(), **changes["action"])
         config = PairConfig(t_learn_s=args.t_learn, t_reset_s=args.t_reset, task=task, action=action, **changes["pair"])
-        brain = PAIR_BRAIN.replace(**changes["set"])
+        brain = ft.parse_assignments(args.set, PAIR_BRAIN)
     except (ValueError, TypeError) as exc:
         raise SystemExit(f"error: {exc}") from None
     return config, brain
@@ -69,21 +69,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m chains diagnose", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="what", required=True)
-    em = sub.add_parser("emergence", help="the mechanism of emergence before discovery (thesis §6.1.2, Fig. 6.1)")
-    em.add_argument("--runs", type=positive_int, default=20, help="naive pairs (default 20)")
-    em.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first pair; pair i uses seed+i")
-    em.add_argument("--t-learn", type=seconds, default=3600.0, help="interaction time (default 60m)")
-    em.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
-    em.add_argument("--threshold", type=float, default=0.9, help="discovery threshold (default 0.9, Fig. 6.2)")
-    em.add_argument("--da-reward", type=float, default=1.0)
-    em.add_argument("--da-punish", type=float, default=-0.5)
-    em.add_argument("--out", required=True, help="output directory")
-    em.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
-    for group, what in (("pair", "PairConfig"), ("task", "TaskParams"), ("action", "ActionParams"),
-                        ("set", "BrainParams")):
+    from .cli import common_flags, episode_flags, execution_flags
+    from .experiments import EmergenceOptions
+
+    em = sub.add_parser("emergence", help="the mechanism of emergence before discovery (thesis §6.1.2, Fig. 6.1)",
+                        parents=[common_flags(EmergenceOptions.runs, "pairs"), episode_flags(EmergenceOptions),
+                                 execution_flags(bus=False)])
+    em.add_argument("--t-learn", type=seconds, default=EmergenceOptions.t_learn_s, help="interaction time (default 60m)")
+    em.add_argument("--threshold", type=ft.open_fraction, default=EmergenceOptions.threshold,
+                    help="discovery threshold (default 0.9, Fig. 6.2)")
+    for group, what in (("pair", "PairConfig"), ("task", "TaskParams"), ("action", "ActionParams")):
         em.add_argument(f"--{group}", action="append", default=[], metavar="NAME=VALUE",
                         help=f"change a field of {what} from the experiments' constants (repeatable)")
-    em.add_argument("--no-progress", action="store_true")
     return parser
 
 
@@ -98,7 +95,7 @@ def run(args) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     seeds = [args.seed + i for i in range(args.runs)]
     runs = []
-    with executor(args.workers) as (pool, chunks), \
+    with executor(args.workers, args.dask) as (pool, chunks), \
             progress_bar(round(args.t_learn / 0.1), f"diagnose x{args.runs}", enabled=not args.no_progress) as update:
         run_emergence(seeds, config, brain, args.threshold, progress=update, pool=pool, chunks=chunks, keep_runs=runs)
     ends = [t for t, _ in runs[0].episode_success]

@@ -121,12 +121,13 @@ def test_diagnose_command_end_to_end(tmp_path):
     assert "Mechanism (issue 13)" in (out / "report.md").read_text()
 
 
-@pytest.mark.parametrize("flag, message", [("--pair", "--pair bogus: unknown field"),
-                                           ("--set", "--set bogus: unknown field")])
-def test_diagnose_rejects_unknown_fields(tmp_path, capsys, flag, message):
+def test_diagnose_rejects_unknown_fields(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
-        main(["diagnose", "emergence", "--out", str(tmp_path), flag, "bogus=1"])
-    assert message in str(exc.value)
+        main(["diagnose", "emergence", "--out", str(tmp_path), "--pair", "bogus=1"])
+    assert "--pair bogus: unknown field" in str(exc.value)
+    with pytest.raises(SystemExit) as exc:          # the brain's constants as `run` takes them (chains.flag_types)
+        main(["diagnose", "emergence", "--out", str(tmp_path), "--set", "bogus=1"])
+    assert exc.value.code == 2 and "argument --set: bogus: unknown brain parameter" in capsys.readouterr().err
 
 
 def test_diagnose_rejects_a_bad_value(tmp_path):
