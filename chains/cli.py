@@ -83,7 +83,7 @@ def options_of(args):
     if getattr(args, "options", None) is not None:
         return args.options
     command = experiment_module(args.experiment)
-    return command.options(args, ft.parse_assignments(args.set, options_class(args.experiment).base_brain))
+    return command.options(args, ft.parse_assignments(args.set, options_class(args.experiment).base_brain()))
 
 
 def run_experiment(args) -> int:
@@ -123,7 +123,7 @@ def legacy_options(out: Path, record: dict):
     # a flag added since the run started takes its default
     args = Namespace(**{**vars(parse(["run", experiment, "--out", str(out)])), **record["args"]})
     return experiment_module(experiment).options(
-        args, ft.parse_assignments(args.set, options_class(experiment).base_brain))
+        args, ft.parse_assignments(args.set, options_class(experiment).base_brain()))
 
 
 def bring_up_to_date(out: Path, record: dict, options) -> None:
@@ -349,7 +349,7 @@ def check_run(parser, args) -> None:
     if args.experiment is not None:
         if args.config or args.config_out or args.config_no_progress:
             parser.run_parser.error("--config replaces an experiment and its flags: give one or the other")
-        problem = ft.check_run_flags(args, options_class(args.experiment).base_brain)
+        problem = ft.check_run_flags(args, options_class(args.experiment).base_brain())
         if problem:
             parser.run_parsers[args.experiment].error(problem)
         return

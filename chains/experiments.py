@@ -23,24 +23,27 @@ import tomllib
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import msgspec
 import tomli_w
 
-from controller.brain import Brain
 from controller.params import BrainParams
-from controller.state import NeuralState
 from controller.state_io import atomic_write_bytes
 
 from . import flag_types as ft
 from . import results
-from .chain import Chain
 from .durations import label, seconds
-from .emergence import Discovery
-from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig, PairRun
-from .run_folders import RUN_RECORD, RunFolderError, check_writable, claimed, staged
-from .vat import VatConfig, VatRun
+from .run_folders import RUN_RECORD, check_writable, claimed, staged
+
+if TYPE_CHECKING:        # the simulator and the brain load when an experiment runs, not when its flags are parsed
+    from controller.brain import Brain
+    from controller.state import NeuralState
+
+    from .chain import Chain
+    from .emergence import Discovery
+    from .pair import PairConfig, PairRun
+    from .vat import VatRun
 
 EXPERIMENT_FILE = "experiment.toml"
 SIDES = ("R", "L", "both")
@@ -82,14 +85,19 @@ def _check(options) -> None:
 class _Options:
     experiment: ClassVar[str]
     resumable: ClassVar[bool] = False          # works in its folder, checkpointed; re-entering it resumes
-    base_brain: ClassVar[BrainParams] = PAIR_BRAIN     # the constants ``brain=None`` stands for
 
     def __post_init__(self) -> None:
         _check(self)
 
+    @classmethod
+    def base_brain(cls) -> BrainParams:
+        """The constants ``brain=None`` stands for: the embodied experiments' (chains.pair.PAIR_BRAIN)."""
+        from .pair import PAIR_BRAIN
+        return PAIR_BRAIN
+
     def brain_params(self) -> BrainParams:
         """The brain constants of the run: ``brain``, or the experiment's own."""
-        return self.base_brain if self.brain is None else self.brain
+        return self.base_brain() if self.brain is None else self.brain
 
 
 @dataclass(frozen=True)
@@ -97,13 +105,17 @@ class VatOptions(_Options):
     """`run vat` (thesis §4.1.3): ``runs`` brains stimulated 0.5 s on / 0.5 s off for ``minutes``, rewarded 3 s
     after each ``rewarded`` response ("R", "L", or "both": R for even runs, L for odd ones), run i with seed+i."""
     experiment: ClassVar[str] = "vat"
-    base_brain: ClassVar[BrainParams] = BrainParams()
     runs: int = 10
     seed: int = 0
     rewarded: str = "R"
     minutes: float = 10.0
     learning: bool = True          # False: the weights stay frozen (a baseline)
     brain: BrainParams | None = None
+
+    @classmethod
+    def base_brain(cls) -> BrainParams:
+        """The vat's constants: the defaults of controller/params.py."""
+        return BrainParams()
 
 
 @dataclass(frozen=True)
@@ -343,10 +355,12 @@ def _progress(enabled: bool, total: int, what: str):
 
 # ---- the experiments -------------------------------------------------------------------------------------------
 
-def vat(options: VatOptions = VatOptions(), out=None, *, progress: bool = False, command: str | None = None) -> VatResult:
+def vat(options: VatOptions | None = None, out=None, *, progress: bool = False, command: str | None = None) -> VatResult:
     """Brains in a vat (thesis §4.1.3); the summary has per run its last minute's rates, when a weight first
     reached w_max and the final weights (docs/files.md). ``command``: the command line to record (None from Python)."""
+    options = VatOptions() if options is None else options
     from . import vat as vat_runs
+    from .vat import VatConfig
 
     params = options.brain_params()
     config = VatConfig(minutes=options.minutes, learning=options.learning)
@@ -364,6 +378,8 @@ def vat(options: VatOptions = VatOptions(), out=None, *, progress: bool = False,
 
 def pair_config(options, t_learn_s: float) -> PairConfig:
     """The PairConfig of one learning time of pair, chain or emergence options."""
+    from .pair import PAIR_TASK, PairConfig
+
     repeat = getattr(options, "repeat_dance_s", None)
     task = dataclasses.replace(PAIR_TASK, da_reward=options.da_reward, da_punish=options.da_punish,
                                repeat_dance_s=PAIR_TASK.repeat_dance_s if repeat is None else repeat)
@@ -371,11 +387,12 @@ def pair_config(options, t_learn_s: float) -> PairConfig:
                       task=task)
 
 
-def pair(options: PairOptions = PairOptions(), out=None, *, progress: bool = False,
+def pair(options: PairOptions | None = None, out=None, *, progress: bool = False,
          command: str | None = None) -> PairResult:
     """Isolated learner-expert pairs (thesis §4.2) at each learning time; the summary has the mean and sd of the
     final success and per run the learner's response per episode (docs/files.md). With several learning times, one
     sub-folder each and a summary of the sweep."""
+    options = PairOptions() if options is None else options
     from controller.network import dancer_network
 
     from . import pair_figures, pair_summary
@@ -416,11 +433,12 @@ def pair(options: PairOptions = PairOptions(), out=None, *, progress: bool = Fal
     return PairResult(summary, None if out is None else Path(out), conditions)
 
 
-def chain(options: ChainOptions = ChainOptions(), out=None, *, progress: bool = False,
+def chain(options: ChainOptions | None = None, out=None, *, progress: bool = False,
           command: str | None = None) -> ChainResult:
     """Transmission chains (thesis Chapter 5; LongChainOptions: §6.2), checkpointed after every generation: ``out``
     holding an interrupted run of the same options resumes it. The summary has the fail rate by generation, the
     half-life, inheritance R², society type and per chain its agents (docs/files.md)."""
+    options = ChainOptions() if options is None else options
     from . import chain_summary as files
     from .bus_pairs import bus_stack
     from .chain import advance_chains, new_chains
@@ -460,16 +478,18 @@ def chain(options: ChainOptions = ChainOptions(), out=None, *, progress: bool = 
     return ChainResult(summary, None if out is None else Path(out), chains)
 
 
-def long_chain(options: LongChainOptions = LongChainOptions(), out=None, *, progress: bool = False,
+def long_chain(options: LongChainOptions | None = None, out=None, *, progress: bool = False,
                command: str | None = None) -> ChainResult:
     """Long chains without an expert (thesis §6.2): ``chain`` with LongChainOptions."""
+    options = LongChainOptions() if options is None else options
     return chain(options, out, progress=progress, command=command)
 
 
-def emergence(options: EmergenceOptions = EmergenceOptions(), out=None, *, progress: bool = False,
+def emergence(options: EmergenceOptions | None = None, out=None, *, progress: bool = False,
               command: str | None = None) -> EmergenceResult:
     """Behaviour emergence (thesis §6.1): when each pair of naive learners discovered dancing; the summary has the
     first, median and last discovery times and the directions (docs/files.md)."""
+    options = EmergenceOptions() if options is None else options
     from . import emergence as found_by
     from .executors import executor
 
@@ -489,11 +509,12 @@ def emergence(options: EmergenceOptions = EmergenceOptions(), out=None, *, progr
     return EmergenceResult(summary, None if out is None else Path(out), found, runs)
 
 
-def thesis(options: ThesisOptions = ThesisOptions(), out=None, *, progress: bool = False,
+def thesis(options: ThesisOptions | None = None, out=None, *, progress: bool = False,
            command: str | None = None) -> ThesisResult:
     """Every experiment of the thesis (chains.thesis.plan), one sub-folder each, and report.md beside the thesis's
     values. ``out`` holding an interrupted programme of the same options continues it: finished sub-experiments are
     kept, an interrupted chain resumes."""
+    options = ThesisOptions() if options is None else options
     from . import thesis as programme
 
     common = {"seed": options.seed, "brain": options.brain_params(), "workers": options.workers,

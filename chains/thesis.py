@@ -12,8 +12,6 @@ from pathlib import Path
 from controller.state_io import atomic_write_bytes
 
 from .durations import label
-from .programme_figures import draw_programmes
-from .programmes import load_programme
 from .thesis_values import (CHAIN_TIMES, PAIR_TIMES, REWARD_CONDITIONS, THESIS_CHAINS, THESIS_PAIRS, THESIS_SOCIETY,
                             THESIS_TABLE_51, condition_folder)
 
@@ -38,6 +36,9 @@ def plan(scale: float) -> list[tuple[str, object]]:
 
 def write_report(out: Path, summary: dict) -> None:
     """The programme figures and report.md of a finished programme (``summary`` gains the figures' names)."""
+    from .programme_figures import draw_programmes
+    from .programmes import load_programme
+
     summary["figures"] = draw_programmes([load_programme(out)], out)
     atomic_write_bytes(out / "report.md", report_markdown(out, summary).encode())
 
