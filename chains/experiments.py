@@ -75,6 +75,8 @@ def _check(options) -> None:
                     raise argparse.ArgumentTypeError("give each duration once, at least one")
         except argparse.ArgumentTypeError as exc:
             raise ValueError(f"{f.name}: {exc}") from None
+    if options.brain is not None and not isinstance(options.brain, BrainParams):
+        raise ValueError(f"brain: expected a controller.params.BrainParams or None, got {options.brain!r}")
     if options.brain is not None and (problem := ft.brain_problem(options.brain)):
         raise ValueError(f"brain: {problem}")
     if problem := ft.problem_across(options):
@@ -87,6 +89,12 @@ class _Options:
     resumable: ClassVar[bool] = False          # works in its folder, checkpointed; re-entering it resumes
 
     def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):          # 120 and 120.0 seconds: the same run, the same summary bytes
+            value = getattr(self, f.name)
+            if f.type in ("float", "float | None") and type(value) is int:
+                object.__setattr__(self, f.name, float(value))
+            elif f.type == "tuple[float, ...]" and isinstance(value, tuple):
+                object.__setattr__(self, f.name, tuple(float(v) if type(v) is int else v for v in value))
         _check(self)
 
     @classmethod
@@ -149,6 +157,11 @@ class PairOptions(_Lab):
     repeat_dance_s: float | None = None
     render: bool = True            # the first and last episode of run 0 as GIF and PNG strip
     brain: BrainParams | None = None
+
+    def __post_init__(self) -> None:
+        times = self.t_learn_s
+        object.__setattr__(self, "t_learn_s", tuple(times) if isinstance(times, (list, tuple)) else (times,))
+        super().__post_init__()
 
 
 @dataclass(frozen=True)

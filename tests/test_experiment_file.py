@@ -142,3 +142,26 @@ def test_an_interrupted_programme_resumes_keeping_its_finished_steps(tmp_path, m
     assert (out / "pairs" / "summary.json").read_bytes() == pairs
     assert folder_contents(out / "chain_1m") == chain
     assert json.loads((out / "summary.json").read_text())["wall_s"]["pairs"] is None     # its time was not kept
+
+
+@pytest.mark.parametrize("options, words", [
+    (dict(runs=0), "runs: must be >= 1"),
+    (dict(runs=2.5), "runs: '2.5' is not an integer"),
+    (dict(expert="X"), "expert: must be one of R, L, both"),
+    (dict(t_learn_s="12m"), "t_learn_s: expected a number"),
+    (dict(t_learn_s=(0.05,)), "t_learn_s: '0.05': a duration must be a whole number of 0.1 s control ticks"),
+    (dict(da_reward=float("nan")), "da_reward: 'nan': must be a finite number"),
+    (dict(brain={"tau": 1.0}), "brain: expected a controller.params.BrainParams"),
+    (dict(clock_scale=2.0), "--clock-scale needs --lab"),
+])
+def test_options_made_in_python_are_checked_as_flags_are(options, words):
+    with pytest.raises(ValueError) as caught:
+        experiments.PairOptions(**options)
+    assert words in str(caught.value)
+
+
+def test_options_take_whole_numbers_for_seconds_and_one_learning_time_alone():
+    options = experiments.PairOptions(t_learn_s=120, t_reset_s=15, da_punish=-1)
+    assert options == experiments.PairOptions(t_learn_s=(120.0,), t_reset_s=15.0, da_punish=-1.0)
+    assert [type(options.t_learn_s[0]), type(options.t_reset_s), type(options.da_punish)] == [float] * 3
+    assert "t_learn_s = [\n    120.0,\n]" in experiments.experiment_file(options).decode()    # as the CLI writes it
