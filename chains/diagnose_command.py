@@ -16,12 +16,12 @@ from pathlib import Path
 from controller.behaviours import ActionParams
 from controller.params import BrainParams
 
+from . import flag_types as ft
 from . import results
-from .flag_types import non_negative_int, positive_int
 from .durations import seconds
 from .pair import PAIR_BRAIN, PAIR_TASK, PairConfig
 
-GROUPS = {"pair": PairConfig, "task": type(PAIR_TASK), "action": ActionParams, "set": BrainParams}
+GROUPS = {"pair": PairConfig, "task": type(PAIR_TASK), "action": ActionParams}    # --set: the brain, as `run` takes it
 
 
 def parse_field(cls, flag: str, assignment: str) -> tuple[str, object]:
@@ -59,7 +59,7 @@ def configs(args) -> tuple[PairConfig, BrainParams]:
         task = dataclasses.replace(PAIR_TASK, da_reward=args.da_reward, da_punish=args.da_punish, **changes["task"])
         action = dataclasses.replace(ActionParams(), **changes["action"])
         config = PairConfig(t_learn_s=args.t_learn, t_reset_s=args.t_reset, task=task, action=action, **changes["pair"])
-        brain = PAIR_BRAIN.replace(**changes["set"])
+        brain = ft.parse_assignments(args.set, PAIR_BRAIN)
     except (ValueError, TypeError) as exc:
         raise SystemExit(f"error: {exc}") from None
     return config, brain
@@ -69,21 +69,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m chains diagnose", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="what", required=True)
-    em = sub.add_parser("emergence", help="the mechanism of emergence before discovery (thesis §6.1.2, Fig. 6.1)")
-    em.add_argument("--runs", type=positive_int, default=20, help="naive pairs (default 20)")
-    em.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first pair; pair i uses seed+i")
-    em.add_argument("--t-learn", type=seconds, default=3600.0, help="interaction time (default 60m)")
-    em.add_argument("--t-reset", type=seconds, default=15.0, help="episode length (default 15s)")
-    em.add_argument("--threshold", type=float, default=0.9, help="discovery threshold (default 0.9, Fig. 6.2)")
-    em.add_argument("--da-reward", type=float, default=1.0)
-    em.add_argument("--da-punish", type=float, default=-0.5)
-    em.add_argument("--out", required=True, help="output directory")
-    em.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
-    for group, what in (("pair", "PairConfig"), ("task", "TaskParams"), ("action", "ActionParams"),
-                        ("set", "BrainParams")):
+    from .cli import common_flags, episode_flags, execution_flags
+    from .experiments import EmergenceOptions
+
+    em = sub.add_parser("emergence", help="the mechanism of emergence before discovery (thesis §6.1.2, Fig. 6.1)",
+                        parents=[common_flags(EmergenceOptions.runs, "pairs"), episode_flags(EmergenceOptions),
+                                 execution_flags(bus=False)])
+    em.add_argument("--t-learn", type=seconds, default=EmergenceOptions.t_learn_s, help="interaction time (default 60m)")
+    em.add_argument("--threshold", type=ft.open_fraction, default=EmergenceOptions.threshold,
+                    help="discovery threshold (default 0.9, Fig. 6.2)")
+    for group, what in (("pair", "PairConfig"), ("task", "TaskParams"), ("action", "ActionParams")):
         em.add_argument(f"--{group}", action="append", default=[], metavar="NAME=VALUE",
                         help=f"change a field of {what} from the experiments' constants (repeatable)")
-    em.add_argument("--no-progress", action="store_true")
     return parser
 
 
@@ -98,17 +95,16 @@ def run(args) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     seeds = [args.seed + i for i in range(args.runs)]
     runs = []
-    with executor(args.workers) as (pool, chunks), \
+    with executor(args.workers, args.dask) as (pool, chunks), \
             progress_bar(round(args.t_learn / 0.1), f"diagnose x{args.runs}", enabled=not args.no_progress) as update:
         run_emergence(seeds, config, brain, args.threshold, progress=update, pool=pool, chunks=chunks, keep_runs=runs)
     ends = [t for t, _ in runs[0].episode_success]
     pairs = [pair_mechanism(r, ends, config.t_reset_s, args.threshold) for r in runs]
+    config_record = {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
+                     "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
+                     "brain": brain.to_dict(), "runs": args.runs, "threshold": args.threshold}
     summary = {
-        "experiment": "diagnose emergence", "command": results.command_line(), "seed": args.seed,
-        "versions": results.versions(),
-        "config": {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
-                   "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
-                   "brain": brain.to_dict(), "runs": args.runs, "threshold": args.threshold},
+        **results.header("diagnose emergence", results.command_line(), config_record), "seed": args.seed,
         **summarise_mechanism(pairs),
         "examples": [runs[k].seed for k in example_pairs(pairs)],
         "per_pair": [{"seed": p.seed, "discovered_s": p.discovered_s, "discovered_80_s": p.discovered_80_s,
@@ -120,47 +116,13 @@ def run(args) -> dict:
                                           *summary["episode_kinds"], "band_share"],
                       ([row[k] for k in ("seed", "discovered_s", "discovered_80_s", "lag_80_90_s", "episodes_before",
                                          *summary["episode_kinds"], "band_share")] for row in summary["per_pair"]))
+    from .emergence_figures import draw_fig6_1
+
     draw_fig6_1(out / "fig6_1.png", [runs[k] for k in example_pairs(pairs)], [pairs[k] for k in example_pairs(pairs)],
                 ends)
     (out / "report.md").write_text(report_markdown(summary))
     results.write_json(out / "summary.json", summary)
     return summary
-
-
-def draw_fig6_1(path: Path, runs, pairs, ends) -> None:
-    """Fig. 6.1: (a, b) agent0's R and L rates over 20-episode windows, (c, d) its pathway weights w_R, w_L."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from .diagnose import pathway_series, window_rates
-
-    fig, axes = plt.subplots(2, max(1, len(runs)), figsize=(6 * max(1, len(runs)), 6), squeeze=False)
-    minutes = np.array(ends) / 60
-    for col, (run, pair) in enumerate(zip(runs, pairs)):
-        rates = window_rates(run.agent0_responses, len(ends))
-        top, bottom = axes[0, col], axes[1, col]
-        top.plot(minutes, rates[:, 0], color="tab:red", label="Right")
-        top.plot(minutes, rates[:, 1], color="tab:blue", label="Left")
-        top.set_ylim(0, 1.02)
-        top.set_ylabel("response rate (20 episodes)")
-        found = "never" if pair.discovered_s is None else f"{pair.discovered_s / 60:.1f} min"
-        top.set_title(f"({'ab'[col % 2]}) pair seed {run.seed}: discovered {found}")
-        paths = pathway_series(run.agent0_episode_weights)
-        bottom.plot(np.concatenate([[0], minutes]), paths[:, 0], color="tab:red", label="w_R")
-        bottom.plot(np.concatenate([[0], minutes]), paths[:, 1], color="tab:blue", label="w_L")
-        bottom.set_ylabel("pathway weight (product)")
-        bottom.set_xlabel("simulated time (min)")
-        bottom.set_title(f"({'cd'[col % 2]}) agent0's w_R = w12·w24, w_L = w13·w35")
-        for ax in (top, bottom):
-            if pair.discovered_s is not None:
-                ax.axvline(pair.discovered_s / 60, color="grey", ls="--", lw=1)
-            ax.legend(loc="upper left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _fmt(value, digits: int = 3) -> str:

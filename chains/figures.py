@@ -1,4 +1,7 @@
-"""Figures of the experiments (matplotlib, written headless to PNG)."""
+"""The figures' one style (matplotlib, headless, PNG; ``save``) and the vat's figure (Fig. 4.8).
+
+Every figures module (pair_figures, chain_figures, emergence_figures, programme_figures) draws with this
+module's ``plt`` and writes with ``save``."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -10,6 +13,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 COLOURS = {"R": "tab:red", "L": "tab:green", "N": "tab:gray"}
+
+
+def save(fig, path: Path, dpi: int = 110) -> None:
+    """Lay the figure out, write it to ``path`` (its folder made if needed) and free it."""
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
 
 
 def vat_figure(results, network, w_max: float, minutes: float, path: Path) -> None:
@@ -54,7 +65,5 @@ def vat_figure(results, network, w_max: float, minutes: float, path: Path) -> No
     ax_r.set_xlabel("simulated time (min)")
     ax_r.set_ylabel("response rate per minute")
     ax_r.legend(loc="center right", fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save(fig, path)
+
