@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from controller.epuck import BODY_RADIUS_M
+
 OUTCOME_NONE, OUTCOME_DANCE, OUTCOME_CRASH = 0, 1, 2
 LEFT, RIGHT = 1, -1        # counter-clockwise ("L") and clockwise ("R") dances
 
@@ -30,7 +32,7 @@ LEFT, RIGHT = 1, -1        # counter-clockwise ("L") and clockwise ("R") dances
 @dataclass(frozen=True)
 class TaskParams:
     """Detection rules of the L/R dancing task. Distances are between robot centres (m)."""
-    robot_radius: float = 0.0355      # e-puck body radius
+    robot_radius: float = BODY_RADIUS_M
     meet_distance: float = 0.16       # an interaction starts when the robots come closer than this
     leave_distance: float = 0.22      # ... and ends when they are farther than this (hysteresis)
     crash_distance: float = 0.075     # bodies touching: 2 * radius + 4 mm of tracking margin

@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
+from controller.epuck import BODY_RADIUS_M, IR_HEADINGS_RAD, IR_POSITIONS_M  # noqa: E402
 from sim_backend import ir  # noqa: E402
 
 BEHAVIOUR_COLOURS = {0: "0.55", 1: "tab:red", 2: "tab:green"}
@@ -44,9 +45,9 @@ def _frame_artist(ax, rec, i, radius, labels):
         dist = np.where(np.asarray(rec.ir[i][r]) > 1.2 * ir.LOOKUP_VALUE[-1], dist, ir.MAX_RANGE_M)
         for s in range(8):
             c, sn = np.cos(h), np.sin(h)
-            ox = x + c * ir.SENSOR_POSITIONS[s, 0] - sn * ir.SENSOR_POSITIONS[s, 1]
-            oy = y + sn * ir.SENSOR_POSITIONS[s, 0] + c * ir.SENSOR_POSITIONS[s, 1]
-            a = h + ir.SENSOR_HEADINGS[s]
+            ox = x + c * IR_POSITIONS_M[s, 0] - sn * IR_POSITIONS_M[s, 1]
+            oy = y + sn * IR_POSITIONS_M[s, 0] + c * IR_POSITIONS_M[s, 1]
+            a = h + IR_HEADINGS_RAD[s]
             hit = rec.ir[i][r][s] > 1.2 * ir.LOOKUP_VALUE[-1]       # clearly above the no-object floor
             ax.plot([ox, ox + dist[s] * np.cos(a)], [oy, oy + dist[s] * np.sin(a)],
                     color="tab:purple" if hit else "0.8", lw=1.0 if hit else 0.5)
@@ -56,7 +57,7 @@ def _frame_artist(ax, rec, i, radius, labels):
                  + (f"  [{verdicts[-1]}]" if verdicts else ""), fontsize=8)
 
 
-def render_gif(rec, path: Path, radius: float = 0.0355, labels=("expert", "learner"), every: int = 1) -> None:
+def render_gif(rec, path: Path, radius: float = BODY_RADIUS_M, labels=("expert", "learner"), every: int = 1) -> None:
     fig, ax = plt.subplots(figsize=(4, 4), dpi=80)
     frames = range(0, len(rec.t), every)
     anim = FuncAnimation(fig, lambda i: _frame_artist(ax, rec, i, radius, labels), frames=frames)
@@ -65,7 +66,7 @@ def render_gif(rec, path: Path, radius: float = 0.0355, labels=("expert", "learn
     plt.close(fig)
 
 
-def render_strip(rec, path: Path, radius: float = 0.0355, labels=("expert", "learner"), n_frames: int = 6) -> None:
+def render_strip(rec, path: Path, radius: float = BODY_RADIUS_M, labels=("expert", "learner"), n_frames: int = 6) -> None:
     fig, axes = plt.subplots(1, n_frames, figsize=(2.6 * n_frames, 2.8), dpi=90)
     for ax, i in zip(axes, np.linspace(0, len(rec.t) - 1, n_frames).astype(int)):
         _frame_artist(ax, rec, i, radius, labels)

@@ -26,9 +26,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-N_IR = 8
-MAX_WHEEL_SPEED = 1000.0     # steps/s
-IR_MAX_RAW = 4095
+from .epuck import IR_MAX_RAW, MAX_WHEEL_SPEED, N_IR   # noqa: F401 (part of the contract)
 
 PLACE = "place"              # place(robot, pose): put a robot at a pose
 TRUE_POSES = "true_poses"    # poses(): ground-truth poses (simulators)

@@ -12,7 +12,8 @@ to wheel speeds, in motor steps/s:
   for a moment; it overrides everything else (thesis §4.1.2, C.1).
 
 Geometry of the sensors (headings) and the robot's drive (wheel radius, axle)
-are parameters, so the same code serves simulated and real e-pucks.
+come from ``controller.epuck``; the drive is a parameter, so the same code serves
+simulated and real e-pucks.
 """
 from __future__ import annotations
 
@@ -24,17 +25,16 @@ from numba import njit
 
 from . import rng as crng
 from .rng import fill_uniforms
+from .epuck import AXLE_M, IR_HEADINGS_RAD, MAX_WHEEL_SPEED, WHEEL_RADIUS_M, metres_per_step
 from .kernels import BEHAVIOUR_L, BEHAVIOUR_NONE, BEHAVIOUR_R
 
-# IR sensor headings, robot frame, CCW from forward (e-puck ps0..ps7; Webots proto).
-SENSOR_HEADINGS = np.radians([-17.2, -45.9, -90.0, -151.5, 151.2, 90.0, 45.8, 17.1])
 FRONT = (0, 1, 6, 7)        # the sensors whose readings trigger crash recovery (ps0, ps1, ps6, ps7)
 
 
 @dataclass(frozen=True)
 class ActionParams:
-    wheel_radius: float = 0.0205     # m
-    axle: float = 0.053              # m
+    wheel_radius: float = WHEEL_RADIUS_M
+    axle: float = AXLE_M
     ir_floor: float = 67.0           # raw count with nothing in range
     walk_speed: float = 0.035        # m/s
     walk_turn_max: float = 0.3       # rad/s, random-walk turn rate bound
@@ -52,7 +52,7 @@ class ActionParams:
 
 
 
-_COS, _SIN = np.cos(SENSOR_HEADINGS), np.sin(SENSOR_HEADINGS)
+_COS, _SIN = np.cos(IR_HEADINGS_RAD), np.sin(IR_HEADINGS_RAD)
 
 
 @njit(cache=True)
@@ -112,8 +112,8 @@ def _command(raw, behaviour, turn, walk_left, recovery_left, rng, u, dance_p, wa
             v, omega = -rec_speed, 0.0
         recovery_left[i] = max(recovery_left[i] - 1, 0)
         half = 0.5 * omega * axle
-        out[i, 0] = min(max((v - half) / per_step, -1000.0), 1000.0)
-        out[i, 1] = min(max((v + half) / per_step, -1000.0), 1000.0)
+        out[i, 0] = min(max((v - half) / per_step, -MAX_WHEEL_SPEED), MAX_WHEEL_SPEED)
+        out[i, 1] = min(max((v + half) / per_step, -MAX_WHEEL_SPEED), MAX_WHEEL_SPEED)
 
 
 class ActionModule:
@@ -131,7 +131,7 @@ class ActionModule:
                                 p.gain_bearing, p.gain_distance, p.search_turn])
         self._walk = np.array([p.walk_speed, p.walk_turn_max, *p.walk_change_s, p.tick_s])
         self._recovery = np.array([p.recovery_raw, p.recovery_speed, max(1, round(p.recovery_s / p.tick_s))])
-        self._drive = np.array([2.0 * math.pi * p.wheel_radius / 1000.0, p.axle])
+        self._drive = np.array([metres_per_step(p.wheel_radius), p.axle])
 
     def reset(self, robots=None) -> None:
         robots = slice(None) if robots is None else robots

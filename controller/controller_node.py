@@ -28,6 +28,7 @@ import numpy as np
 from . import messages as m
 from .agent import Agents
 from .behaviours import ActionParams
+from .epuck import MAX_WHEEL_SPEED
 from .bus import Refused, answer_brain_query, control_command, publisher, query_payload, reply_exception, reply_json
 from .inbox import Inbox, drained, guarded
 from .kernels import EVENT_L, EVENT_NULL, EVENT_R
@@ -36,7 +37,6 @@ from .topics import alive_key, robot_prefix, topic
 
 LETTERS = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
 OPS = ("configure", "reset_body", "hold", "events", "resync", "status", "stop")
-MAX_WHEEL = 1000
 
 
 def action_params_from_dict(data: dict) -> ActionParams:
@@ -196,7 +196,7 @@ class ControllerNode:
         if event:
             self.events.append((msg.seq, LETTERS[event], msg.t))
             self._pub["event"].put(m.encode(m.EVENT, msg.seq, msg.t, [event]))
-        command = np.clip(np.rint(wheels), -MAX_WHEEL, MAX_WHEEL).astype(int)
+        command = np.clip(np.rint(wheels), -MAX_WHEEL_SPEED, MAX_WHEEL_SPEED).astype(int)
         self._pub["wheels"].put(m.encode(m.WHEELS, msg.seq, msg.t, command))
 
     def _check_presence(self) -> None:

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .epuck import AXLE_M, MAX_WHEEL_SPEED, STEPS_PER_REVOLUTION, WHEEL_RADIUS_M
+
 DRIVE, TURN, DONE = "drive", "turn", "done"
 HOME, NEEDS_A_HAND = "home", "needs a hand"
 
@@ -28,10 +30,10 @@ def _wrap(angle: float) -> float:
 
 @dataclass(frozen=True)
 class HomingParams:
-    wheel_radius_m: float = 0.0205
-    axle_m: float = 0.053
-    steps_per_revolution: int = 1000
-    max_steps: float = 1000.0             # firmware clamp, steps/s (about 0.129 m/s)
+    wheel_radius_m: float = WHEEL_RADIUS_M
+    axle_m: float = AXLE_M
+    steps_per_revolution: int = STEPS_PER_REVOLUTION
+    max_steps: float = MAX_WHEEL_SPEED    # the contract's clamp, steps/s (about 0.129 m/s)
     cruise_steps: float = 700.0           # straight-line speed cap, leaving headroom to steer
     position_tolerance_m: float = 0.01
     heading_tolerance_rad: float = math.radians(5.0)

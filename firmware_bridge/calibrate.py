@@ -62,10 +62,10 @@ def sim_detection_gap() -> float:
     """The shell-to-shell gap (m) at which the simulator's e-puck, facing another head-on, reads the
     controller's threshold on its front sensors (noise-free, the partner reflecting as a wall)."""
     from controller.proximity import DEFAULT_THRESHOLD
+    from controller.epuck import BODY_RADIUS_M
     from sim_backend import ir
-    from sim_backend.epuck import EpuckGeometry
 
-    r = EpuckGeometry().body_radius
+    r = BODY_RADIUS_M
 
     def front(gap):
         poses = np.array([[[0.5, 0.5, 0.0], [0.5 + 2 * r + gap, 0.5, np.pi]]])

@@ -10,7 +10,7 @@ published firmware (``src/aseba_vm/skel_user.c``: no proximity, no motors: the b
 it); ``"exposed"`` (default) adds ``prox.horizontal[8]``, ``motor.left.target`` and
 ``motor.right.target`` after ``gyro``, as the build in docs/firmware-bridge.md does; a list of
 (name, size) pairs describes any other layout. Proximity words are refreshed from a simulated
-e-puck (``sim_backend``) before each read; the motor targets (steps/s, clipped to +-1000) drive it
+e-puck (``sim_backend``) before each read; the motor targets (steps/s, clipped to the firmware's +-1100) drive it
 in wall-clock time.
 
 Fault switches: ``lose_replies`` and ``garble`` (probability per reply), ``lose_next(n)``
@@ -29,12 +29,14 @@ from collections import Counter
 import can
 import numpy as np
 
+from controller.epuck import MOTOR_SPEED_LIMIT
 from sim_backend.backend import SimBackend
 
 from . import aseba
 from .can_transport import DEFAULT_NODE_ID, PROX, MOTOR_LEFT, MOTOR_RIGHT
 
 VM_VARIABLES_SIZE = 59 + 256
+E2_LIMIT = MOTOR_SPEED_LIMIT["e-puck2"]
 # e-puck2_main-processor src/aseba_vm/skel_user.c vmDescription, in order (NUM_COLOR_LED = NB_AXIS = 3,
 # VM_VARIABLES_ARG_SIZE = 32)
 STOCK_VARIABLES = (("_id", 1), ("event.source", 1), ("event.args", 32), ("_fwversion", 2), ("_productId", 1),
@@ -90,7 +92,7 @@ class CanEpuck2Emulator:
         if MOTOR_LEFT not in self.addresses or MOTOR_RIGHT not in self.addresses:
             return                                          # a stock VM: writes land in free memory, nothing moves
         left, right = self.addresses[MOTOR_LEFT][0], self.addresses[MOTOR_RIGHT][0]
-        self.speeds[:] = np.clip([self.memory[left], self.memory[right]], -1000, 1000)
+        self.speeds[:] = np.clip([self.memory[left], self.memory[right]], -E2_LIMIT, E2_LIMIT)
         self.body.set_wheel_speeds(self.speeds[None, :])
 
     def _refresh_proximity(self) -> None:

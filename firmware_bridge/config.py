@@ -13,13 +13,13 @@ from typing import Annotated, Literal
 import msgspec
 from msgspec import Meta
 
+from controller.epuck import AXLE_M, BODY_RADIUS_M, WHEEL_RADIUS_M
+
 MODELS = ("e-puck1", "e-puck2")
 TRANSPORTS = ("serial", "can")
 PERCEPTIONS = ("ir", "tof", "tracker")     # where a robot's proximity input comes from (firmware_bridge.perception)
 SHELLS = ("clear", "skirt")                # what the robot shows the others' IR (sim_backend.ir.REFLECTANCE)
 EMULATED = "emulated"              # a port that starts a firmware emulator (firmware_bridge.emulator)
-# the e-puck body: 71 mm across (Webots model table; docs/reference epuck.md, "Body"), as sim_backend/epuck.py
-BODY_RADIUS_M = 0.0355
 
 
 class ConfigError(ValueError):
@@ -54,8 +54,8 @@ class TransportTable(_Table):
 
 
 class CalibrationTable(_Table):
-    wheel_radius_m: _between(0.01, 0.03) = 0.0205
-    axle_m: _between(0.03, 0.08) = 0.053
+    wheel_radius_m: _between(0.01, 0.03) = WHEEL_RADIUS_M
+    axle_m: _between(0.03, 0.08) = AXLE_M
     ir_baseline: Annotated[tuple[Count, ...], Meta(min_length=8, max_length=8)] | None = None
     # ((gap_m, counts), ...) of another e-puck at known gaps, and the counts at the simulator's detection
     # gap (python -m firmware_bridge calibrate --partner)

@@ -41,6 +41,7 @@ import tty
 
 import numpy as np
 
+from controller.epuck import MOTOR_SPEED_LIMIT
 
 from . import protocol as p
 from .emulated_world import EmulatedWorld
@@ -128,7 +129,8 @@ class Epuck1Emulator:
 
     def _set_speed(self, left: int, right: int) -> None:
         self._catch_up()
-        self.speeds[:] = np.clip([left, right], -1000, 1000)
+        limit = MOTOR_SPEED_LIMIT[self.model]
+        self.speeds[:] = np.clip([left, right], -limit, limit)
         self.world.set_speeds(self.robot, *((0.0, 0.0) if self.stuck_wheels else self.speeds))
 
     def _proximity(self) -> np.ndarray:

@@ -27,9 +27,9 @@ from collections import deque
 import numpy as np
 
 from controller.backend import IR_MAX_RAW, N_IR
+from controller.epuck import EpuckGeometry
 from controller.proximity import DEFAULT_THRESHOLD
 from sim_backend import ir
-from sim_backend.epuck import EpuckGeometry
 
 SOURCES = ("ir", "tof", "tracker")
 NOTHING = float(ir.raw_from_distance(np.inf, 0.0))       # the table's floor: what a sensor reads with nothing near

@@ -7,9 +7,9 @@ import numpy as np
 
 from controller import rng
 from controller.backend import ADD_REMOVE, DETERMINISTIC, N_IR, PLACE, TRUE_POSES, Backend
+from controller.epuck import EpuckGeometry
 
 from . import ir
-from .epuck import EpuckGeometry
 from .world import World
 
 

@@ -4,7 +4,8 @@ Model (Webots e-puck, see the shared reference ``epuck.md`` section 1.5):
 
 * Geometry. Eight sensors, ps0 front-right clockwise to ps7 front-left, at
   the positions and headings of the Webots ``E-puck.proto`` (robot frame:
-  x forward, y left, headings in radians counter-clockwise from forward).
+  x forward, y left, headings in radians counter-clockwise from forward;
+  stated in ``controller.epuck``).
   The sensors sit about 4 mm inside the 35.5 mm body radius.
 * One ray per sensor (Webots' default for the e-puck sensor, whose aperture
   is only 0.1 rad). The ray starts at the sensor and goes along its heading;
@@ -43,23 +44,10 @@ import math
 import numpy as np
 from numba import njit
 
-from controller.backend import IR_MAX_RAW, N_IR
+from controller.epuck import IR_HEADINGS_RAD as SENSOR_HEADINGS, IR_MAX_RAW, IR_POSITIONS_M as SENSOR_POSITIONS, N_IR
+from controller.epuck import TOF_POSITION_M as TOF_POSITION, frozen_array as _frozen
 from controller.rng import gaussian
 
-
-def _frozen(values) -> np.ndarray:
-    a = np.array(values, dtype=np.float64)
-    a.setflags(write=False)
-    return a
-
-
-# Webots E-puck.proto, ps0..ps7 (metres, robot frame x forward / y left).
-SENSOR_POSITIONS = _frozen([
-    (0.030, -0.010), (0.022, -0.025), (0.000, -0.031), (-0.030, -0.015),
-    (-0.030, 0.015), (0.000, 0.031), (0.022, 0.025), (0.030, 0.010)])
-# Headings derived from the proto rotations (radians CCW from forward).
-SENSOR_HEADINGS = _frozen(np.deg2rad(
-    [-17.2, -45.9, -90.0, -151.5, 151.2, 90.0, 45.8, 17.1]))
 
 # Webots E-puckDistanceSensor.proto lookupTable: distance, value, noise.
 LOOKUP_DISTANCE_M = _frozen(
@@ -80,7 +68,6 @@ MAX_RANGE_M = 0.07          # the table's last row
 # obstacle.
 REFLECTANCE = {"skirt": 1.0, "clear": 0.2}
 
-assert SENSOR_POSITIONS.shape == (N_IR, 2) and SENSOR_HEADINGS.shape == (N_IR,)
 assert np.all(np.diff(LOOKUP_VALUE) < 0)    # monotone, so invertible
 
 
@@ -248,8 +235,7 @@ def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M, reflec
     return out
 
 
-# e-puck2's VL53L0X time-of-flight sensor looks straight ahead from the front of the body.
-TOF_POSITION, TOF_UNIT = _frozen([(0.035, 0.0)]), _frozen([(1.0, 0.0)])
+TOF_UNIT = _frozen([(1.0, 0.0)])           # the time-of-flight ray looks straight ahead
 TOF_MAX_RANGE_M = 2.0       # VL53L0X default ranging mode, about 2 m
 
 

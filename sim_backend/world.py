@@ -26,7 +26,7 @@ import pymunk
 import pymunk.batch as pb
 from numba import njit
 
-from .epuck import EpuckGeometry
+from controller.epuck import EpuckGeometry
 
 _READ = pb.BodyFields.BODY_ID | pb.BodyFields.ANGLE | pb.BodyFields.POSITION | pb.BodyFields.VELOCITY \
     | pb.BodyFields.ANGULAR_VELOCITY

@@ -6,7 +6,7 @@ import pytest
 
 from sim_backend import ir
 from sim_backend.backend import SimBackend
-from sim_backend.epuck import EpuckGeometry
+from controller.epuck import EpuckGeometry
 from sim_backend.world import ARENAS_PER_SPACE
 
 G = EpuckGeometry()
