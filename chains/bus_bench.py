@@ -22,9 +22,9 @@ def _robot(endpoint, samples, period_s, results):
 
     import zenoh
 
-    from controller import messages as m
-    from controller.bus import publisher, session_config
-    from controller.topics import alive_key, robot_prefix, topic
+    from controller.bus import messages as m
+    from controller.bus.session import publisher, session_config
+    from controller.bus.topics import alive_key, robot_prefix, topic
 
     prefix = robot_prefix(ROBOT)
     arrived = queue.Queue()
@@ -56,7 +56,7 @@ def _robot(endpoint, samples, period_s, results):
 def measure(samples: int = 2000, period_s: float = 0.005, warmup: int = 100) -> dict:
     import zenoh
 
-    from controller.bus import session_config
+    from controller.bus.session import session_config
 
     from .bus_stack import free_endpoint
     from .nodes import controller_main

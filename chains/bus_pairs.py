@@ -13,8 +13,8 @@ import dataclasses
 from contextlib import contextmanager
 
 from controller import state_io
-from controller.bus import BrainServiceError
-from controller.remote import BusError
+from controller.bus.session import BrainServiceError
+from controller.bus.remote import BusError
 from controller.state import NeuralState
 
 from .pair import (PAIR_BRAIN, TICK_S, PairConfig, PairRun, agent_layout, finish_runs, in_process_only,

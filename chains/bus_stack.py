@@ -7,7 +7,7 @@ clients, which the hub routes for. They are all stopped at the end, also on Ctrl
 SIGTERM first, then SIGKILL for anything still alive; a node also exits when its parent dies.
 
 Over a secured router (``clients``: a folder of one Zenoh client config per user, written by
-``python -m controller.bus_security lab-files``; docs/bus-security.md) there is no hub: the
+``python -m controller.bus.security lab-files``; docs/bus-security.md) there is no hub: the
 experiment and every node are clients of that router, each logged in as its own user.
 """
 from __future__ import annotations
@@ -20,11 +20,11 @@ import socket
 import time
 from pathlib import Path
 
-from controller import messages as m
+from controller.bus import messages as m
 from controller import state_io
-from controller.bus import BrainServiceError, get_brain, request, request_json, set_brain
-from controller.remote import STEP, BusBackend, BusError, node_key, split_records
-from controller.topics import alive_key, topic
+from controller.bus.session import BrainServiceError, get_brain, request, request_json, set_brain
+from controller.bus.remote import STEP, BusBackend, BusError, node_key, split_records
+from controller.bus.topics import alive_key, topic
 
 from . import nodes as nodes_module
 from .observer_node import control_key
@@ -49,12 +49,12 @@ def secured_clients(folder, users) -> Path:
     missing = [f"{u}.json5" for u in ("experiment", "controller", *users) if not (folder / f"{u}.json5").is_file()]
     if missing:
         raise ValueError(f"{folder}: no client config {', '.join(missing)} (write them with "
-                         "python -m controller.bus_security lab-files; docs/bus-security.md)")
+                         "python -m controller.bus.security lab-files; docs/bus-security.md)")
     return folder
 
 
 def client_file_config(folder: Path, user: str):
-    from controller.bus_security import load_config
+    from controller.bus.security import load_config
     return load_config(folder / f"{user}.json5")
 
 
@@ -71,7 +71,7 @@ class BusStack:
                  timeout: float = 30.0, clients=None):
         import zenoh
 
-        from controller.bus import session_config
+        from controller.bus.session import session_config
 
         self.timeout, self.robot_node = timeout, robot_node
         self.clients = secured_clients(clients, [user_of(spec[4]) for spec in nodes]) if clients else None

@@ -26,7 +26,7 @@ def add_bus_flag(parser, lab: bool = False) -> None:
         parser.add_argument("--zenoh-clients", metavar="DIR",
                             help="with --bus or --lab: run over a secured router (TLS, passwords, access control); "
                                  "DIR holds each user's client config, written by "
-                                 "`python -m controller.bus_security lab-files` (docs/bus-security.md)")
+                                 "`python -m controller.bus.security lab-files` (docs/bus-security.md)")
 
 
 RESUMABLE = ("chain", "long-chain", "thesis")
@@ -131,7 +131,7 @@ def check_zenoh_clients(args) -> None:
                          "secured router)")
     import zenoh
 
-    from controller.bus_security import SecurityConfigError
+    from controller.bus.security import SecurityConfigError
 
     from .bus_stack import client_file_config, secured_clients
     try:
@@ -151,7 +151,7 @@ def brain_command(args) -> int:
     import zenoh
 
     from controller import state_io
-    from controller.bus import BrainServiceError, get_brain, one_brain_key, session_config, set_brain
+    from controller.bus.session import BrainServiceError, get_brain, one_brain_key, session_config, set_brain
     from controller.state import StateError
 
     if not args.connect and not args.zenoh_config:
@@ -176,7 +176,7 @@ def brain_command(args) -> int:
             raise SystemExit(f"error: {exc}") from None
     try:
         if args.zenoh_config:
-            from controller.bus_security import SecurityConfigError, load_config
+            from controller.bus.security import SecurityConfigError, load_config
             try:
                 config = load_config(args.zenoh_config)
             except SecurityConfigError as exc:
@@ -383,7 +383,7 @@ def interrupted(args) -> str:
 
 def lab_and_bus_failures() -> tuple:
     """What stops a --bus or --lab run midway: a node that no longer answers, a robot that needs a hand."""
-    from controller.remote import BusError
+    from controller.bus.remote import BusError
 
     from .lab_pairs import LabError
     return BusError, LabError

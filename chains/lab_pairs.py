@@ -21,13 +21,13 @@ import time
 
 import numpy as np
 
-from controller import messages as m
+from controller.bus import messages as m
 from controller import state_io
-from controller.bus import publisher
+from controller.bus.session import publisher
 from controller.homing import HOME, home
 from controller.network import dancer_network
 from controller.state import NeuralState
-from controller.topics import alive_key, topic
+from controller.bus.topics import alive_key, topic
 
 from . import nodes
 from .bus_stack import BusStack

@@ -20,9 +20,9 @@ def _session(connect, listen=(), mode="client", zenoh_config=None):
     describes (a secured lab: TLS, user/password; docs/bus-security.md)."""
     import zenoh
 
-    from controller.bus import session_config
+    from controller.bus.session import session_config
     if zenoh_config:
-        from controller.bus_security import load_config
+        from controller.bus.security import load_config
         return zenoh.open(load_config(zenoh_config))
     return zenoh.open(session_config(mode=mode, connect=list(connect), listen=list(listen)))
 
@@ -42,7 +42,7 @@ def world_main(connect, name: str, seeds, pair_config: dict | None = None, paren
     """A simulated world of one arena per seed (chains.pair.make_world), served as robot node ``name``."""
     import time
 
-    from controller.remote import RobotNode
+    from controller.bus.remote import RobotNode
 
     from .pair import PairConfig, make_world
 
@@ -54,7 +54,7 @@ def world_main(connect, name: str, seeds, pair_config: dict | None = None, paren
         node = RobotNode(session, rebuild({"seeds": seeds, **(pair_config or {})}), name, rebuild=rebuild,
                          stream_period_s=stream_period_s, step_timeout=step_timeout)
         try:
-            from controller.topics import alive_key
+            from controller.bus.topics import alive_key
             token = session.liveliness().declare_token(alive_key("world", name))
             while not should_stop():
                 time.sleep(0.05)
@@ -71,11 +71,11 @@ def lab_main(connect, lab_path: str, clock_scale: float = 1.0, camera_seed: int 
     camera over their shared world, publishing detection frames for the tracker node."""
     import time
 
-    from controller.bus import publisher
-    from controller.remote import RobotNode
-    from controller.topics import alive_key
+    from controller.bus.session import publisher
+    from controller.bus.remote import RobotNode
+    from controller.bus.topics import alive_key
     from firmware_bridge.config import load_lab
-    from firmware_bridge.detections import encode_frame
+    from controller.detections import encode_frame
     from firmware_bridge.lab import open_lab, watch_tracked_poses
     from firmware_bridge.tracker_node import detections_key
 
@@ -112,7 +112,7 @@ def lab_main(connect, lab_path: str, clock_scale: float = 1.0, camera_seed: int 
 
 def tracker_main(connect, lab_path: str, parent: int | None = None, zenoh_config=None) -> None:
     """The tracker node for a lab's markers (firmware_bridge.tracker_node)."""
-    from controller.topics import alive_key
+    from controller.bus.topics import alive_key
     from firmware_bridge.config import load_lab
     from firmware_bridge.tracker_node import TrackerNode
 
@@ -132,7 +132,7 @@ def tracker_main(connect, lab_path: str, parent: int | None = None, zenoh_config
 def controller_main(connect, robot_id: str, arena: str | None = None, lockstep: bool = True,
                     stale_s: float = 1.0, parent: int | None = None, zenoh_config=None, hold: bool = False) -> None:
     """``hold``: start without driving the robot until the experiment configures and releases it (a lab)."""
-    from controller.controller_node import ControllerNode
+    from controller.bus.controller_node import ControllerNode
 
     should_stop = _stopper(parent)
     with _session(connect, zenoh_config=zenoh_config) as session:
@@ -186,7 +186,7 @@ def main(argv) -> int:
         parser.error("give the router's endpoint with --connect, or a Zenoh config with --zenoh-config")
     import zenoh
 
-    from controller.bus_security import SecurityConfigError
+    from controller.bus.security import SecurityConfigError
     from firmware_bridge.config import ConfigError
     try:
         _run_node(args)

@@ -18,10 +18,10 @@ import time
 
 import numpy as np
 
-from controller import messages as m
-from controller.bus import Refused, control_command, publisher, query_payload, reply_exception, reply_json
-from controller.inbox import Inbox, drained, guarded
-from controller.topics import alive_key, topic
+from controller.bus import messages as m
+from controller.bus.session import Refused, control_command, publisher, query_payload, reply_exception, reply_json
+from controller.bus.inbox import Inbox, drained, guarded
+from controller.bus.topics import alive_key, topic
 
 from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
 

@@ -5,7 +5,7 @@ sercom v2, the serial link with the Bluetooth quirks and reconnection with backo
 HardwareBackend with its wheel watchdog (`backend.py`), e-puck2 over CAN through Aseba
 (`aseba.py`, `can_transport.py`), firmware emulators on a pty and on python-can's virtual bus
 (`emulator.py`, `can_emulator.py`, `emulated_world.py`), lab and robot configs (`config.py`,
-`lab.py`), overhead-pose tracking (`detections.py`, `tracker.py`, `tracker_node.py`,
+`lab.py`), overhead-pose tracking (`tracker.py`, `tracker_node.py`,
 `aruco_tracker.py`), and `python -m firmware_bridge probe|calibrate` (`cli.py`, `calibrate.py`).
 docs/firmware-bridge.md, docs/tracking.md, docs/lab.md.
 """

@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from .detections import encode_frame
+from controller.detections import encode_frame
 from .tracker_node import detections_key
 
 INSTALL_HINT = "aruco_tracker: OpenCV with ArUco is not installed: pip install .[camera]"
@@ -128,7 +128,7 @@ def main(argv=None) -> int:
         return 2
     import zenoh
 
-    from controller.bus import session_config
+    from controller.bus.session import session_config
 
     camera = cv2.VideoCapture(int(args.camera) if args.camera.isdigit() else args.camera)
     if not camera.isOpened():

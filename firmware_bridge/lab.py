@@ -69,7 +69,7 @@ def watch_tracked_poses(session, backend: HardwareBackend, lab: LabConfig) -> li
     subscriptions are returned; they end with the session)."""
     if "tracker" not in backend.perception:
         return []
-    from controller.topics import robot_prefix
+    from controller.bus.topics import robot_prefix
 
     world = backend.emulated_world
     backend.tracked = TrackedProximity(len(lab.robots), lab_arena_size(lab), None if world is None else world.now)

@@ -159,8 +159,8 @@ class TrackedProximity:
 
 def subscribe_tracked(session, tracked: TrackedProximity, prefixes) -> list:
     """Feed ``tracked`` from the tracker's pose topics (one per robot prefix, in robot order)."""
-    from controller import messages as m
-    from controller.topics import topic
+    from controller.bus import messages as m
+    from controller.bus.topics import topic
 
     def on_pose(robot, sample):
         try:

@@ -1,6 +1,6 @@
 """The tracker node: detection frames in, filtered POSE messages and tracking status out (docs/tracking.md).
 
-    subscribes  epuck/<arena>/tracker/detections   detection frames (firmware_bridge.detections)
+    subscribes  epuck/<arena>/tracker/detections   detection frames (controller.detections)
     publishes   epuck/<arena>/<robot>/pose          POSE message per robot per frame (not while lost)
                 epuck/<arena>/<robot>/tracking      UTF-8 JSON status, on change and every status period
 
@@ -23,9 +23,9 @@ import sys
 import threading
 import time
 
-from controller import messages
+from controller.bus import messages
 
-from .detections import DetectionError, decode_frame
+from controller.detections import DetectionError, decode_frame
 from .tracker import LOST, PoseTracker, TrackerParams
 
 log = logging.getLogger("firmware_bridge.tracker_node")
@@ -69,7 +69,7 @@ class TrackerNode:
         self._clock = None                  # (newest capture time, wall time it arrived)
         octet = zenoh.Encoding.APPLICATION_OCTET_STREAM
         # poses feed the reward observer and status changes are rare: block rather than drop under a burst
-        # of load (as the lockstep publishers of controller.bus do); both are small, so blocking is brief
+        # of load (as the lockstep publishers of controller.bus.session do); both are small, so blocking is brief
         block = zenoh.CongestionControl.BLOCK
         self._pose = {r: session.declare_publisher(robot_key(arena, r, "pose"), encoding=octet, express=True,
                                                    congestion_control=block) for r in self._seq}
@@ -177,7 +177,7 @@ def main(argv=None) -> int:
         return 2
     import zenoh
 
-    from controller.bus import session_config
+    from controller.bus.session import session_config
 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firmware_bridge.detections import Detection
+from controller.detections import Detection
 
 
 @dataclass(frozen=True)

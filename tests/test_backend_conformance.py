@@ -35,8 +35,8 @@ def bus_remote():
 
     import zenoh
 
-    from controller.bus import session_config
-    from controller.remote import BusBackend, RobotNode
+    from controller.bus.session import session_config
+    from controller.bus.remote import BusBackend, RobotNode
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

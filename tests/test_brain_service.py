@@ -9,7 +9,7 @@ import pytest
 zenoh = pytest.importorskip("zenoh")
 
 from controller.brain import Brain  # noqa: E402
-from controller.bus import BrainService, BrainServiceError, brain_key, get_brain, session_config, set_brain  # noqa: E402
+from controller.bus.session import BrainService, BrainServiceError, brain_key, get_brain, session_config, set_brain  # noqa: E402
 from controller.state_io import from_bytes  # noqa: E402
 
 

@@ -22,11 +22,11 @@ from chains.cli import main  # noqa: E402
 from chains.nodes import world_main  # noqa: E402
 from chains.pair import PairConfig, run_pairs  # noqa: E402
 from chains.schemas import validate  # noqa: E402
-from controller import messages as m  # noqa: E402
+from controller.bus import messages as m  # noqa: E402
 from controller import state_io  # noqa: E402
-from controller.bus import BrainServiceError, get_brain, session_config, set_brain  # noqa: E402
-from controller.controller_node import ControllerNode  # noqa: E402
-from controller.topics import alive_key, robot_prefix, topic  # noqa: E402
+from controller.bus.session import BrainServiceError, get_brain, session_config, set_brain  # noqa: E402
+from controller.bus.controller_node import ControllerNode  # noqa: E402
+from controller.bus.topics import alive_key, robot_prefix, topic  # noqa: E402
 
 
 def _summary(path):
@@ -236,7 +236,7 @@ def test_a_node_runs_on_its_own_from_the_command_line_and_stops_on_sigterm():
 def test_the_plain_lab_router_config_parses_and_opens_a_router_on_loopback():
     from pathlib import Path
 
-    from controller.bus_security import load_config
+    from controller.bus.security import load_config
 
     path = Path(__file__).parent.parent / "hw_configs" / "zenoh" / "router-plain.json5"
     endpoint = free_endpoint()

@@ -1,7 +1,7 @@
 """The secured lab bus over loopback: TLS + user/password + access control (docs/bus-security.md).
 
 The router is the shipped example config (hw_configs/zenoh/router.json5) run by
-``python -m controller.bus_security router`` in its own process, with test
+``python -m controller.bus.security router`` in its own process, with test
 certificates (made with the openssl CLI) and random passwords in a tmp dir;
 only its listen endpoint is changed to a free loopback port. Multicast scouting
 is off everywhere.
@@ -23,8 +23,8 @@ import pytest
 zenoh = pytest.importorskip("zenoh")
 
 from controller.brain import Brain  # noqa: E402
-from controller.bus import BrainService, BrainServiceError, brain_key, get_brain, session_config, set_brain  # noqa: E402
-from controller.bus_security import (  # noqa: E402
+from controller.bus.session import BrainService, BrainServiceError, brain_key, get_brain, session_config, set_brain  # noqa: E402
+from controller.bus.security import (  # noqa: E402
     RobotNodeUser, SecurityConfigError, bus_acl, client_config, lab_acl, load_config, router_config,
     write_router_config)
 from controller.state_io import from_bytes  # noqa: E402
@@ -84,9 +84,9 @@ def lab(tmp_path_factory):
 
 @contextmanager
 def router_process(config, *args):
-    """``python -m controller.bus_security router --config CONFIG ARGS`` in its own process while the block
+    """``python -m controller.bus.security router --config CONFIG ARGS`` in its own process while the block
     runs (yields its log); then SIGTERM, and it must exit 0 (it closes its session)."""
-    router = subprocess.Popen([sys.executable, "-m", "controller.bus_security", "router", "--config", str(config),
+    router = subprocess.Popen([sys.executable, "-m", "controller.bus.security", "router", "--config", str(config),
                                *args], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ready, log = threading.Event(), []
 
@@ -385,7 +385,7 @@ def test_unusable_settings_are_refused_clearly(call, why):
 
 
 def test_lab_files_writes_a_loadable_router_config_and_a_client_config_per_user(tmp_path, capsys):
-    from controller.bus_security import main, world_acl
+    from controller.bus.security import main, world_acl
     out = tmp_path / "sim"
     assert main(["lab-files", "--world", "2", "--connect", "tls/127.0.0.1:7447", "--out", str(out)]) == 0
     router = load_config(out / "router.json5")

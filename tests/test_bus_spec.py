@@ -24,12 +24,12 @@ zenoh = pytest.importorskip("zenoh")
 
 from chains import observer_node  # noqa: E402
 from chains.bus_stack import free_endpoint  # noqa: E402
-from controller import controller_node, remote, topics  # noqa: E402
-from controller import messages as m  # noqa: E402
+from controller.bus import controller_node, remote, topics  # noqa: E402
+from controller.bus import messages as m  # noqa: E402
 from chains.observer_node import ObserverNode  # noqa: E402
 from controller.backend import Backend  # noqa: E402
-from controller.bus import ERROR_CODES, error_of, first_reply, reply_exception, request, session_config  # noqa: E402
-from controller.remote import RobotNode  # noqa: E402
+from controller.bus.session import ERROR_CODES, error_of, first_reply, reply_exception, request, session_config  # noqa: E402
+from controller.bus.remote import RobotNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 CLIENT = ROOT / "examples" / "bus_client.py"
@@ -96,9 +96,9 @@ def test_the_description_names_every_service_op_topic_role_and_error_code():
 
 
 def test_the_docs_ship_the_package_description_and_name_it():
-    assert (ROOT / "docs" / "bus-messages.json").read_bytes() == (ROOT / "controller" / "bus_messages.json").read_bytes()
+    assert (ROOT / "docs" / "bus-messages.json").read_bytes() == (ROOT / "controller" / "bus" / "messages.json").read_bytes()
     doc = (ROOT / "docs" / "bus.md").read_text()
-    for name in ("controller/bus_messages.json", "docs/bus-messages.json", "examples/bus_client.py"):
+    for name in ("controller/bus/messages.json", "docs/bus-messages.json", "examples/bus_client.py"):
         assert name in doc
     for code in ERROR_CODES:
         assert f"`{code}`" in doc, code

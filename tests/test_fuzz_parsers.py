@@ -6,7 +6,7 @@ valid inputs round-trip. Explicit max_examples per test; in all 5,300 generated 
 
   protocol.py binary      parse_proximity 400, parse_steps 200, sercom v2 packet 300, parse_version 200
   ASCII replies           arbitrary bytes 500, near-valid lines 400, round trips 300
-  controller/messages.py  arbitrary bytes 500, mutated messages 400, round trips 400
+  controller/bus/messages.py  arbitrary bytes 500, mutated messages 400, round trips 400
   controller/state_io.py  arbitrary bytes 200, mutated archives 300, crafted manifests 200
   firmware_bridge/config  robot files 600, lab files 400
 """
@@ -23,7 +23,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from controller import messages as m
+from controller.bus import messages as m
 from controller import state_io
 from controller.brain import Brain
 from controller.state import StateError
@@ -152,7 +152,7 @@ def test_ascii_round_trips(prox, left, right):
     p.parse_ascii_ack(b"d\r\n", "D")
 
 
-# ---- controller/messages.py -------------------------------------------------------------------
+# ---- controller/bus/messages.py -------------------------------------------------------------------
 def values_for(kind):
     return {
         m.IR: st.lists(st.integers(0, 65535), min_size=8, max_size=8),

@@ -54,7 +54,7 @@ def test_a_bad_lab_config_is_one_line_and_leaves_no_folder(tmp_path, experiment,
 @pytest.mark.parametrize("flags, expected", [
     (["--zenoh-clients", "{dir}"], "--zenoh-clients needs --bus or --lab"),
     (["--bus", "--zenoh-clients", "{dir}"], "no client config experiment.json5, controller.json5, world.json5, "
-                                            "observer.json5 (write them with python -m controller.bus_security lab-files"),
+                                            "observer.json5 (write them with python -m controller.bus.security lab-files"),
     (["--lab", str(EMULATED / "lab.toml"), "--zenoh-clients", "{dir}"], "no client config experiment.json5, "
                                                                         "controller.json5, lab.json5, tracker.json5"),
 ])
@@ -71,7 +71,7 @@ def test_a_bad_zenoh_clients_folder_is_one_line_and_leaves_no_folder(tmp_path, f
 def test_an_unreachable_secured_router_is_one_line(tmp_path):
     """Client configs that load, but no router answers: refused before any node is started."""
     from chains.cli import main
-    from controller.bus_security import client_config_dict
+    from controller.bus.security import client_config_dict
     (tmp_path / "ca.crt").write_text("")
     for user in ("experiment", "controller", "world", "observer"):
         (tmp_path / f"{user}.json5").write_text(__import__("json").dumps(

@@ -4,7 +4,7 @@ import struct
 import numpy as np
 import pytest
 
-from controller import messages as m
+from controller.bus import messages as m
 
 
 def test_round_trips_and_layout():

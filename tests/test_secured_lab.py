@@ -2,8 +2,8 @@
 access-control router, every node logged in as its own user and publishing as it really does
 (declared publishers, lockstep step services, control queries, liveliness tokens).
 
-The router is ``python -m controller.bus_security router`` in its own process with the files that
-``python -m controller.bus_security lab-files`` writes (router.json5, credentials.txt, one client config
+The router is ``python -m controller.bus.security router`` in its own process with the files that
+``python -m controller.bus.security lab-files`` writes (router.json5, credentials.txt, one client config
 per user) and test certificates made with openssl; only loopback, multicast scouting off.
 """
 import json
@@ -17,8 +17,8 @@ zenoh = pytest.importorskip("zenoh")
 from chains.cli import main  # noqa: E402
 from chains.lab_pairs import lab_stack, run_pairs_lab  # noqa: E402
 from chains.pair import PairConfig  # noqa: E402
-from controller.bus import publisher  # noqa: E402
-from controller.bus_security import (  # noqa: E402
+from controller.bus.session import publisher  # noqa: E402
+from controller.bus.security import (  # noqa: E402
     OPERATIONS, RobotNodeUser, bus_acl, load_config, router_config, write_lab_files)
 from tests.test_bus_security import OPENSSL, free_port, make_ca, make_cert, router_process  # noqa: E402
 

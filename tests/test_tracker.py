@@ -18,10 +18,10 @@ import zenoh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controller import messages
-from controller.bus import session_config
+from controller.bus import messages
+from controller.bus.session import session_config
 from firmware_bridge import aruco_tracker, tracker_node
-from firmware_bridge.detections import HEADER, RECORD, Detection, DetectionError, decode_frame, encode_frame
+from controller.detections import HEADER, RECORD, Detection, DetectionError, decode_frame, encode_frame
 from firmware_bridge.tracker import COASTING, LOST, TRACKING, PoseTracker, TrackerParams, wrap
 from firmware_bridge.tracker_node import TrackerNode, detections_key
 from sim_backend.backend import SimBackend

@@ -12,7 +12,7 @@ import traceback
 
 import zenoh
 
-from .bus import reply_exception
+from .session import reply_exception
 
 
 class Inbox:

@@ -19,11 +19,11 @@ import time
 
 import zenoh
 
-from .backend import NotSupported
+from ..backend import NotSupported
 from .messages import MessageError, description
-from .state import StateError
+from ..state import StateError
 
-ERROR_CODES = description()["replies"]["error"]["codes"]      # code -> meaning (controller/bus_messages.json)
+ERROR_CODES = description()["replies"]["error"]["codes"]      # code -> meaning (controller/bus/messages.json)
 
 
 class Refused(ValueError):

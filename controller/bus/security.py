@@ -13,9 +13,9 @@ Every lab node is a Zenoh *client* of one router; the router enforces
   from one without, a *get*, so both are reserved to it), only the controller
   may serve it, and a robot node may publish only the ``ir`` of the robots it serves.
 
-Run the router: ``python -m controller.bus_security router --config hw_configs/zenoh/router.json5``.
+Run the router: ``python -m controller.bus.security router --config hw_configs/zenoh/router.json5``.
 Write a lab's router config, credentials and one client config per user:
-``python -m controller.bus_security lab-files --arena lab --robot epuck-3 --robot epuck-7
+``python -m controller.bus.security lab-files --arena lab --robot epuck-3 --robot epuck-7
 --connect tls/192.0.2.10:7447 --out DIR``.
 """
 from __future__ import annotations
@@ -33,7 +33,7 @@ from pathlib import Path
 
 import zenoh
 
-from .bus import session_config
+from .session import session_config
 
 TLS = "transport/link/tls"
 USRPWD = "transport/auth/usrpwd"
@@ -319,7 +319,7 @@ def run_router(config: zenoh.Config, stop: threading.Event | None = None) -> Non
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m controller.bus_security", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m controller.bus.security", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     router = sub.add_parser("router", help="run the lab's secured Zenoh router")
     router.add_argument("--config", required=True, help="router JSON5 file (hw_configs/zenoh/router.json5)")

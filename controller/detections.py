@@ -20,7 +20,7 @@ import math
 import struct
 from dataclasses import dataclass
 
-from controller.messages import unpack_header
+from .bus.messages import unpack_header
 
 MAGIC = b"ET"
 VERSION = 1

@@ -12,7 +12,7 @@ followed by the body of its type. Decoding checks magic, version, type and lengt
 MessageError with the reason; nothing is decoded from a malformed message. The neural state
 (brain get/set) travels as a neural-state archive (docs/state-format.md), not as one of these.
 
-controller/bus_messages.json describes these layouts, the binary requests, the replies and the error
+controller/bus/messages.json describes these layouts, the binary requests, the replies and the error
 codes for tools (``description()``); tests/test_bus_spec.py keeps it equal to the packers here.
 """
 from __future__ import annotations
@@ -41,8 +41,8 @@ NAMES = {IR: "ir", WHEELS: "wheels", POSE: "pose", DA: "da", EVENT: "event"}
 
 @cache
 def description() -> dict:
-    """The machine-readable bus description shipped in the package (controller/bus_messages.json)."""
-    return json.loads(resources.files(__package__).joinpath("bus_messages.json").read_text(encoding="utf-8"))
+    """The machine-readable bus description shipped in the package (controller/bus/messages.json)."""
+    return json.loads(resources.files(__package__).joinpath("messages.json").read_text(encoding="utf-8"))
 
 
 class MessageError(ValueError):

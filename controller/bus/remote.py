@@ -12,7 +12,7 @@ Node-level services (queryables), for a node named N (docs/bus.md, "Robot node")
     epuck/node/N/reset     <- JSON {"place": [[robot, x, y, heading], ...], "stop": true}; reply {"ok": true}
     epuck/node/N/configure <- JSON handed to the node's ``rebuild`` (a new simulated world); reply {"ok": true}
 
-A refusal is an error reply in the bus's one format (controller.bus.reply_error, docs/bus.md).
+A refusal is an error reply in the bus's one format (controller.bus.session.reply_error, docs/bus.md).
 
 Per robot it also speaks the robot topics (``epuck/<arena>/<robot>/ir|pose|wheels``) and holds
 the liveliness token ``epuck/alive/robot/<arena>/<robot>``:
@@ -24,7 +24,7 @@ the liveliness token ``epuck/alive/robot/<arena>/<robot>``:
 - **wall clock** (``stream_period_s``): every period, publish every robot's IR (and pose);
   apply each WHEELS message as it arrives.
 
-Everything is handled by one thread in arrival order (controller.inbox), so a wheel command
+Everything is handled by one thread in arrival order (controller.bus.inbox), so a wheel command
 always lands before a later advance: a simulated world stays deterministic over the bus.
 """
 from __future__ import annotations
@@ -39,8 +39,8 @@ import numpy as np
 import zenoh
 
 from . import messages as m
-from .backend import DETERMINISTIC, PLACE, TRUE_POSES, Backend, NotSupported
-from .bus import error_of, first_reply, publisher, query_payload, reply_error, reply_exception
+from ..backend import DETERMINISTIC, PLACE, TRUE_POSES, Backend, NotSupported
+from .session import error_of, first_reply, publisher, query_payload, reply_error, reply_exception
 from .inbox import Inbox, guarded
 from .topics import alive_key, robot_prefix, topic
 

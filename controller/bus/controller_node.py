@@ -3,7 +3,7 @@
 Subscribes the robot's ``ir`` and ``da``, publishes ``wheels``, ``event`` and ``status``, serves
 ``brain`` (get/set, virtual agent replacement) and ``control`` (JSON commands), and declares the
 liveliness token ``epuck/alive/controller/<arena>/<robot>``. Everything is handled by one loop
-(controller.inbox), so a new neural state lands between two ticks.
+(controller.bus.inbox), so a new neural state lands between two ticks.
 
 Two clocks, one code path:
 
@@ -26,13 +26,13 @@ import time
 import numpy as np
 
 from . import messages as m
-from .agent import Agents
-from .behaviours import ActionParams
-from .epuck import MAX_WHEEL_SPEED
-from .bus import Refused, answer_brain_query, control_command, publisher, query_payload, reply_exception, reply_json
+from ..agent import Agents
+from ..behaviours import ActionParams
+from ..epuck import MAX_WHEEL_SPEED
+from .session import Refused, answer_brain_query, control_command, publisher, query_payload, reply_exception, reply_json
 from .inbox import Inbox, drained, guarded
-from .kernels import EVENT_L, EVENT_NULL, EVENT_R
-from .params import BrainParams
+from ..kernels import EVENT_L, EVENT_NULL, EVENT_R
+from ..params import BrainParams
 from .topics import alive_key, robot_prefix, topic
 
 LETTERS = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
