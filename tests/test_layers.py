@@ -117,22 +117,22 @@ def test_every_layer_has_modules_to_check():
 
 
 @pytest.mark.parametrize("module, source, expected", [
-    ("sim_backend.overhead_camera", "from firmware_bridge.detections import Detection", ["firmware_bridge.detections"]),
-    ("controller.agent", "import sim_backend", ["sim_backend"]),
-    ("controller.brain", "def f():\n    from chains import pair", ["chains"]),
-    ("controller.agent", "from .bus import session", ["controller.bus"]),
-    ("controller.agent", "from . import bus", ["controller.bus"]),
-    ("controller.detections", "from .bus import session", ["controller.bus.session"]),
-    ("controller.brain", "import zenoh", ["zenoh"]),
-    ("controller.kernels", "import pymunk", ["pymunk"]),
-    ("firmware_bridge.backend", "from sim_backend.world import World", ["sim_backend.world"]),
-    ("firmware_bridge.perception", "from sim_backend.world import World", ["sim_backend.world"]),
-    ("sim_backend.world", "from chains.observer import Observer", ["chains.observer"]),
-    ("examples.bus_client", "import chains.cli", ["chains.cli"]),
+    ("sim_backend.overhead_camera", "from firmware_bridge.detections import Detection", "firmware_bridge.detections"),
+    ("controller.agent", "import sim_backend", "sim_backend"),
+    ("controller.brain", "def f():\n    from chains import pair", "chains"),
+    ("controller.agent", "from .bus import session", "controller.bus"),
+    ("controller.agent", "from . import bus", "controller.bus"),
+    ("controller.detections", "from .bus import session", "controller.bus.session"),
+    ("controller.brain", "import zenoh", "zenoh"),
+    ("controller.kernels", "import pymunk", "pymunk"),
+    ("firmware_bridge.backend", "from sim_backend.world import World", "sim_backend.world"),
+    ("firmware_bridge.perception", "from sim_backend.world import World", "sim_backend.world"),
+    ("sim_backend.world", "from chains.observer import Observer", "chains.observer"),
+    ("examples.bus_client", "import chains.cli", "chains.cli"),
 ])
 def test_the_check_catches_an_upward_import(module, source, expected):
     found = violations(module, imports(source, module))
-    assert len(found) == 1 and expected[0] in found[0], found
+    assert len(found) == 1 and f"imports {expected}" in found[0], found
 
 
 @pytest.mark.parametrize("module, source", [
@@ -149,19 +149,23 @@ def test_the_check_allows_the_layers(module, source):
     assert violations(module, imports(source, module, module == "controller.bus")) == []
 
 
+def loaded_by(imports: str, watched) -> list[str]:
+    """Which of ``watched`` a fresh interpreter has loaded after ``import <imports>``."""
+    code = f"import sys, {imports}\nprint(' '.join(m for m in {tuple(watched)!r} if m in sys.modules))"
+    run = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    return run.stdout.split()
+
+
 @pytest.mark.parametrize("module", ["controller", "controller.brain", "controller.agent", "controller.behaviours",
                                     "controller.epuck", "controller.detections", "controller.bus.messages"])
 def test_the_brain_loads_no_bus_simulator_or_hardware(module):
-    code = (f"import sys, {module}\n"
-            "loaded = [m for m in ('zenoh', 'pymunk', 'firmware_bridge', 'sim_backend', 'chains') if m in sys.modules]\n"
-            "assert not loaded, loaded")
-    run = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
+    assert loaded_by(module, ("zenoh", "pymunk", "firmware_bridge", "sim_backend", "chains")) == []
 
 
 def test_the_simulator_loads_no_hardware_package():
-    code = ("import sys, sim_backend.backend, sim_backend.overhead_camera\n"
-            "loaded = [m for m in ('zenoh', 'firmware_bridge', 'chains') if m in sys.modules]\n"
-            "assert not loaded, loaded")
-    run = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
+    assert loaded_by("sim_backend.backend, sim_backend.overhead_camera", ("zenoh", "firmware_bridge", "chains")) == []
+
+
+def test_loaded_by_sees_what_an_import_loads():
+    assert loaded_by("controller.bus.session", ("zenoh", "pymunk")) == ["zenoh"]
