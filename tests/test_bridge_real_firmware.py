@@ -234,3 +234,17 @@ def test_epuck2_tof_is_read_from_the_sensors_packet(emulators):
     finally:
         link.close()
     assert np.isfinite(emu.world.tof_mm(0))
+
+
+@pytest.mark.parametrize("model, limit", [("e-puck1", 1000), ("e-puck2", 1100)])
+def test_emulator_clamps_speeds_at_its_firmwares_limit(emulators, model, limit):
+    """e_motors.c clamps at +-1000, e-puck2's src/motors.c at MOTOR_SPEED_LIMIT 1100 (controller/epuck.py)."""
+    emu = emulators(model=model)
+    port = raw_port(emu)
+    try:
+        port.write(b"D,1500,-1500\r")
+        assert wait_for(lambda: emu.speeds.tolist() == [limit, -limit]), emu.speeds
+        port.write(b"D,900,-900\r")
+        assert wait_for(lambda: emu.speeds.tolist() == [900, -900]), emu.speeds
+    finally:
+        port.close()

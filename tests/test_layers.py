@@ -169,3 +169,21 @@ def test_the_simulator_loads_no_hardware_package():
 
 def test_loaded_by_sees_what_an_import_loads():
     assert loaded_by("controller.bus.session", ("zenoh", "pymunk")) == ["zenoh"]
+
+
+ROBOT_NUMBERS = {0.0355, 0.0205, 0.053, -17.2, -45.9, -151.5, 151.2, 45.8, 17.1}   # controller/epuck.py
+
+
+def test_the_robot_is_stated_once():
+    """The e-puck's dimensions and sensor headings appear as literals only in controller/epuck.py."""
+    copies = []
+    for path in sources():
+        if path == ROOT / "controller" / "epuck.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            value = node.value if isinstance(node, ast.Constant) else None
+            if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub) and isinstance(node.operand, ast.Constant):
+                value = -node.operand.value if isinstance(node.operand.value, float) else None
+            if isinstance(value, float) and value in ROBOT_NUMBERS:
+                copies.append(f"{path.relative_to(ROOT)}:{node.lineno}: {value}")
+    assert not copies, "the e-puck's numbers belong in controller/epuck.py:\n" + "\n".join(copies)
