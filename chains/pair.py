@@ -204,7 +204,7 @@ def run_pairs(seeds, experts, config: PairConfig = PairConfig(), brain_params: B
     counted against agent0's direction when it is an expert (None otherwise). ``initial_state``
     (a NeuralState with one row per brain, in robot order) replaces the brains' fresh state.
     ``world``: any backend with two robots per run, ``place`` and true poses (default: a simulator
-    made here; e.g. a ``controller.bus.remote.BusBackend`` to a world served over the bus).
+    made here; e.g. a ``controller.remote.BusBackend`` to a world served over the bus).
     """
     seeds, kinds, agent_seeds = agent_layout(seeds, experts, partners)
     n = len(seeds)
