@@ -52,18 +52,20 @@ class ActionParams:
 
 
 
-_COS, _SIN = np.cos(IR_HEADINGS_RAD), np.sin(IR_HEADINGS_RAD)
+# the robot's numbers reach the compiled functions as arguments: numba's cache would keep another
+# module's globals as they were when it compiled (its documented caching limitation)
+SENSOR_UNITS = np.ascontiguousarray(np.stack([np.cos(IR_HEADINGS_RAD), np.sin(IR_HEADINGS_RAD)], 1))
 
 
 @njit(cache=True)
-def _bearing(raw, i, floor):
+def _bearing(raw, i, floor, units):
     """Bearing (rad, CCW from forward) of the object robot i senses, and its strongest reading."""
     x = y = 0.0
     closest = raw[i, 0]
     for s in range(raw.shape[1]):
         excess = max(raw[i, s] - floor, 0.0)
-        x += excess * _COS[s]
-        y += excess * _SIN[s]
+        x += excess * units[s, 0]
+        y += excess * units[s, 1]
         closest = max(closest, raw[i, s])
     return math.atan2(y, x), closest
 
@@ -71,15 +73,15 @@ def _bearing(raw, i, floor):
 def object_bearing(raw: np.ndarray, floor: float) -> tuple[np.ndarray, np.ndarray]:
     """Per robot: bearing of the detected object and the strongest reading."""
     raw = np.ascontiguousarray(raw, dtype=np.float64)
-    out = np.array([_bearing(raw, i, floor) for i in range(raw.shape[0])])
+    out = np.array([_bearing(raw, i, floor, SENSOR_UNITS) for i in range(raw.shape[0])])
     return out[:, 0], out[:, 1]
 
 
 @njit(cache=True)
-def _dance(raw, i, side, p):
+def _dance(raw, i, side, p, units):
     """Circle the detected object, keeping it on ``side`` (+1 left = counter-clockwise, -1 right)."""
     floor, speed, target_raw, orbit, g_bearing, g_distance, search = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
-    bearing, closest = _bearing(raw, i, floor)
+    bearing, closest = _bearing(raw, i, floor, units)
     if closest <= floor * 1.2:                       # lost it: turn back towards its side
         return 0.6 * speed, side * search
     target = side * (math.pi / 2)
@@ -92,11 +94,11 @@ def _dance(raw, i, side, p):
 
 
 @njit(cache=True)
-def _command(raw, behaviour, turn, walk_left, recovery_left, rng, u, dance_p, walk_p, rec_p, drive_p, out):
+def _command(raw, behaviour, turn, walk_left, recovery_left, rng, u, dance_p, walk_p, rec_p, drive_p, units, out):
     fill_uniforms(rng, u)           # every robot draws every tick: its stream ignores the batch
     walk_speed, turn_max, change_lo, change_hi, tick_s = walk_p[0], walk_p[1], walk_p[2], walk_p[3], walk_p[4]
     rec_raw, rec_speed, rec_ticks = rec_p[0], rec_p[1], int(rec_p[2])
-    per_step, axle = drive_p[0], drive_p[1]
+    per_step, axle, max_speed = drive_p[0], drive_p[1], drive_p[2]
     for i in range(raw.shape[0]):
         if walk_left[i] <= 0.0:
             turn[i] = turn_max * (2.0 * u[i, 0] - 1.0)
@@ -104,7 +106,7 @@ def _command(raw, behaviour, turn, walk_left, recovery_left, rng, u, dance_p, wa
         walk_left[i] -= tick_s
         v, omega = walk_speed, turn[i]
         if behaviour[i] != BEHAVIOUR_NONE:
-            v, omega = _dance(raw, i, 1.0 if behaviour[i] == BEHAVIOUR_L else -1.0, dance_p)
+            v, omega = _dance(raw, i, 1.0 if behaviour[i] == BEHAVIOUR_L else -1.0, dance_p, units)
         front = max(max(raw[i, 0], raw[i, 1]), max(raw[i, 6], raw[i, 7]))     # FRONT
         if front > rec_raw and recovery_left[i] <= 0:
             recovery_left[i] = rec_ticks
@@ -112,8 +114,8 @@ def _command(raw, behaviour, turn, walk_left, recovery_left, rng, u, dance_p, wa
             v, omega = -rec_speed, 0.0
         recovery_left[i] = max(recovery_left[i] - 1, 0)
         half = 0.5 * omega * axle
-        out[i, 0] = min(max((v - half) / per_step, -MAX_WHEEL_SPEED), MAX_WHEEL_SPEED)
-        out[i, 1] = min(max((v + half) / per_step, -MAX_WHEEL_SPEED), MAX_WHEEL_SPEED)
+        out[i, 0] = min(max((v - half) / per_step, -max_speed), max_speed)
+        out[i, 1] = min(max((v + half) / per_step, -max_speed), max_speed)
 
 
 class ActionModule:
@@ -131,7 +133,7 @@ class ActionModule:
                                 p.gain_bearing, p.gain_distance, p.search_turn])
         self._walk = np.array([p.walk_speed, p.walk_turn_max, *p.walk_change_s, p.tick_s])
         self._recovery = np.array([p.recovery_raw, p.recovery_speed, max(1, round(p.recovery_s / p.tick_s))])
-        self._drive = np.array([metres_per_step(p.wheel_radius), p.axle])
+        self._drive = np.array([metres_per_step(p.wheel_radius), p.axle, MAX_WHEEL_SPEED])
 
     def reset(self, robots=None) -> None:
         robots = slice(None) if robots is None else robots
@@ -143,7 +145,7 @@ class ActionModule:
         """(n, 8) raw IR and (n,) behaviour codes -> (n, 2) wheel speeds (steps/s)."""
         raw = np.ascontiguousarray(raw, dtype=np.float64)
         _command(raw, np.asarray(behaviour, dtype=np.int8), self.turn, self.walk_left, self.recovery_left,
-                 self.rng, self._u, self._dance, self._walk, self._recovery, self._drive, self._out)
+                 self.rng, self._u, self._dance, self._walk, self._recovery, self._drive, SENSOR_UNITS, self._out)
         return self._out.copy()
 
 

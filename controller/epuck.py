@@ -9,6 +9,10 @@ the shared reference epuck.md named below, which cite the firmware and model fil
 Where sources disagree (wheel 40-41 mm, axle 51-56.85 mm, body 70-74 mm) the value here is a
 nominal one; the wheel radius and axle are calibration parameters of a real robot
 (``[calibration]`` in hw_configs/*/robots/*.toml).
+
+Compiled (numba) functions must take these numbers as arguments, not read them as globals: numba's
+on-disk cache keeps another module's globals as they were when it compiled (Numba docs, "Notes on
+Caching", limitations), so an edit here would not reach them.
 """
 from __future__ import annotations
 
