@@ -7,7 +7,7 @@ import pytest
 
 from sim_backend import ir
 from sim_backend.backend import SimBackend
-from sim_backend.epuck import EpuckGeometry
+from controller.epuck import EpuckGeometry
 from sim_backend.world import start_positions
 from tests.test_sim_ir import pymunk_distances
 
@@ -152,7 +152,7 @@ def test_a_lab_of_six_robots_loads_with_a_start_pose_each(tmp_path):
 
 
 def test_robot_prefixes_group_by_arena_whatever_the_number_of_robots():
-    from controller.topics import arena_of, arenas, robot_prefix
+    from controller.bus.topics import arena_of, arenas, robot_prefix
 
     ids = SimBackend(n_arenas=3, robots_per_arena=5).robot_ids
     groups = arenas([robot_prefix(r) for r in ids])

@@ -16,9 +16,9 @@ zenoh = pytest.importorskip("zenoh")
 
 from chains.bus_stack import free_endpoint  # noqa: E402
 from chains.observer_node import ObserverNode, configured_arenas  # noqa: E402
-from controller import messages as m  # noqa: E402
-from controller.bus import request_json, session_config  # noqa: E402
-from controller.topics import topic  # noqa: E402
+from controller.bus import messages as m  # noqa: E402
+from controller.bus.session import request_json, session_config  # noqa: E402
+from controller.bus.topics import topic  # noqa: E402
 from tests.test_observer import dance, fit, head_on  # noqa: E402
 
 ROBOTS = [f"epuck/a0/r{i}" for i in range(4)]
