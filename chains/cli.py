@@ -10,7 +10,7 @@ from .durations import seconds, seconds_list
 from .flag_types import generation_count, positive_int
 from .run_folders import RUN_RECORD, RunFolderError, check_writable, claimed, read_record, staged
 
-EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence", "thesis")
+EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence", "population", "thesis")
 
 
 def add_bus_flag(parser, lab: bool = False) -> None:
@@ -243,6 +243,8 @@ def build_parser() -> argparse.ArgumentParser:
     pair.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
     pair.add_argument("--set", action="append", type=ft.assignment, default=[], metavar="NAME=VALUE", help="override a brain parameter")
     pair.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from .population_command import add_arguments as population_arguments
+    population_arguments(exp.add_parser("population", help="many learners in one arena (thesis §7.7.2)"))
     for name, help_text, generations, t_learn in (
             ("chain", "transmission chains (thesis Chapter 5)", 10, 12 * 60.0),
             ("long-chain", "long chains without an expert (thesis §6.2)", 50, 15 * 60.0)):

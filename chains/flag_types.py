@@ -176,6 +176,8 @@ def largest_seed(args) -> int:
         from .thesis_command import plan
         runs = max(int(argv[argv.index("--runs") + 1]) for _, argv in plan(args.scale))
         return 2 * ((args.seed + runs - 1) * 1009 + 50) + 1
+    if args.experiment == "population":       # chains.population.agent_seed, then the action module's 2 s + 1
+        return 2 * (args.seed * 1_000_003 + 1_000_002) + 1
     last = args.seed + args.runs - 1
     if args.experiment in ("chain", "long-chain"):
         return 2 * (last * 1009 + args.generations) + 1

@@ -15,7 +15,7 @@ from numba import njit
 from .behaviours import ActionModule, ActionParams
 from .brain import Brain
 from .kernels import BEHAVIOUR_L, BEHAVIOUR_NONE, BEHAVIOUR_R, EVENT_L, EVENT_NONE, EVENT_NULL, EVENT_R
-from .network import Network
+from .network import Network, dancer_network
 from .params import BrainParams
 from .proximity import DEFAULT_THRESHOLD, ProximityFilter
 
@@ -49,23 +49,35 @@ class Agents:
             raise ValueError("one seed per agent")
         self.kinds = kinds
         self.n = len(kinds)
-        self.learner_idx = np.array([i for i, k in enumerate(kinds) if k == "learner"], dtype=np.int64)
-        self.expert_idx = np.array([i for i, k in enumerate(kinds) if k != "learner"], dtype=np.int64)
-        self.expert_behaviour = np.array([BEHAVIOUR_R if kinds[i] == "R" else BEHAVIOUR_L for i in self.expert_idx],
-                                         dtype=np.int8)
+        self._index()
         self.brain = Brain(seeds=seeds[self.learner_idx], network=network, params=brain_params,
                            learning=learning) if len(self.learner_idx) else None
+        self._network = self.brain.network if self.brain is not None else (network or dancer_network())
+        self._brain_params, self._learning = brain_params, bool(np.all(learning))
         self.proximity = ProximityFilter(self.n, proximity_threshold)
         # the action module's random streams are distinct from the brains' (different key derivation)
         self.actions = ActionModule(self.n, seeds * 2 + 1, action_params)
         self.behaviour = np.zeros(self.n, dtype=np.int8)
         self._engaged = np.zeros(self.n, dtype=bool)
         self.events = np.zeros(self.n, dtype=np.int8)
+
+    def _index(self) -> None:
+        kinds = self.kinds
+        self.learner_idx = np.array([i for i, k in enumerate(kinds) if k == "learner"], dtype=np.int64)
+        self.expert_idx = np.array([i for i, k in enumerate(kinds) if k != "learner"], dtype=np.int64)
+        self.expert_behaviour = np.array([BEHAVIOUR_R if kinds[i] == "R" else BEHAVIOUR_L for i in self.expert_idx],
+                                         dtype=np.int8)
         self._da = np.zeros(len(self.learner_idx))
 
-    def tick(self, raw_ir, da=None) -> np.ndarray:
-        """One control tick: (n, 8) raw IR, (n,) DA delivered now -> (n, 2) wheel speeds."""
+    def tick(self, raw_ir, da=None, blind=None) -> np.ndarray:
+        """One control tick: (n, 8) raw IR, (n,) DA delivered now -> (n, 2) wheel speeds.
+
+        ``blind``: (n,) bool, robots whose detection is ignored this tick (they walk on, still avoiding
+        what they bump into): how a population's agents decouple from a dance (chains.population)."""
         detected = self.proximity.update(raw_ir)
+        if blind is not None:
+            detected &= ~np.asarray(blind, dtype=bool)
+        self.detected = detected
         self.events[:] = EVENT_NONE
         if self.brain is not None:
             li = self.learner_idx
@@ -77,6 +89,38 @@ class Agents:
             self.behaviour[li] = self.brain.state.behaviour
         _expert_tick(detected, self._engaged, self.expert_idx, self.expert_behaviour, self.behaviour, self.events)
         return self.actions.command(raw_ir, self.behaviour)
+
+    def replace(self, robot: int, kind: str, seed: int, state=None) -> None:
+        """A new agent on robot ``robot`` (a population's newcomer): kind "learner" (a fresh brain of
+        seed ``seed``, or ``state``, a one-agent NeuralState) or "R"/"L"; its body state is reset."""
+        from .brain import Brain, keys_from_seeds
+        from .state import NeuralState
+
+        if kind not in KINDS:
+            raise ValueError(f"agent kinds must be among {KINDS}, got {kind!r}")
+        old = self.kinds[robot]
+        if kind == "learner" and state is None:
+            network = self.brain.network if self.brain is not None else None
+            state = NeuralState.fresh(network or self._network, keys_from_seeds([seed]))
+        if old == "learner" and kind == "learner":
+            self.brain.replace_agent(int(np.flatnonzero(self.learner_idx == robot)[0]), state)
+        else:
+            rows = {int(i): r for r, i in enumerate(self.learner_idx)}
+            keep = [i for i in self.learner_idx if i != robot]
+            self.kinds[robot] = kind
+            learners = sorted(keep + ([robot] if kind == "learner" else []))
+            if learners:
+                parts = [state if i == robot else self.brain.state.select([rows[i]]) for i in learners]
+                learning = [self._learning if i == robot else bool(self.brain.learning[rows[i]]) for i in learners]
+                params = self.brain.params if self.brain is not None else self._brain_params
+                self.brain = Brain(network=self._network, params=params, learning=learning,
+                                   state=NeuralState.stack(parts))
+            else:
+                self.brain = None
+            self._index()
+        self._engaged[robot] = False
+        self.behaviour[robot] = BEHAVIOUR_NONE
+        self.reset_body([robot])
 
     def reset_body(self, robots=None) -> None:
         """After a robot is moved (episode reset): clear sensor history and behaviour state, keep the brain."""

@@ -1,0 +1,302 @@
+"""Populations of agents in one arena (thesis §7.7.2): horizontal and vertical transmission.
+
+N agents wander one arena; any two that meet are judged by the reward observer from poses alone
+(every pair of robots, each robot's DA its own), and learning never stops. Each agent lives
+``lifetime_s`` (the thesis's 2 * t_learn); ages are staggered so that one agent is replaced every
+lifetime / N, by a naive learner placed by the spawn policy:
+
+- ``random``: on a random free spot of the arena, facing a random way;
+- ``edge``: on a random free spot near a wall, facing into the arena;
+- ``replace``: where the old agent's robot stands (its brain is overwritten in place, as in a
+  physical lab, §7.7.4).
+
+There is no global reset. An agent decouples from a dance on its own (docs/populations.md,
+"Natural decoupling"): after ``dance_max_s`` of continuous detection (t_reset, the time after which
+the thesis's two-agent arenas are reset) it ignores what it detects for ``release_s`` and walks on,
+still avoiding what it bumps into.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controller.agent import Agents
+from controller.behaviours import ActionParams
+from controller.brain import keys_from_seeds
+from controller.kernels import EVENT_L, EVENT_NULL, EVENT_R
+from controller.network import dancer_network
+from controller.params import BrainParams
+from controller.state import NeuralState
+
+from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
+
+TICK_S = 0.1
+LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
+SPAWNS = ("random", "replace", "edge")
+WALL_MARGIN_M = 0.10       # spawn points keep this far from the walls (centre) ...
+SPAWN_CLEARANCE_M = 0.20   # ... and this far from every other robot (centre to centre)
+EDGE_BAND_M = 0.25         # "edge": the centre within this band along the walls
+
+
+def default_arena(n_agents: int) -> tuple[float, float]:
+    """An arena of 1 m² per agent (the isolated pairs' 2 m × 2 m for 4 agents): density fixed."""
+    side = round(math.sqrt(n_agents), 3)
+    return side, side
+
+
+@dataclass(frozen=True)
+class PopulationConfig:
+    n_agents: int = 10
+    arena_size: tuple | None = None       # m; None: default_arena(n_agents)
+    lifetime_s: float = 24 * 60.0         # 2 * t_learn (thesis §5.1: learner for t_learn, then teacher)
+    duration_s: float = 3600.0
+    spawn: str = "random"
+    experts: tuple = ()                   # (("R", k), ("L", k)): the first agents, rule-based experts
+    dance_max_s: float = 15.0             # continuous detection after which an agent decouples (t_reset)
+    release_s: float = 5.0                # ... and ignores what it detects for this long
+    sample_s: float = 30.0                # the population's state is sampled this often
+    rolling: int = 10                     # an agent's preference: the majority of its last 10 responses
+    domain_radius_m: float = 0.5          # agents closer than this are neighbours (domains, borders)
+    task: TaskParams | None = None        # None: the pairs' task (chains.pair.PAIR_TASK)
+    action: ActionParams = field(default_factory=ActionParams)
+
+    def __post_init__(self) -> None:
+        def need(ok, message):
+            if not ok:
+                raise ValueError(f"population: {message}")
+        need(isinstance(self.n_agents, int) and self.n_agents >= 2, "--agents must be at least 2")
+        need(self.spawn in SPAWNS, f"--spawn must be one of {', '.join(SPAWNS)}, got {self.spawn!r}")
+        for name in ("lifetime_s", "duration_s", "dance_max_s", "release_s", "sample_s"):
+            value = getattr(self, name)
+            need(math.isfinite(value) and value > 0 and abs(value / TICK_S - round(value / TICK_S)) < 1e-6,
+                 f"{name} must be a positive whole number of 0.1 s ticks, got {value!r}")
+        n_experts = sum(k for _, k in self.experts)
+        need(all(d in ("R", "L") and k >= 0 for d, k in self.experts), "--experts takes R:k,L:k")
+        need(n_experts <= self.n_agents, f"{n_experts} experts do not fit among {self.n_agents} agents")
+        w, h = self.arena
+        need(w * h >= self.n_agents * math.pi * SPAWN_CLEARANCE_M ** 2 and min(w, h) > 4 * WALL_MARGIN_M,
+             f"an arena of {w} m × {h} m is too small for {self.n_agents} agents")
+
+    @property
+    def arena(self) -> tuple[float, float]:
+        return tuple(self.arena_size) if self.arena_size else default_arena(self.n_agents)
+
+
+@dataclass
+class AgentRecord:
+    """One agent's life (an agent is a brain on a robot, ``slot``, between its birth and death)."""
+    agent: int
+    slot: int
+    kind: str
+    seed: int
+    born_s: float
+    died_s: float | None = None
+    responses: list = field(default_factory=list)    # (t_s, letter)
+    dance_ticks: int = 0
+    crashes: int = 0
+    wall_ticks: int = 0
+    majority_at_birth: str | None = None               # the adults' shared preference when it was born
+
+    def preference(self, rolling: int) -> str | None:
+        """The majority letter of its last ``rolling`` responses (None before 3 responses or on a tie)."""
+        last = [x for _, x in self.responses[-rolling:]]
+        if len(last) < 3:
+            return None
+        counts = {d: last.count(d) for d in "RLN"}
+        best = max(counts.values())
+        top = [d for d, c in counts.items() if c == best]
+        return top[0] if len(top) == 1 else None
+
+
+@dataclass
+class Population:
+    config: PopulationConfig
+    seed: int
+    agents: list                      # AgentRecord, in order of birth
+    samples: list                     # dicts: t_s and the adults' shares, domains, border
+    snapshots: list                   # (t_s, slot, agent, x, y, heading, age_s, preference)
+    interactions: list                # (t_s, agent_i, agent_j, "dance" | "crash")
+    final_state: NeuralState | None = None
+
+
+def _free_spot(rng, config, others, edge: bool):
+    w, h = config.arena
+    for _ in range(2000):
+        if edge:
+            side = rng.integers(4)
+            along = rng.uniform(WALL_MARGIN_M, (w if side < 2 else h) - WALL_MARGIN_M)
+            depth = rng.uniform(WALL_MARGIN_M, EDGE_BAND_M)
+            x, y = [(along, depth), (along, h - depth), (depth, along), (w - depth, along)][side]
+            heading = math.atan2(h / 2 - y, w / 2 - x)          # into the arena
+        else:
+            x, y = rng.uniform(WALL_MARGIN_M, w - WALL_MARGIN_M), rng.uniform(WALL_MARGIN_M, h - WALL_MARGIN_M)
+            heading = rng.uniform(-math.pi, math.pi)
+        if all(math.hypot(x - ox, y - oy) >= SPAWN_CLEARANCE_M for ox, oy in others):
+            return float(x), float(y), float(heading)
+    raise RuntimeError("no free spot for a new agent: the arena is too crowded")
+
+
+def agent_seed(seed: int, agent: int) -> int:
+    return seed * 1_000_003 + agent
+
+
+class _Run:
+    """The state of one population run while it runs."""
+
+    def __init__(self, config: PopulationConfig, seed: int, params: BrainParams, world=None):
+        from .pair import PAIR_TASK
+
+        n = config.n_agents
+        self.config, self.seed, self.params = config, int(seed), params
+        self.rng = np.random.default_rng([self.seed, 16])
+        self.world = world if world is not None else self._world()
+        kinds = [d for d, k in config.experts for _ in range(k)]
+        kinds += ["learner"] * (n - len(kinds))
+        self.agents = Agents(kinds, [agent_seed(self.seed, i) for i in range(n)], brain_params=params,
+                             action_params=config.action)
+        self.observer = RewardObserver(1, config.task or PAIR_TASK, TICK_S, robots_per_arena=n)
+        self.lifetime = round(config.lifetime_s / TICK_S)
+        self.n_ticks = round(config.duration_s / TICK_S)
+        # staggered ages: slot i is i / n of a lifetime old at the start, so one agent dies every lifetime / n
+        self.born = np.array([-round(i * self.lifetime / n) for i in range(n)], dtype=np.int64)
+        self.records = [AgentRecord(i, i, kinds[i], agent_seed(self.seed, i), self.born[i] * TICK_S) for i in range(n)]
+        self.current = list(range(n))                # agent on each slot
+        spots = []
+        for i in range(n):
+            spots.append(_free_spot(self.rng, config, [s[:2] for s in spots], edge=False))
+            self.world.place(i, spots[i])
+        self.world.stop()
+        self.engaged = np.zeros(n, dtype=np.int64)     # ticks of continuous detection
+        self.blind_left = np.zeros(n, dtype=np.int64)  # ticks still ignoring what it detects
+        self.da = np.zeros(n)
+        self.pair_prev = np.zeros(len(self.observer_pairs()), dtype=np.int8)
+        self.samples, self.snapshots, self.interactions = [], [], []
+
+    def _world(self):
+        from controller import backends
+
+        return backends.create("sim", n_arenas=1, robots_per_arena=self.config.n_agents,
+                               arena_size=self.config.arena, arena_seeds=[self.seed])
+
+    def observer_pairs(self):
+        from .observer import robot_pairs
+
+        return robot_pairs(self.config.n_agents)
+
+    # ---- one tick ------------------------------------------------------------
+    def tick(self, k: int) -> None:
+        config, agents, world = self.config, self.agents, self.world
+        t = round((k + 1) * TICK_S, 6)
+        raw = world.read_proximity()
+        blind = self.blind_left > 0
+        wheels = agents.tick(raw, self.da, blind=blind)
+        world.set_wheel_speeds(wheels)
+        world.advance(TICK_S)
+        self.blind_left[blind] -= 1
+        detected = agents.detected
+        self.engaged = np.where(detected, self.engaged + 1, 0)
+        release = self.engaged >= round(config.dance_max_s / TICK_S)
+        self.blind_left[release] = round(config.release_s / TICK_S)
+        self.engaged[release] = 0
+        for i in np.flatnonzero(agents.events):
+            self.records[self.current[i]].responses.append((t, LETTER[int(agents.events[i])]))
+        poses = world.poses()
+        judged = self.observer.update(t, poses.reshape(1, config.n_agents, 3))
+        self.da = judged.robot_da[0].copy()
+        self._log_outcomes(t, judged)
+        self._wall_contacts(poses)
+        if (k + 1) % round(config.sample_s / TICK_S) == 0:
+            self.sample(t, k + 1, poses)
+        if k + 1 < self.n_ticks:                # at the end, the old are still alive
+            self._replace_the_old(k + 1, t)
+
+    def _log_outcomes(self, t, judged) -> None:
+        outcome = judged.pair_outcome[0]
+        for p in np.flatnonzero(outcome):
+            i, j = judged.pairs[p]
+            a, b = self.records[self.current[i]], self.records[self.current[j]]
+            if outcome[p] == OUTCOME_DANCE:
+                a.dance_ticks += 1
+                b.dance_ticks += 1
+                if self.pair_prev[p] != OUTCOME_DANCE:
+                    self.interactions.append((t, a.agent, b.agent, "dance"))
+            elif outcome[p] == OUTCOME_CRASH:
+                a.crashes += 1
+                b.crashes += 1
+                self.interactions.append((t, a.agent, b.agent, "crash"))
+        self.pair_prev = np.where(judged.pair_interacting[0], np.where(outcome != 0, outcome, self.pair_prev), 0)
+
+    def _wall_contacts(self, poses) -> None:
+        w, h = self.config.arena
+        r = self.world.geometry.body_radius + 0.005
+        x, y = poses[:, 0], poses[:, 1]
+        for i in np.flatnonzero((x < r) | (y < r) | (x > w - r) | (y > h - r)):
+            self.records[self.current[i]].wall_ticks += 1
+
+    def _replace_the_old(self, k: int, t: float) -> None:
+        for slot in np.flatnonzero(k - self.born >= self.lifetime):
+            old = self.records[self.current[slot]]
+            old.died_s = t
+            agent = len(self.records)
+            new = AgentRecord(agent, int(slot), "learner", agent_seed(self.seed, agent), t,
+                              majority_at_birth=self.majority())
+            self.records.append(new)
+            self.current[slot] = agent
+            self.born[slot] = k
+            state = NeuralState.fresh(dancer_network(), keys_from_seeds([new.seed]))
+            self.agents.replace(int(slot), "learner", new.seed, state)
+            self.engaged[slot] = self.blind_left[slot] = 0
+            self.da[slot] = 0.0
+            if self.config.spawn != "replace":
+                poses = self.world.poses()
+                others = [tuple(poses[j, :2]) for j in range(self.config.n_agents) if j != slot]
+                # (the observer is not reset: the spawn point is out of meeting range of every robot, and the
+                # jump ends any interaction the robot was in)
+                self.world.place(int(slot), _free_spot(self.rng, self.config, others, edge=self.config.spawn == "edge"))
+
+    # ---- measures ------------------------------------------------------------
+    def adults(self, k: int) -> list[int]:
+        """Slots whose agent has learnt for at least half a lifetime (t_learn) in this run (the first agents'
+        staggered ages only set when they die: they start naive)."""
+        return [s for s in range(self.config.n_agents) if k - max(self.born[s], 0) >= self.lifetime // 2]
+
+    def majority(self) -> str | None:
+        prefs = [self.records[self.current[s]].preference(self.config.rolling) for s in range(self.config.n_agents)]
+        prefs = [p for p in prefs if p in ("R", "L")]
+        if not prefs:
+            return None
+        r = prefs.count("R")
+        return "R" if r > len(prefs) - r else "L" if r < len(prefs) - r else None
+
+    def sample(self, t: float, k: int, poses) -> None:
+        from .population_metrics import domains
+
+        config = self.config
+        prefs = {}
+        for s in range(config.n_agents):
+            rec = self.records[self.current[s]]
+            prefs[s] = rec.preference(config.rolling)
+            self.snapshots.append((t, s, rec.agent, float(poses[s, 0]), float(poses[s, 1]), float(poses[s, 2]),
+                                   round((k - self.born[s]) * TICK_S, 6), prefs[s]))
+        adults = self.adults(k)
+        shares = {d: (sum(prefs[s] == d for s in adults) / len(adults)) if adults else None for d in "RLN"}
+        found = domains(poses[:, :2], [prefs[s] for s in range(config.n_agents)], adults, config.domain_radius_m)
+        self.samples.append({"t_s": t, "adults": len(adults), **{f"share_{d}": shares[d] for d in "RLN"}, **found})
+
+
+def run_population(config: PopulationConfig = PopulationConfig(), seed: int = 0, brain_params: BrainParams | None = None,
+                   progress=None, world=None) -> Population:
+    """Run one population for config.duration_s; ``world``: a backend with config.n_agents robots in one
+    arena (default: a simulator made here)."""
+    from .pair import PAIR_BRAIN
+
+    run = _Run(config, seed, PAIR_BRAIN if brain_params is None else brain_params, world)
+    step = max(1, round(config.sample_s / TICK_S))
+    for k in range(run.n_ticks):
+        run.tick(k)
+        if progress is not None and (k + 1) % step == 0:
+            progress(step)
+    state = run.agents.brain.snapshot() if run.agents.brain is not None else None
+    return Population(config, int(seed), run.records, run.samples, run.snapshots, run.interactions, state)
