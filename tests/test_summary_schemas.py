@@ -28,6 +28,7 @@ RUNS = {
     "pair": ["run", "pair", "--runs", "2", "--t-learn", "30s", "--no-render"],     # renderings: 20 s more
     "chain": ["run", "chain", "--runs", "1", "--generations", "3", "--t-learn", "30s", "--no-expert"],
     "diagnose emergence": ["diagnose", "emergence", "--runs", "2", "--t-learn", "150s"],
+    "population": ["run", "population", "--agents", "4", "--hours", "0.02", "--lifetime", "40s", "--sample", "10s"],
     "thesis": ["run", "thesis"],
 }
 
@@ -56,7 +57,7 @@ def test_every_summary_of_every_experiment_matches_its_schema(run_folders):
     found = summaries(run_folders)
     kinds = {(s["experiment"], "conditions" in s) for s in found.values()}
     assert kinds == {("vat", False), ("pair", False), ("pair", True), ("chain", False), ("long-chain", False),
-                     ("emergence", False), ("diagnose emergence", False), ("thesis", False)}
+                     ("emergence", False), ("diagnose emergence", False), ("population", False), ("thesis", False)}
     for path, summary in found.items():
         try:
             schemas.validate(summary)

@@ -11,7 +11,7 @@ from functools import cache
 from importlib import resources
 
 SCHEMA_FILES = {"vat": "vat", "pair": "pair", "chain": "chain", "long-chain": "chain", "emergence": "emergence",
-                "diagnose emergence": "diagnose-emergence", "thesis": "thesis"}
+                "diagnose emergence": "diagnose-emergence", "population": "population", "thesis": "thesis"}
 SHARED = "common"       # definitions every experiment's schema refers to
 
 
