@@ -258,9 +258,11 @@ class _Run:
 
     # ---- measures ------------------------------------------------------------
     def adults(self, k: int) -> list[int]:
-        """Slots whose agent has learnt for at least half a lifetime (t_learn) in this run (the first agents'
-        staggered ages only set when they die: they start naive)."""
-        return [s for s in range(self.config.n_agents) if k - max(self.born[s], 0) >= self.lifetime // 2]
+        """Slots whose agent is a learner that has learnt for at least half a lifetime (t_learn) in this run
+        (the first agents' staggered ages only set when they die: they start naive). Experts are not
+        counted: their direction is given, not learnt."""
+        return [s for s in range(self.config.n_agents)
+                if k - max(self.born[s], 0) >= self.lifetime // 2 and self.agents.kinds[s] == "learner"]
 
     def majority(self) -> str | None:
         prefs = [self.records[self.current[s]].preference(self.config.rolling) for s in range(self.config.n_agents)]

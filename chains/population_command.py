@@ -12,7 +12,7 @@ from . import results
 from .durations import seconds
 from .pair import PAIR_BRAIN
 from .population import SPAWNS, PopulationConfig, run_population
-from .population_metrics import consensus_time, inheritance
+from .population_metrics import inheritance, population_consensus
 from .progress import progress_bar
 
 BASE_BRAIN = PAIR_BRAIN      # --set changes these
@@ -71,7 +71,7 @@ def config_of(args) -> PopulationConfig:
 
 def summarise(pop, params: BrainParams) -> dict:
     config = pop.config
-    t_consensus, direction = consensus_time(pop.samples)
+    t_consensus, direction = population_consensus(pop)
     lived = [a for a in pop.agents if a.died_s is not None]
     last = pop.samples[-1] if pop.samples else {}
     return {

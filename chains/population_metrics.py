@@ -1,6 +1,8 @@
 """Measures of a population's spatial culture (docs/metrics.md, "Populations")."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
@@ -30,13 +32,19 @@ def domains(xy, preferences, adults, radius_m: float) -> dict:
 
 
 def consensus_time(samples, threshold: float = 0.9, min_adults: int = 2):
-    """The first sample time at which at least ``threshold`` of the adults share R or L, and which."""
+    """The first sample time at which at least ``threshold`` of the adults (at least ``min_adults`` of
+    them) share R or L, and which."""
     for s in samples:
         if s["adults"] >= min_adults:
             for d in "RL":
                 if s[f"share_{d}"] is not None and s[f"share_{d}"] >= threshold:
                     return s["t_s"], d
     return None, None
+
+
+def population_consensus(pop, threshold: float = 0.9):
+    """consensus_time of a population run: among at least a quarter of its agents (and at least 2) as adults."""
+    return consensus_time(pop.samples, threshold, max(2, math.ceil(pop.config.n_agents / 4)))
 
 
 def inheritance(records, rolling: int) -> dict:
