@@ -10,7 +10,7 @@ from .durations import seconds
 from .flag_types import positive_int
 from .run_folders import RUN_RECORD, RunFolderError, check_writable, read_record
 
-EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence", "thesis")
+EXPERIMENTS = ("vat", "pair", "chain", "long-chain", "emergence", "population", "thesis")
 RESUMABLE = ("chain", "long-chain", "thesis")
 
 
@@ -273,7 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-progress", dest="config_no_progress", action="store_true", help="with --config: no progress bar")
     exp = run.add_subparsers(dest="experiment")
     from .experiments import ChainOptions, EmergenceOptions, LongChainOptions, PairOptions, VatOptions
-    from . import chain_command, emergence_command, pair_command, thesis_command, vat_command
+    from . import chain_command, emergence_command, pair_command, population_command, thesis_command, vat_command
 
     vat = exp.add_parser("vat", help=vat_command.HELP, parents=[common_flags(VatOptions.runs, "runs")])
     vat_command.add_flags(vat)
@@ -287,6 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
     emergence = exp.add_parser("emergence", help=emergence_command.HELP, parents=[
         common_flags(EmergenceOptions.runs, "pairs"), episode_flags(EmergenceOptions), execution_flags()])
     emergence_command.add_flags(emergence)
+    population = exp.add_parser("population", help=population_command.HELP, parents=[common_flags(None, "")])
+    population_command.add_flags(population)
     thesis = exp.add_parser("thesis", help=thesis_command.HELP, parents=[common_flags(None, ""),
                                                                         execution_flags(bus=False)])
     thesis_command.add_flags(thesis)
@@ -352,6 +354,10 @@ def check_run(parser, args) -> None:
         problem = ft.check_run_flags(args, options_class(args.experiment).base_brain())
         if problem:
             parser.run_parsers[args.experiment].error(problem)
+        try:
+            options_of(args)                     # what only the options can judge (a population's arena)
+        except ValueError as exc:
+            parser.run_parsers[args.experiment].error(str(exc))
         return
     if not args.config:
         parser.run_parser.error(f"give an experiment ({', '.join(EXPERIMENTS)}) or --config FILE")

@@ -43,6 +43,7 @@ if TYPE_CHECKING:        # the simulator and the brain load when an experiment r
     from .chain import Chain
     from .emergence import Discovery
     from .pair import PairConfig, PairRun
+    from .population import Population
     from .vat import VatRun
 
 EXPERIMENT_FILE = "experiment.toml"
@@ -52,8 +53,9 @@ SIDES = ("R", "L", "both")
 VALUE_CHECKS = {"runs": ft.run_count, "seed": ft.seed, "minutes": ft.finite_float, "t_learn_s": seconds,
                 "t_reset_s": seconds, "repeat_dance_s": seconds, "threshold": ft.open_fraction,
                 "da_reward": ft.finite_float, "da_punish": ft.finite_float, "generations": ft.generation_count,
-                "workers": ft.positive_int, "scale": ft.thesis_scale, "clock_scale": ft.positive_float}
-CHOICES = {"rewarded": SIDES, "expert": SIDES, "initial": SIDES}
+                "workers": ft.positive_int, "scale": ft.thesis_scale, "clock_scale": ft.positive_float,
+                "agents": ft.positive_int, "hours": ft.positive_float, "lifetime_s": seconds, "sample_s": seconds}
+CHOICES = {"rewarded": SIDES, "expert": SIDES, "initial": SIDES, "spawn": ("random", "replace", "edge")}
 
 
 def _check(options) -> None:
@@ -222,8 +224,38 @@ class ThesisOptions(_Options):
     brain: BrainParams | None = None
 
 
+@dataclass(frozen=True)
+class PopulationOptions(_Options):
+    """`run population` (thesis §7.7.2): ``agents`` learners in one arena (``arena_size`` m, None: 1 m² per agent)
+    for ``hours``, each living ``lifetime_s`` and replaced by a naive learner placed by ``spawn`` ("random",
+    "replace", "edge"); ``experts``: the first agents are rule-based experts, e.g. (("R", 2),); the population is
+    sampled every ``sample_s`` (chains/population.py, docs/populations.md)."""
+    experiment: ClassVar[str] = "population"
+    agents: int = 10
+    seed: int = 0
+    hours: float = 1.0
+    lifetime_s: float = 24 * 60.0
+    spawn: str = "random"
+    arena_size: tuple[float, ...] | None = None
+    experts: tuple[tuple[str, int], ...] = ()
+    sample_s: float = 30.0
+    render: bool = True            # shares.png, map.png and population.gif
+    brain: BrainParams | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.config()                  # the population's own checks
+
+    def config(self):
+        """The chains.population.PopulationConfig of these options."""
+        from .population import PopulationConfig
+        return PopulationConfig(n_agents=self.agents, arena_size=self.arena_size, lifetime_s=self.lifetime_s,
+                                duration_s=round(self.hours * 3600.0, 1), spawn=self.spawn,
+                                experts=tuple(tuple(e) for e in self.experts), sample_s=self.sample_s)
+
+
 OPTIONS = {cls.experiment: cls for cls in (VatOptions, PairOptions, ChainOptions, LongChainOptions,
-                                           EmergenceOptions, ThesisOptions)}
+                                           EmergenceOptions, PopulationOptions, ThesisOptions)}
 
 
 @dataclass
@@ -266,6 +298,12 @@ class EmergenceResult(Result):
     """``experiments.emergence``'s result."""
     discoveries: list[Discovery]   # per pair: when (s, None: never) and in which direction it discovered dancing
     runs: list[PairRun]
+
+
+@dataclass
+class PopulationResult(Result):
+    """``experiments.population``'s result."""
+    population: Population         # every agent's life, the samples, snapshots and interactions, final states
 
 
 @dataclass
@@ -561,8 +599,27 @@ def _described(options) -> str:
                     if f.name != "brain" and getattr(options, f.name) != getattr(defaults, f.name))
 
 
+def population(options: PopulationOptions | None = None, out=None, *, progress: bool = False,
+               command: str | None = None) -> PopulationResult:
+    """A population of agents in one arena (thesis §7.7.2); the summary has the run in numbers (consensus, final
+    shares and domains, inheritance), the folder every agent, sample, snapshot and interaction (docs/files.md)."""
+    options = PopulationOptions() if options is None else options
+    from . import population_summary
+    from .population import run_population
+
+    params = options.brain_params()
+    config = options.config()
+    with _run_folder(options, out, command) as folder:
+        with _progress(progress, round(config.duration_s / 0.1), f"population x{options.agents}") as update:
+            pop = run_population(config, options.seed, params, progress=update)
+        header = {**results.header("population", command, population_summary.config_record(config, params)),
+                  "seed": options.seed}
+        summary = population_summary.write(pop, folder, params, header, render=options.render)
+    return PopulationResult(summary, None if out is None else Path(out), pop)
+
+
 FUNCTIONS = {"vat": vat, "pair": pair, "chain": chain, "long-chain": long_chain, "emergence": emergence,
-             "thesis": thesis}
+             "population": population, "thesis": thesis}
 
 
 def run(options, out=None, *, progress: bool = False, command: str | None = None) -> Result:

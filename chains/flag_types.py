@@ -184,6 +184,8 @@ def largest_seed(run) -> int:
         from .thesis import plan
         runs = max(options.runs for _, options in plan(run.scale))
         return 2 * ((run.seed + runs - 1) * 1009 + 50) + 1
+    if run.experiment == "population":         # chains.population.agent_seed, then the action module's 2 s + 1
+        return 2 * (run.seed * 1_000_003 + 1_000_002) + 1
     last = run.seed + run.runs - 1
     if run.experiment in ("chain", "long-chain"):
         return 2 * (last * 1009 + run.generations) + 1

@@ -17,6 +17,8 @@ TINY = {
     "chain": ["run", "chain", "--runs", "1", "--generations", "3", "--t-learn", "30s", "--initial", "L"],
     "long-chain": ["run", "long-chain", "--runs", "1", "--generations", "3", "--t-learn", "20s", "--seed", "5"],
     "emergence": ["run", "emergence", "--runs", "2", "--t-learn", "150s", "--threshold", "0.8", "--seed", "1"],
+    "population": ["run", "population", "--agents", "4", "--hours", "0.01", "--lifetime", "20s", "--sample", "5s",
+                   "--experts", "R:1", "--spawn", "edge", "--arena-size", "2x1.5", "--no-render"],
 }
 
 
