@@ -106,6 +106,8 @@ def run_experiment(args) -> int:
     except StateError as exc:       # saving refuses a state that is no longer finite
         raise SystemExit(f"error: the run's neural states are invalid ({exc}): the brain constants "
                          f"{' '.join(args.set) or '(defaults)'} make the network diverge") from None
+    except experiments.IncompleteRun as exc:     # the runs before the stop are written
+        raise SystemExit(f"error: {exc}") from None
     except RuntimeError as exc:
         if not isinstance(exc, lab_and_bus_failures()):
             raise
@@ -408,7 +410,8 @@ def lab_and_bus_failures() -> tuple:
     from controller.bus.remote import BusError
 
     from .lab_pairs import LabError
-    return BusError, LabError
+    from .rig import RunInterrupted
+    return BusError, LabError, RunInterrupted
 
 
 def main(argv=None) -> int:

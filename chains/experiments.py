@@ -34,6 +34,7 @@ from controller.state_io import atomic_write_bytes
 from . import flag_types as ft
 from . import results
 from .durations import label, seconds
+from .rig import RunInterrupted
 from .run_folders import RUN_RECORD, check_writable, claimed, staged
 
 if TYPE_CHECKING:        # the simulator and the brain load when an experiment runs, not when its flags are parsed
@@ -258,6 +259,11 @@ OPTIONS = {cls.experiment: cls for cls in (VatOptions, PairOptions, ChainOptions
                                            EmergenceOptions, PopulationOptions, ThesisOptions)}
 
 
+class IncompleteRun(RuntimeError):
+    """A run whose rig stopped midway (a lab robot that needs a hand): the runs completed before were written,
+    marked incomplete in the summary's warnings."""
+
+
 @dataclass
 class Result:
     """What an experiment function returns: the summary and, in its subclass, the results in memory."""
@@ -453,26 +459,32 @@ def pair(options: PairOptions | None = None, out=None, *, progress: bool = False
     params = options.brain_params()
     seeds = [options.seed + i for i in range(options.runs)]
     experts = results.directions(options.expert, options.runs)
-    conditions = []
+    conditions, stopped = [], None
     with _run_folder(options, out, command) as folder, executor(options.workers, options.dask) as (pool, chunks), \
             _progress(progress, sum(round(t / 0.1) for t in options.t_learn_s), f"pair x{options.runs}") as update:
         for t_learn in options.t_learn_s:
             config = pair_config(options, t_learn)
             n_episodes = round(t_learn / options.t_reset_s + 0.4999)
             record = [(0, 0), (0, n_episodes - 1)] if options.render else []
-            runs, state, recordings = run_condition(seeds, experts, config, params, pool, chunks, update, record,
-                                                    bus=options.bus, lab=options.lab,
-                                                    clock_scale=options.clock_scale or 1.0,
-                                                    clients=options.zenoh_clients)
+            try:
+                runs, state, recordings = run_condition(seeds, experts, config, params, pool, chunks, update, record,
+                                                        bus=options.bus, lab=options.lab,
+                                                        clock_scale=options.clock_scale or 1.0,
+                                                        clients=options.zenoh_clients)
+            except RunInterrupted as exc:       # a lab robot needing a hand at run k: runs 0..k-1 are whole
+                runs, state, recordings, stopped = exc.runs, exc.finals.state, [], exc
             sub = folder if len(options.t_learn_s) == 1 else folder / f"t_learn_{label(t_learn)}"
             config_record = {
                 "pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
                 "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
                 "brain": params.to_dict(), "runs": options.runs, "expert": options.expert, "workers": options.workers}
             header = {**results.header("pair", command, config_record), "seed": options.seed}
+            note = [f"incomplete: {len(runs)} of {options.runs} runs; the rig stopped: {stopped.__cause__}"] if stopped else []
             summary = pair_summary.write_condition(sub, runs, state, recordings, config, params, dancer_network(),
-                                                   header)
+                                                   header, note)
             conditions.append(PairCondition(t_learn, summary, runs, state))
+            if stopped:
+                break
         summary = conditions[0].summary
         if len(conditions) > 1:
             summary = {**results.header("pair", command, None), "seed": options.seed, "conditions": [
@@ -481,6 +493,10 @@ def pair(options: PairOptions | None = None, out=None, *, progress: bool = False
             del summary["config"]
             results.write_json(folder / "summary.json", summary)
             pair_figures.success_vs_time_figure(summary["conditions"], folder / "success_vs_t_learn.png")
+    if stopped:
+        raise IncompleteRun(f"{stopped.__cause__}: the rig stopped after {len(conditions[-1].runs)} complete run(s) of "
+                            f"{options.runs}; they are in {out if out is not None else 'the result'} (its summary "
+                            "says so in warnings)")
     return PairResult(summary, None if out is None else Path(out), conditions)
 
 

@@ -33,11 +33,14 @@ def summarise(runs, config: PairConfig) -> dict:
     }
 
 
-def write_condition(out: Path, runs, state, recordings, config, params, brain_network, header: dict) -> dict:
+def write_condition(out: Path, runs, state, recordings, config, params, brain_network, header: dict,
+                    warnings=()) -> dict:
+    """``warnings``: more lines for the summary's warnings (a run the rig could not finish)."""
     from chains.render import render_gif, render_strip
     from controller import state_io
 
     summary = {**header, **summarise(runs, config)}
+    summary["warnings"] += list(warnings)
     results.write_json(out / "summary.json", summary)
     rows = []
     for r in runs:

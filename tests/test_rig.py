@@ -60,3 +60,27 @@ def test_layout_and_episodes():
     with pytest.raises(ValueError, match="experts must give"):
         Layout.of([1], ["X"])
     assert np.isclose(sum(episode_lengths(PairConfig())) * 0.1, PairConfig().t_learn_s)
+
+
+def test_a_rig_stopping_midway_leaves_the_complete_runs_in_the_run_folder(tmp_path, monkeypatch):
+    """A lab robot that needs a hand at pair 3 of 4: pairs 1 and 2 are written, marked incomplete, one error line."""
+    import json
+
+    import chains.batches
+    from chains.cli import main
+
+    def stopping(seeds, experts, config, params, *args, **kwargs):
+        return run_pairs(seeds, experts, config, params, rig=OneAtATime(fail_at=3))
+
+    monkeypatch.setattr(chains.batches, "run_condition", stopping)
+    out = tmp_path / "pairs"
+    with pytest.raises(SystemExit) as stop:
+        main(["run", "pair", "--runs", "4", "--t-learn", "30s", "--no-render", "--no-progress", "--out", str(out)])
+    message = str(stop.value.code)
+    assert message.startswith("error: emu-1 needs a hand") and "2 complete run(s) of 4" in message and str(out) in message
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["seed"] for r in summary["runs"]] == [0, 1]
+    assert any(w.startswith("incomplete: 2 of 4 runs") for w in summary["warnings"])
+    assert (out / "episodes.csv").exists() and (out / "experiment.toml").exists()
+    from chains import schemas
+    schemas.validate(summary)
