@@ -6,13 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.agent import Agents
-from controller.kernels import EVENT_L, EVENT_NULL, EVENT_R
+from controller.agent import EVENT_LETTER, Agents
 
 from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver
 from .rig import RIG_OPTIONS, TICK_S, EpisodeLog, Layout
 
-LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
 
 
 class Delivery:
@@ -105,7 +103,7 @@ class InProcessRig:
             t = round((tick + 1) * TICK_S, 6)
             events = agents.events
             for i in np.flatnonzero(events):
-                log.responses[i].append((t, LETTER[int(events[i])]))
+                log.responses[i].append((t, EVENT_LETTER[int(events[i])]))
             judged = self.observer.update(t, world.poses().reshape(n, 2, 3))
             da = self._stall(judged, t, log) if self.punish_ticks else judged.da
             da = self.delivery(da, judged.interacting)

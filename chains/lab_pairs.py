@@ -23,6 +23,7 @@ import numpy as np
 
 from controller.bus import messages as m
 from controller import state_io
+from controller.backend import MAX_WHEEL_SPEED
 from controller.bus.session import publisher
 from controller.homing import HOME, home
 from controller.network import dancer_network
@@ -110,7 +111,7 @@ class _BusWheels:
 
     def set_wheel_speeds(self, speeds) -> None:
         self._seq += 1
-        for pub, (left, right) in zip(self._pubs, np.clip(np.rint(speeds), -1000, 1000).astype(int)):
+        for pub, (left, right) in zip(self._pubs, np.clip(np.rint(speeds), -MAX_WHEEL_SPEED, MAX_WHEEL_SPEED).astype(int)):
             pub.put(m.encode(m.WHEELS, self._seq, self.time(), [left, right]))
 
     def advance(self, dt: float) -> None:

@@ -22,10 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.agent import Agents
+from controller.agent import EVENT_LETTER, Agents
 from controller.behaviours import ActionParams
 from controller.brain import keys_from_seeds
-from controller.kernels import EVENT_L, EVENT_NULL, EVENT_R
 from controller.network import dancer_network
 from controller.params import BrainParams
 from controller.state import NeuralState
@@ -33,7 +32,6 @@ from controller.state import NeuralState
 from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
 
 TICK_S = 0.1
-LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
 SPAWNS = ("random", "replace", "edge")
 WALL_MARGIN_M = 0.10       # spawn points keep this far from the walls (centre) ...
 SPAWN_CLEARANCE_M = 0.20   # ... and this far from every other robot (centre to centre)
@@ -201,7 +199,7 @@ class _Run:
         self.blind_left[release] = round(config.release_s / TICK_S)
         self.engaged[release] = 0
         for i in np.flatnonzero(agents.events):
-            self.records[self.current[i]].responses.append((t, LETTER[int(agents.events[i])]))
+            self.records[self.current[i]].responses.append((t, EVENT_LETTER[int(agents.events[i])]))
         poses = world.poses()
         judged = self.observer.update(t, poses.reshape(1, config.n_agents, 3))
         self.da = judged.robot_da[0].copy()

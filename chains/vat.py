@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from controller.brain import Brain
-from controller.kernels import EVENT_L, EVENT_NONE, EVENT_NULL, EVENT_R
+from controller.agent import EVENT_LETTER
+from controller.kernels import EVENT_L, EVENT_NONE, EVENT_R
 from controller.params import BrainParams
 
 from . import figures, results
 from .metrics import response_rates
 
-EVENT_LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from .params import BrainParams
 from .proximity import DEFAULT_THRESHOLD, ProximityFilter
 
 KINDS = ("learner", "R", "L")
+EVENT_LETTER = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}      # a response event as the logs write it
 
 
 @njit(cache=True)
@@ -128,4 +129,4 @@ class Agents:
         self.actions.reset(robots)
 
 
-__all__ = ["Agents", "KINDS", "EVENT_L", "EVENT_NULL", "EVENT_R"]
+__all__ = ["Agents", "KINDS", "EVENT_L", "EVENT_LETTER", "EVENT_NULL", "EVENT_R"]

@@ -26,16 +26,14 @@ import time
 import numpy as np
 
 from . import messages as m
-from ..agent import Agents
+from ..agent import EVENT_LETTER, Agents
 from ..behaviours import ActionParams
 from ..epuck import MAX_WHEEL_SPEED
 from .session import Refused, answer_brain_query, control_command, publisher, query_payload, reply_exception, reply_json
 from .inbox import Inbox, drained, guarded
-from ..kernels import EVENT_L, EVENT_NULL, EVENT_R
 from ..params import BrainParams
 from .topics import alive_key, robot_prefix, topic
 
-LETTERS = {EVENT_R: "R", EVENT_L: "L", EVENT_NULL: "N"}
 OPS = ("configure", "reset_body", "hold", "events", "resync", "status", "stop")
 
 
@@ -194,7 +192,7 @@ class ControllerNode:
         self.ticks += 1
         event = int(self.agents.events[0])
         if event:
-            self.events.append((msg.seq, LETTERS[event], msg.t))
+            self.events.append((msg.seq, EVENT_LETTER[event], msg.t))
             self._pub["event"].put(m.encode(m.EVENT, msg.seq, msg.t, [event]))
         command = np.clip(np.rint(wheels), -MAX_WHEEL_SPEED, MAX_WHEEL_SPEED).astype(int)
         self._pub["wheels"].put(m.encode(m.WHEELS, msg.seq, msg.t, command))
