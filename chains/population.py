@@ -114,7 +114,7 @@ class Population:
     seed: int
     agents: list                      # AgentRecord, in order of birth
     samples: list                     # dicts: t_s and the adults' shares, domains, border
-    snapshots: list                   # (t_s, slot, agent, x, y, heading, age_s, preference)
+    snapshots: list                   # (t_s, slot, agent, x, y, heading, age_s, preference, adult)
     interactions: list                # (t_s, agent_i, agent_j, "dance" | "crash")
     final_state: NeuralState | None = None
 
@@ -275,12 +275,12 @@ class _Run:
 
         config = self.config
         prefs = {}
+        adults = self.adults(k)
         for s in range(config.n_agents):
             rec = self.records[self.current[s]]
             prefs[s] = rec.preference(config.rolling)
             self.snapshots.append((t, s, rec.agent, float(poses[s, 0]), float(poses[s, 1]), float(poses[s, 2]),
-                                   round((k - self.born[s]) * TICK_S, 6), prefs[s]))
-        adults = self.adults(k)
+                                   round((k - self.born[s]) * TICK_S, 6), prefs[s], s in adults))
         shares = {d: (sum(prefs[s] == d for s in adults) / len(adults)) if adults else None for d in "RLN"}
         found = domains(poses[:, :2], [prefs[s] for s in range(config.n_agents)], adults, config.domain_radius_m)
         self.samples.append({"t_s": t, "adults": len(adults), **{f"share_{d}": shares[d] for d in "RLN"}, **found})

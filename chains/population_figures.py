@@ -41,10 +41,9 @@ def _draw(ax, pop, t, rows) -> None:
     w, h = pop.config.arena
     ax.clear()
     ax.set(xlim=(0, w), ylim=(0, h), aspect="equal", xticks=[], yticks=[], title=f"t = {t / 60:.1f} min")
-    half = pop.config.lifetime_s / 2
-    for _, _, _, x, y, _, age, pref in rows:
-        ax.scatter(x, y, s=60, color=COLOUR[pref], edgecolors="k", linewidths=0.5 if age >= half else 1.5,
-                   alpha=1.0 if age >= half else 0.5)
+    for _, _, _, x, y, _, _, pref, adult in rows:
+        ax.scatter(x, y, s=60, color=COLOUR[pref], edgecolors="k", linewidths=0.5 if adult else 1.5,
+                   alpha=1.0 if adult else 0.5)
 
 
 def map_figure(pop, path) -> None:
@@ -52,7 +51,7 @@ def map_figure(pop, path) -> None:
     fig, ax = plt.subplots(figsize=(4.5, 4.5))
     if frames:
         _draw(ax, pop, *frames[-1])
-    ax.text(0.01, -0.06, "red R, blue L, grey N, white none; faint: not yet adult", transform=ax.transAxes, fontsize=7)
+    ax.text(0.01, -0.06, "red R, blue L, grey N, white none; faint: not an adult learner", transform=ax.transAxes, fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

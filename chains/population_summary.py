@@ -51,7 +51,8 @@ def write(pop, out: Path, params: BrainParams, header: dict, render: bool = True
                         a.wall_ticks, a.majority_at_birth] for a in pop.agents))
     keys = list(pop.samples[0]) if pop.samples else ["t_s"]
     results.write_csv(out / "samples.csv", keys, ([s[k] for k in keys] for s in pop.samples))
-    results.write_csv(out / "snapshots.csv", ["t_s", "slot", "agent", "x_m", "y_m", "heading_rad", "age_s", "preference"],
+    results.write_csv(out / "snapshots.csv", ["t_s", "slot", "agent", "x_m", "y_m", "heading_rad", "age_s", "preference",
+                                               "adult"],
                       pop.snapshots)
     results.write_csv(out / "interactions.csv", ["t_s", "agent_i", "agent_j", "kind"], pop.interactions)
     if pop.final_state is not None:
