@@ -13,7 +13,6 @@ or the timeout passes; a robot that is not home gets "needs a hand" with the rea
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -107,24 +106,6 @@ def go_to_pose(pose, target, params: HomingParams = HomingParams(), phase: str =
     return HomingCommand(left, right, TURN, distance, heading_error)
 
 
-MIN_GAIN = 1 / 16
-STALL_S = 3.0              # no progress for this long: slow down
-PROGRESS_M = 0.002         # progress: 2 mm closer ...
-PROGRESS_RAD = math.radians(1.0)   # ... or, turning, 1 degree
-
-
-def slowed(params: HomingParams, gain: float) -> HomingParams:
-    """``params`` with every speed and gain times ``gain`` (1: unchanged): a robot whose tracked pose lags
-    overshoots at full speed and circles or rocks about its target; slower, the lag costs less than the
-    tolerance."""
-    if gain == 1.0:
-        return params
-    return dataclasses.replace(
-        params, k_heading=params.k_heading * gain, k_bearing=params.k_bearing * gain,
-        k_distance=params.k_distance * gain, cruise_steps=params.cruise_steps * gain,
-        min_turn_rad_s=params.min_turn_rad_s * gain, max_turn_rad_s=params.max_turn_rad_s * gain)
-
-
 @dataclass(frozen=True)
 class HomingResult:
     status: str            # "home" or "needs a hand"
@@ -151,9 +132,6 @@ def home(backend, get_pose, targets, timeout: float, dt: float = 0.1,
     if not (math.isfinite(timeout) and timeout > 0 and math.isfinite(dt) and dt > 0):
         raise ValueError(f"timeout and dt must be > 0, got {timeout!r}, {dt!r}")
     phases = [DRIVE] * len(ids)
-    gains = [1.0] * len(ids)                   # halved each time a robot stops getting closer (slowed)
-    best = [(math.inf, math.inf)] * len(ids)   # its smallest distance and heading error so far
-    progress_at = [0.0] * len(ids)
     done_since = [math.nan] * len(ids)
     last = [(math.nan, math.nan)] * len(ids)
     results: dict = {}
@@ -170,14 +148,7 @@ def home(backend, get_pose, targets, timeout: float, dt: float = 0.1,
                     results[i] = HomingResult(NEEDS_A_HAND, "pose lost", elapsed, math.nan, math.nan)
                     speeds[i] = 0.0
                     continue
-                cmd = go_to_pose(pose, targets[i], slowed(params, gains[i]), phases[i])
-                # a lagging pose makes the law circle or rock about its target: a robot that gets no closer (in
-                # distance driving, in heading turning) for STALL_S goes on at half the speed, and again
-                error = (cmd.distance_m, abs(cmd.heading_error_rad) if cmd.phase != DRIVE else math.inf)
-                if error[0] < best[i][0] - PROGRESS_M or error[1] < best[i][1] - PROGRESS_RAD:
-                    best[i], progress_at[i] = (min(best[i][0], error[0]), min(best[i][1], error[1])), elapsed
-                elif cmd.phase != DONE and elapsed - progress_at[i] > STALL_S:
-                    gains[i], progress_at[i] = max(MIN_GAIN, 0.5 * gains[i]), elapsed
+                cmd = go_to_pose(pose, targets[i], params, phases[i])
                 phases[i], last[i] = cmd.phase, (cmd.distance_m, cmd.heading_error_rad)
                 speeds[i] = (cmd.left, cmd.right)
                 if cmd.phase != DONE:

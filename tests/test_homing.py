@@ -121,9 +121,8 @@ def random_arena(seed):
 
 
 def test_home_drives_tracked_e_pucks_from_random_poses_to_their_targets():
-    # measured over seeds 0-7 (16 robots): all home, slowest 29.8 s of simulated time (seed 1's second robot, held
-    # up by the first for 3 s, is slowed down by the lag rule, test below; 10.7 s without that rule), worst true
-    # final error 11.6 mm and 5.5 degrees (tolerances 10 mm / 5 degrees apply to the tracked pose)
+    # measured over seeds 0-7 (16 robots): all home, slowest 10.7 s of simulated time, worst true
+    # final error 11.4 mm and 6.3 degrees (tolerances 10 mm / 5 degrees apply to the tracked pose)
     worst_distance = worst_heading = slowest = 0.0
     for seed in range(8):
         sim = random_arena(seed)
@@ -139,7 +138,7 @@ def test_home_drives_tracked_e_pucks_from_random_poses_to_their_targets():
           f"{math.degrees(worst_heading):.1f} deg")
     assert worst_distance < P.resume_factor * P.position_tolerance_m
     assert worst_heading < 1.5 * P.heading_tolerance_rad
-    assert slowest < 35.0
+    assert slowest < 20.0
 
 
 def test_home_with_true_poses():
@@ -186,37 +185,3 @@ def test_an_unreachable_target_times_out_and_needs_a_hand():
     assert stuck.elapsed_s == pytest.approx(8.0, abs=0.11) and stuck.distance_m > 0.03
     with pytest.raises(ValueError, match="one \\(x, y, heading\\) target per robot"):
         home(world, world.get_pose, targets[:1], timeout=1.0)
-
-
-class LaggingTracker:
-    """True poses ``lag_ticks`` control ticks late, as a loaded tracker delivers them."""
-
-    def __init__(self, sim, lag_ticks):
-        import collections
-        self.sim, self.robot_ids = sim, sim.robot_ids
-        self.history = collections.deque([sim.poses().copy()], maxlen=lag_ticks + 1)
-
-    def set_wheel_speeds(self, speeds):
-        self.sim.set_wheel_speeds(speeds)
-
-    def advance(self, dt):
-        self.sim.advance(dt)
-        self.history.append(self.sim.poses().copy())
-
-    def time(self):
-        return self.sim.time()
-
-    def pose(self, i):
-        return self.history[0][i]
-
-
-def test_home_slows_down_when_a_lagging_pose_makes_it_circle_its_target():
-    # measured (seeds 0-7, 16 robots): without the slow-down 13 of 16 get home at 0.4 s of lag and none at
-    # 0.6 s (they circle their targets at about 6 cm); with it all 16 at both, the slowest in 19 s and 30 s,
-    # and at 0 and 0.2 s of lag every robot moves exactly as before (it never triggers)
-    for seed in range(8):
-        sim = random_arena(seed)
-        tracker = LaggingTracker(sim, lag_ticks=6)
-        results = home(tracker, tracker.pose, TARGETS, timeout=60.0)
-        assert [r.status for r in results.values()] == [HOME, HOME], (seed, results)
-        assert all(d < 3 * P.position_tolerance_m for d, _ in true_errors(sim, TARGETS))
