@@ -105,17 +105,18 @@ class InProcessRig:
             for i in np.flatnonzero(events):
                 log.responses[i].append((t, EVENT_LETTER[int(events[i])]))
             judged = self.observer.update(t, world.poses().reshape(n, 2, 3))
-            da = self._stall(judged, t, log) if self.punish_ticks else judged.da
-            da = self.delivery(da, judged.interacting)
-            for k in np.flatnonzero(judged.interacting & ~met):
+            outcome, interacting, judged_da = judged.outcome, judged.interacting, judged.da   # each read builds a view
+            da = self._stall(outcome, judged_da, t, log) if self.punish_ticks else judged_da
+            da = self.delivery(da, interacting)
+            for k in np.flatnonzero(interacting & ~met):
                 log.meetings[k].append(t)
-            met |= judged.interacting
+            met |= interacting
             self.da_robots = np.repeat(da, 2)
             if recordings:
-                _record_tick(recordings, t, world.poses(), raw, agents.behaviour, judged.outcome)
-            for k in np.flatnonzero(judged.outcome):
-                kind = "dance" if judged.outcome[k] == OUTCOME_DANCE else "crash" if judged.outcome[k] == OUTCOME_CRASH else "?"
-                log.outcomes[k].append((t, kind, float(judged.da[k])))
+                _record_tick(recordings, t, world.poses(), raw, agents.behaviour, outcome)
+            for k in np.flatnonzero(outcome):
+                kind = "dance" if outcome[k] == OUTCOME_DANCE else "crash" if outcome[k] == OUTCOME_CRASH else "?"
+                log.outcomes[k].append((t, kind, float(judged_da[k])))
             advance(1)
         if agents.brain is not None:
             w = agents.brain.state.w
@@ -123,13 +124,13 @@ class InProcessRig:
                 log.weights[robot] = w[row].copy()
         return log
 
-    def _stall(self, judged, t, log) -> np.ndarray:
+    def _stall(self, outcome, judged_da, t, log) -> np.ndarray:
         """The crash-stall probe (PairConfig.crash_stall_s): a judged crash stalls the pair until the reset and is
         punished again every tick for the first crash_stall_s of the stall."""
-        held = self.stalled & (judged.outcome != OUTCOME_CRASH) & (self.stall_ticks < self.punish_ticks)
-        da = np.where(held, self.config.task.da_punish, judged.da)
+        held = self.stalled & (outcome != OUTCOME_CRASH) & (self.stall_ticks < self.punish_ticks)
+        da = np.where(held, self.config.task.da_punish, judged_da)
         self.stall_ticks[self.stalled] += 1
-        self.stalled |= judged.outcome == OUTCOME_CRASH
+        self.stalled |= outcome == OUTCOME_CRASH
         for k in np.flatnonzero(held):
             log.outcomes[k].append((t, "stall", float(da[k])))
         return da
