@@ -114,8 +114,10 @@ class Epuck1Link:
 
     def _open(self) -> None:
         try:
+            # exclusive: a second opener of the same port (another experiment, a stale reconnection) is refused
+            # instead of silently sharing the robot's bytes ("multiple access on port")
             self.serial = serial.serial_for_url(self.port, baudrate=115200, timeout=self.timeout,
-                                                write_timeout=self.timeout)
+                                                write_timeout=self.timeout, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:
             raise LinkError(f"cannot open {self.port}: {exc}") from None
 
