@@ -22,14 +22,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.agent import EVENT_LETTER, Agents
+from controller.agent import EVENT_LETTER, Agents, Decoupling
 from controller.behaviours import ActionParams
-from controller.brain import keys_from_seeds
-from controller.network import dancer_network
+from controller.epuck import BODY_RADIUS_M
 from controller.params import BrainParams
 from controller.state import NeuralState
 
 from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
+
+OUTCOME_KIND = {OUTCOME_DANCE: "dance", OUTCOME_CRASH: "crash"}
 
 TICK_S = 0.1
 SPAWNS = ("random", "replace", "edge")
@@ -80,6 +81,10 @@ class PopulationConfig:
     @property
     def arena(self) -> tuple[float, float]:
         return tuple(self.arena_size) if self.arena_size else default_arena(self.n_agents)
+
+    @property
+    def decoupling(self) -> Decoupling:
+        return Decoupling(self.dance_max_s, self.release_s, TICK_S)
 
 
 @dataclass
@@ -140,21 +145,87 @@ def agent_seed(seed: int, agent: int) -> int:
     return seed * 1_000_003 + agent
 
 
-class _Run:
-    """The state of one population run while it runs."""
+DANCE_GAP_S = 1.0          # a pair's rewarded ticks this close together are one dance (docs/metrics.md)
 
-    def __init__(self, config: PopulationConfig, seed: int, params: BrainParams, world=None):
+
+class InProcessPopulationRig:
+    """The population's robots in this process: the world (a simulator by default), the agents, the observer.
+
+    Every rig of a population (this one, chains.population_bus's over the bus and in a lab) gives the
+    same calls: ``start``, ``step`` (one 0.1 s tick; the poses after it), ``collect`` (the responses and
+    the observer's verdicts since the last call, stamped with their times), ``replace`` (a newcomer on a
+    robot, moved or not) and ``finish`` (the learners' neural states)."""
+    name = "in-process"
+    can_place = True
+
+    def __init__(self, world=None):
+        self.world = world
+
+    def start(self, config, seed, params, kinds, seeds, places) -> None:
         from .pair import PAIR_TASK
 
         n = config.n_agents
-        self.config, self.seed, self.params = config, int(seed), params
+        if self.world is None:
+            from controller import backends
+            self.world = backends.create("sim", n_arenas=1, robots_per_arena=n, arena_size=config.arena,
+                                         arena_seeds=[seed])
+        self.config, self.params = config, params
+        self.agents = Agents(kinds, seeds, brain_params=params, action_params=config.action,
+                             decoupling=config.decoupling)
+        self.observer = RewardObserver(1, config.task or PAIR_TASK, TICK_S, robots_per_arena=n)
+        for i, place in enumerate(places):
+            self.world.place(i, place)
+        self.world.stop()
+        self.da = np.zeros(n)
+        self.k = 0
+        self._events, self._outcomes = [], []
+
+    def step(self) -> np.ndarray:
+        world, agents = self.world, self.agents
+        t = round((self.k + 1) * TICK_S, 6)
+        world.set_wheel_speeds(agents.tick(world.read_proximity(), self.da))
+        world.advance(TICK_S)
+        for i in np.flatnonzero(agents.events):
+            self._events.append((t, int(i), EVENT_LETTER[int(agents.events[i])]))
+        poses = world.poses()
+        judged = self.observer.update(t, poses.reshape(1, self.config.n_agents, 3))
+        self.da = judged.robot_da[0].copy()
+        outcome = judged.pair_outcome[0]
+        for p in np.flatnonzero(outcome):
+            if outcome[p] in OUTCOME_KIND:
+                self._outcomes.append((t, int(p), OUTCOME_KIND[int(outcome[p])]))
+        self.k += 1
+        return poses
+
+    def collect(self):
+        events, outcomes = self._events, self._outcomes
+        self._events, self._outcomes = [], []
+        return events, outcomes
+
+    def replace(self, slot: int, kind: str, seed: int, place=None) -> None:
+        self.agents.replace(slot, kind, seed)
+        self.da[slot] = 0.0                 # the verdict judged before the newcomer came is not its own
+        if place is not None:
+            # (the observer is not reset: the spawn point is out of meeting range of every robot, and the jump
+            # ends any interaction the robot was in)
+            self.world.place(slot, place)
+
+    def finish(self) -> NeuralState | None:
+        return self.agents.brain.snapshot() if self.agents.brain is not None else None
+
+
+class _Run:
+    """The bookkeeping of one population run over a rig: lifetimes, spawning, records, samples."""
+
+    def __init__(self, config: PopulationConfig, seed: int, params: BrainParams, rig):
+        n = config.n_agents
+        self.config, self.seed, self.params, self.rig = config, int(seed), params, rig
+        if config.spawn != "replace" and not rig.can_place:
+            raise ValueError(f"population: {rig.name} cannot move robots; a newcomer there is a new brain on a robot "
+                             f"where it stands: use --spawn replace, not {config.spawn}")
         self.rng = np.random.default_rng([self.seed, 16])
-        self.world = world if world is not None else self._world()
         kinds = [d for d, k in config.experts for _ in range(k)]
         kinds += ["learner"] * (n - len(kinds))
-        self.agents = Agents(kinds, [agent_seed(self.seed, i) for i in range(n)], brain_params=params,
-                             action_params=config.action)
-        self.observer = RewardObserver(1, config.task or PAIR_TASK, TICK_S, robots_per_arena=n)
         self.lifetime = round(config.lifetime_s / TICK_S)
         self.n_ticks = round(config.duration_s / TICK_S)
         # staggered ages: slot i is i / n of a lifetime old at the start, so one agent dies every lifetime / n
@@ -164,76 +235,55 @@ class _Run:
         spots = []
         for i in range(n):
             spots.append(_free_spot(self.rng, config, [s[:2] for s in spots], edge=False))
-            self.world.place(i, spots[i])
-        self.world.stop()
-        self.engaged = np.zeros(n, dtype=np.int64)     # ticks of continuous detection
-        self.blind_left = np.zeros(n, dtype=np.int64)  # ticks still ignoring what it detects
-        self.da = np.zeros(n)
-        self.pair_prev = np.zeros(len(self.observer_pairs()), dtype=np.int8)
+        rig.start(config, self.seed, params, kinds, [agent_seed(self.seed, i) for i in range(n)],
+                  spots if rig.can_place else [])
+        n_pairs = n * (n - 1) // 2
+        self.last_kind = [None] * n_pairs            # each pair's last verdict and its time (dance onsets)
+        self.last_t = np.full(n_pairs, -np.inf)
         self.samples, self.snapshots, self.interactions = [], [], []
-
-    def _world(self):
-        from controller import backends
-
-        return backends.create("sim", n_arenas=1, robots_per_arena=self.config.n_agents,
-                               arena_size=self.config.arena, arena_seeds=[self.seed])
-
-    def observer_pairs(self):
         from .observer import robot_pairs
-
-        return robot_pairs(self.config.n_agents)
+        self.pairs = robot_pairs(n)
+        self._wall_r = BODY_RADIUS_M + 0.005
 
     # ---- one tick ------------------------------------------------------------
     def tick(self, k: int) -> None:
-        config, agents, world = self.config, self.agents, self.world
+        config = self.config
         t = round((k + 1) * TICK_S, 6)
-        raw = world.read_proximity()
-        blind = self.blind_left > 0
-        wheels = agents.tick(raw, self.da, blind=blind)
-        world.set_wheel_speeds(wheels)
-        world.advance(TICK_S)
-        self.blind_left[blind] -= 1
-        detected = agents.detected
-        self.engaged = np.where(detected, self.engaged + 1, 0)
-        release = self.engaged >= round(config.dance_max_s / TICK_S)
-        self.blind_left[release] = round(config.release_s / TICK_S)
-        self.engaged[release] = 0
-        for i in np.flatnonzero(agents.events):
-            self.records[self.current[i]].responses.append((t, EVENT_LETTER[int(agents.events[i])]))
-        poses = world.poses()
-        judged = self.observer.update(t, poses.reshape(1, config.n_agents, 3))
-        self.da = judged.robot_da[0].copy()
-        self._log_outcomes(t, judged)
+        poses = self.rig.step()
         self._wall_contacts(poses)
-        if (k + 1) % round(config.sample_s / TICK_S) == 0:
+        due = k + 1 < self.n_ticks and bool(np.any(k + 1 - self.born >= self.lifetime))   # at the end, the old live
+        sample = (k + 1) % round(config.sample_s / TICK_S) == 0
+        if due or sample or k + 1 == self.n_ticks:
+            self._log(*self.rig.collect())
+        if sample:
             self.sample(t, k + 1, poses)
-        if k + 1 < self.n_ticks:                # at the end, the old are still alive
-            self._replace_the_old(k + 1, t)
+        if due:
+            self._replace_the_old(k + 1, t, poses)
 
-    def _log_outcomes(self, t, judged) -> None:
-        outcome = judged.pair_outcome[0]
-        for p in np.flatnonzero(outcome):
-            i, j = judged.pairs[p]
+    def _log(self, events, outcomes) -> None:
+        for t, slot, letter in events:
+            self.records[self.current[slot]].responses.append((t, letter))
+        for t, p, kind in outcomes:
+            i, j = self.pairs[p]
             a, b = self.records[self.current[i]], self.records[self.current[j]]
-            if outcome[p] == OUTCOME_DANCE:
+            if kind == "dance":
                 a.dance_ticks += 1
                 b.dance_ticks += 1
-                if self.pair_prev[p] != OUTCOME_DANCE:
+                if self.last_kind[p] != "dance" or t - self.last_t[p] > DANCE_GAP_S + 1e-9:
                     self.interactions.append((t, a.agent, b.agent, "dance"))
-            elif outcome[p] == OUTCOME_CRASH:
+            else:
                 a.crashes += 1
                 b.crashes += 1
                 self.interactions.append((t, a.agent, b.agent, "crash"))
-        self.pair_prev = np.where(judged.pair_interacting[0], np.where(outcome != 0, outcome, self.pair_prev), 0)
+            self.last_kind[p], self.last_t[p] = kind, t
 
     def _wall_contacts(self, poses) -> None:
-        w, h = self.config.arena
-        r = self.world.geometry.body_radius + 0.005
+        (w, h), r = self.config.arena, self._wall_r
         x, y = poses[:, 0], poses[:, 1]
         for i in np.flatnonzero((x < r) | (y < r) | (x > w - r) | (y > h - r)):
             self.records[self.current[i]].wall_ticks += 1
 
-    def _replace_the_old(self, k: int, t: float) -> None:
+    def _replace_the_old(self, k: int, t: float, poses) -> None:
         for slot in np.flatnonzero(k - self.born >= self.lifetime):
             old = self.records[self.current[slot]]
             old.died_s = t
@@ -243,16 +293,16 @@ class _Run:
             self.records.append(new)
             self.current[slot] = agent
             self.born[slot] = k
-            state = NeuralState.fresh(dancer_network(), keys_from_seeds([new.seed]))
-            self.agents.replace(int(slot), "learner", new.seed, state)
-            self.engaged[slot] = self.blind_left[slot] = 0
-            self.da[slot] = 0.0
+            place = None
             if self.config.spawn != "replace":
-                poses = self.world.poses()
                 others = [tuple(poses[j, :2]) for j in range(self.config.n_agents) if j != slot]
-                # (the observer is not reset: the spawn point is out of meeting range of every robot, and the
-                # jump ends any interaction the robot was in)
-                self.world.place(int(slot), _free_spot(self.rng, self.config, others, edge=self.config.spawn == "edge"))
+                place = _free_spot(self.rng, self.config, others, edge=self.config.spawn == "edge")
+                poses = poses.copy()
+                poses[slot] = place
+            self.rig.replace(int(slot), "learner", new.seed, place)
+            for p, (i, j) in enumerate(self.pairs):      # a newcomer's first dance is a new interaction
+                if slot in (i, j):
+                    self.last_kind[p] = None
 
     # ---- measures ------------------------------------------------------------
     def adults(self, k: int) -> list[int]:
@@ -260,7 +310,7 @@ class _Run:
         (the first agents' staggered ages only set when they die: they start naive). Experts are not
         counted: their direction is given, not learnt."""
         return [s for s in range(self.config.n_agents)
-                if k - max(self.born[s], 0) >= self.lifetime // 2 and self.agents.kinds[s] == "learner"]
+                if k - max(self.born[s], 0) >= self.lifetime // 2 and self.records[self.current[s]].kind == "learner"]
 
     def majority(self) -> str | None:
         prefs = [self.records[self.current[s]].preference(self.config.rolling) for s in range(self.config.n_agents)]
@@ -287,16 +337,19 @@ class _Run:
 
 
 def run_population(config: PopulationConfig = PopulationConfig(), seed: int = 0, brain_params: BrainParams | None = None,
-                   progress=None, world=None) -> Population:
-    """Run one population for config.duration_s; ``world``: a backend with config.n_agents robots in one
-    arena (default: a simulator made here)."""
+                   progress=None, world=None, rig=None) -> Population:
+    """Run one population for config.duration_s. ``rig``: where its robots are (default in process, on
+    ``world``: a backend with config.n_agents robots in one arena, default a simulator made here;
+    chains.population_bus has the bus's and a lab's). The same seed gives the same population on every rig
+    that can run it in lockstep (in process, --bus)."""
     from .pair import PAIR_BRAIN
 
-    run = _Run(config, seed, PAIR_BRAIN if brain_params is None else brain_params, world)
+    rig = rig if rig is not None else InProcessPopulationRig(world)
+    run = _Run(config, seed, PAIR_BRAIN if brain_params is None else brain_params, rig)
     step = max(1, round(config.sample_s / TICK_S))
     for k in range(run.n_ticks):
         run.tick(k)
         if progress is not None and (k + 1) % step == 0:
             progress(step)
-    state = run.agents.brain.snapshot() if run.agents.brain is not None else None
-    return Population(config, int(seed), run.records, run.samples, run.snapshots, run.interactions, state)
+    return Population(config, int(seed), run.records, run.samples, run.snapshots, run.interactions, rig.finish())
+

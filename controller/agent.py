@@ -9,6 +9,9 @@ turn it into wheel speeds (crash recovery first).
 """
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
 
@@ -38,10 +41,30 @@ def _expert_tick(detected, engaged, expert_idx, expert_behaviour, behaviour, eve
         engaged[i] = detected[i]
 
 
+@dataclass(frozen=True)
+class Decoupling:
+    """How an agent ends a dance on its own, without an arena reset (a population, docs/populations.md):
+    after ``dance_max_s`` of continuous detection it ignores what it detects for ``release_s`` (its brain
+    sees no stimulus, its behaviour is released) and walks on, still backing off from what it bumps into."""
+    dance_max_s: float = 15.0
+    release_s: float = 5.0
+    tick_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("dance_max_s", "release_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0 and abs(value / self.tick_s - round(value / self.tick_s)) < 1e-6):
+                raise ValueError(f"decoupling: {name} must be a positive whole number of {self.tick_s} s ticks, got {value!r}")
+
+    @property
+    def ticks(self) -> tuple[int, int]:
+        return round(self.dance_max_s / self.tick_s), round(self.release_s / self.tick_s)
+
+
 class Agents:
     def __init__(self, kinds, seeds, learning=True, network: Network | None = None,
                  brain_params: BrainParams | None = None, action_params: ActionParams = ActionParams(),
-                 proximity_threshold: float = DEFAULT_THRESHOLD):
+                 proximity_threshold: float = DEFAULT_THRESHOLD, decoupling: Decoupling | None = None):
         kinds = list(kinds)
         seeds = np.asarray(list(seeds), dtype=np.int64)
         if any(k not in KINDS for k in kinds):
@@ -61,6 +84,9 @@ class Agents:
         self.behaviour = np.zeros(self.n, dtype=np.int8)
         self._engaged = np.zeros(self.n, dtype=bool)
         self.events = np.zeros(self.n, dtype=np.int8)
+        self.decoupling = decoupling
+        self.detecting_ticks = np.zeros(self.n, dtype=np.int64)   # decoupling: ticks of continuous detection
+        self.blind_ticks = np.zeros(self.n, dtype=np.int64)       # ... and ticks still ignoring what it detects
 
     def _index(self) -> None:
         kinds = self.kinds
@@ -70,14 +96,11 @@ class Agents:
                                          dtype=np.int8)
         self._da = np.zeros(len(self.learner_idx))
 
-    def tick(self, raw_ir, da=None, blind=None) -> np.ndarray:
-        """One control tick: (n, 8) raw IR, (n,) DA delivered now -> (n, 2) wheel speeds.
-
-        ``blind``: (n,) bool, robots whose detection is ignored this tick (they walk on, still avoiding
-        what they bump into): how a population's agents decouple from a dance (chains.population)."""
+    def tick(self, raw_ir, da=None) -> np.ndarray:
+        """One control tick: (n, 8) raw IR, (n,) DA delivered now -> (n, 2) wheel speeds."""
         detected = self.proximity.update(raw_ir)
-        if blind is not None:
-            detected &= ~np.asarray(blind, dtype=bool)
+        if self.decoupling is not None:
+            self._decouple(detected)
         self.detected = detected
         self.events[:] = EVENT_NONE
         if self.brain is not None:
@@ -91,9 +114,23 @@ class Agents:
         _expert_tick(detected, self._engaged, self.expert_idx, self.expert_behaviour, self.behaviour, self.events)
         return self.actions.command(raw_ir, self.behaviour)
 
+    def _decouple(self, detected) -> None:
+        """Blind robots detect nothing this tick; a robot that has detected something for dance_max_s
+        goes blind for release_s (in place, on ``detected``)."""
+        dance_max, release = self.decoupling.ticks
+        blind = self.blind_ticks > 0
+        detected &= ~blind
+        self.blind_ticks[blind] -= 1
+        self.detecting_ticks = np.where(detected, self.detecting_ticks + 1, 0)
+        freed = self.detecting_ticks >= dance_max
+        self.blind_ticks[freed] = release
+        self.detecting_ticks[freed] = 0
+
     def replace(self, robot: int, kind: str, seed: int, state=None) -> None:
         """A new agent on robot ``robot`` (a population's newcomer): kind "learner" (a fresh brain of
-        seed ``seed``, or ``state``, a one-agent NeuralState) or "R"/"L"; its body state is reset."""
+        seed ``seed``, or ``state``, a one-agent NeuralState) or "R"/"L". The robot's body state is
+        reset and its random walk drawn from the new seed: the robot then runs exactly what
+        ``Agents([kind], [seed])`` would (a bus controller's ``configure``)."""
         from .brain import Brain, keys_from_seeds
         from .state import NeuralState
 
@@ -121,12 +158,16 @@ class Agents:
             self._index()
         self._engaged[robot] = False
         self.behaviour[robot] = BEHAVIOUR_NONE
+        self.actions.reseed(robot, 2 * int(seed) + 1)
         self.reset_body([robot])
 
     def reset_body(self, robots=None) -> None:
         """After a robot is moved (episode reset): clear sensor history and behaviour state, keep the brain."""
         self.proximity.reset(robots)
         self.actions.reset(robots)
+        robots = slice(None) if robots is None else robots
+        self.detecting_ticks[robots] = 0
+        self.blind_ticks[robots] = 0
 
 
-__all__ = ["Agents", "KINDS", "EVENT_L", "EVENT_LETTER", "EVENT_NULL", "EVENT_R"]
+__all__ = ["Agents", "Decoupling", "KINDS", "EVENT_L", "EVENT_LETTER", "EVENT_NULL", "EVENT_R"]

@@ -135,6 +135,10 @@ class ActionModule:
         self._recovery = np.array([p.recovery_raw, p.recovery_speed, max(1, round(p.recovery_s / p.tick_s))])
         self._drive = np.array([metres_per_step(p.wheel_radius), p.axle, MAX_WHEEL_SPEED])
 
+    def reseed(self, robot: int, seed: int) -> None:
+        """Robot ``robot``'s random stream starts afresh from ``seed`` (a new agent on the robot)."""
+        self.rng[robot] = crng.new_state([seed])[0]
+
     def reset(self, robots=None) -> None:
         robots = slice(None) if robots is None else robots
         self.turn[robots] = 0.0

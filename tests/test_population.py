@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from chains.cli import main
-from chains.population import (EDGE_BAND_M, SPAWN_CLEARANCE_M, WALL_MARGIN_M, PopulationConfig, _Run,
+from chains.population import (EDGE_BAND_M, SPAWN_CLEARANCE_M, WALL_MARGIN_M, InProcessPopulationRig, PopulationConfig, _Run,
                                run_population)
 from chains.population_metrics import consensus_time, domains
 
@@ -46,14 +46,14 @@ def test_the_same_seed_gives_the_same_population_and_another_seed_another():
 def test_newcomers_are_placed_by_the_spawn_policy(spawn):
     config = small(spawn=spawn, n_agents=6, arena_size=(2.5, 2.5), lifetime_s=30.0)
     from chains.pair import PAIR_BRAIN
-    run = _Run(config, 7, PAIR_BRAIN)
+    run = _Run(config, 7, PAIR_BRAIN, InProcessPopulationRig())
     k = 0
     while not any(a.died_s for a in run.records):
-        before = run.world.poses().copy()
+        before = run.rig.world.poses().copy()
         run.tick(k)
         k += 1
     slot = next(a.slot for a in run.records if a.died_s)
-    after = run.world.poses()
+    after = run.rig.world.poses()
     others = [j for j in range(6) if j != slot]
     x, y = after[slot, :2]
     if spawn == "replace":                       # the brain is overwritten in place: the robot did not jump
@@ -64,7 +64,7 @@ def test_newcomers_are_placed_by_the_spawn_policy(spawn):
         to_wall = min(x, y, 2.5 - x, 2.5 - y)
         if spawn == "edge":
             assert to_wall <= EDGE_BAND_M + 0.02
-    assert run.agents.brain.state.ticks[list(run.agents.learner_idx).index(slot)] == 0   # a fresh brain
+    assert run.rig.agents.brain.state.ticks[list(run.rig.agents.learner_idx).index(slot)] == 0   # a fresh brain
 
 
 def _dancing_experts(dance_max_s):
@@ -72,13 +72,13 @@ def _dancing_experts(dance_max_s):
     config = PopulationConfig(n_agents=2, arena_size=(2.0, 2.0), lifetime_s=3600.0, duration_s=90.0,
                               experts=(("R", 2),), dance_max_s=dance_max_s, sample_s=5.0)
     from chains.pair import PAIR_BRAIN
-    run = _Run(config, 1, PAIR_BRAIN)
-    run.world.place(0, (0.875, 1.0, 0.0))
-    run.world.place(1, (1.125, 1.0, math.pi))
+    run = _Run(config, 1, PAIR_BRAIN, InProcessPopulationRig())
+    run.rig.world.place(0, (0.875, 1.0, 0.0))
+    run.rig.world.place(1, (1.125, 1.0, math.pi))
     distance = []
     for k in range(900):
         run.tick(k)
-        p = run.world.poses()
+        p = run.rig.world.poses()
         distance.append(math.hypot(*(p[0, :2] - p[1, :2])))
     return run, np.array(distance)
 
