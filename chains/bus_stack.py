@@ -30,6 +30,9 @@ from . import nodes as nodes_module
 from .observer_node import control_key
 
 
+STARTUP_S_PER_NODE = 5.0     # the start of a stack waits this much longer for each controller node
+
+
 def free_endpoint() -> str:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -102,17 +105,20 @@ class BusStack:
                 robot = prefix[len("epuck/"):]
                 self._spawn(f"controller {robot}", nodes_module.controller_main, "controller", robot,
                             **(controller_options or {}))
-            self._wait_alive(self._expected())
+            # every controller is a process importing the brain: on a loaded machine many take a while
+            self._wait_alive(self._expected(), self.timeout + STARTUP_S_PER_NODE * len(self.prefixes))
         except BaseException:
             self.close()
             raise
 
     @classmethod
     def simulated(cls, n_arenas: int, arena_size=(2.0, 2.0), timeout: float = 30.0, step_timeout: float = 10.0,
-                  clients=None):
-        """A lockstep simulated world of ``n_arenas`` pairs, the observer and the controllers."""
+                  clients=None, robots_per_arena: int = 2):
+        """A lockstep simulated world of ``n_arenas`` arenas (pairs, or ``robots_per_arena`` robots each), the
+        observer and the controllers."""
         return cls([("world", nodes_module.world_main, ("world", list(range(n_arenas)),
-                                                        {"arena_size": list(arena_size)}),
+                                                        {"arena_size": list(arena_size),
+                                                         "robots_per_arena": int(robots_per_arena)}),
                      {"step_timeout": step_timeout}, alive_key("world", "world")),
                     ("observer", nodes_module.observer_main, ("observer",), {}, alive_key("observer", "observer"))],
                    timeout=timeout, clients=clients)
@@ -138,8 +144,9 @@ class BusStack:
         process.start()
         self.processes[label] = process
 
-    def _wait_alive(self, keys) -> None:
-        deadline = time.monotonic() + self.timeout
+    def _wait_alive(self, keys, timeout: float | None = None) -> None:
+        timeout = self.timeout if timeout is None else timeout
+        deadline = time.monotonic() + timeout
         while True:
             missing = [k for k in keys if k not in self._alive]
             if not missing:
@@ -148,7 +155,7 @@ class BusStack:
             if dead:
                 raise RuntimeError(f"bus node(s) {', '.join(dead)} exited while starting")
             if time.monotonic() > deadline:
-                raise RuntimeError(f"bus node(s) not up within {self.timeout} s: {', '.join(missing)}")
+                raise RuntimeError(f"bus node(s) not up within {timeout:g} s: {', '.join(missing)}")
             time.sleep(0.02)
 
     # ---- the experiment's calls ------------------------------------------------
@@ -191,9 +198,10 @@ class BusStack:
     def _expected(self) -> list:
         return self._start_keys + [alive_key("controller", p[len("epuck/"):]) for p in self.prefixes]
 
-    def configure_world(self, seeds, arena_size) -> None:
+    def configure_world(self, seeds, arena_size, robots_per_arena: int = 2) -> None:
         request_json(self.session, node_key(self.robot_node, "configure"),
-                     {"seeds": [int(s) for s in seeds], "arena_size": list(arena_size)}, self.timeout, BusError)
+                     {"seeds": [int(s) for s in seeds], "arena_size": list(arena_size),
+                      "robots_per_arena": int(robots_per_arena)}, self.timeout, BusError)
 
     def control(self, prefix: str, cmd: dict) -> dict:
         return request_json(self.session, topic(prefix, "control"), cmd, self.timeout, BusError)
@@ -201,9 +209,10 @@ class BusStack:
     def observer(self, cmd: dict) -> dict:
         return request_json(self.session, control_key("observer"), cmd, self.timeout, BusError)
 
-    def reset_world(self, places) -> None:
+    def reset_world(self, places, stop: bool = True) -> None:
+        """Robots placed (index, pose); with ``stop`` every robot's wheels stopped."""
         request_json(self.session, node_key(self.robot_node, "reset"),
-                     {"place": [[i, *pose] for i, pose in places], "stop": True}, self.timeout, BusError)
+                     {"place": [[i, *pose] for i, pose in places], "stop": bool(stop)}, self.timeout, BusError)
 
     def step(self, k: int, dt: float):
         """One lockstep tick of the whole stack; the poses after it (sequence k + 1)."""

@@ -38,12 +38,14 @@ def episode_flags(defaults) -> argparse.ArgumentParser:
     return parent
 
 
-def execution_flags(bus: bool = True, lab: bool = False) -> argparse.ArgumentParser:
-    """Where the runs execute: worker processes, a Dask cluster, the Zenoh bus, a lab (same numbers but the lab's)."""
+def execution_flags(bus: bool = True, lab: bool = False, pool: bool = True) -> argparse.ArgumentParser:
+    """Where the runs execute: worker processes, a Dask cluster (``pool``: an experiment of many runs), the Zenoh
+    bus, a lab (same numbers but the lab's)."""
     parent = argparse.ArgumentParser(add_help=False)
-    parent.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
-    parent.add_argument("--dask", metavar="ADDRESS",
-                        help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
+    if pool:
+        parent.add_argument("--workers", type=positive_int, default=1, help="worker processes (default 1)")
+        parent.add_argument("--dask", metavar="ADDRESS",
+                            help="run on a Dask cluster, e.g. tcp://scheduler:8786 (docs/scaling.md)")
     if bus:
         parent.add_argument("--bus", action="store_true",
                             help="run every component (world, controllers, observer) as a separate process "
@@ -289,7 +291,8 @@ def build_parser() -> argparse.ArgumentParser:
     emergence = exp.add_parser("emergence", help=emergence_command.HELP, parents=[
         common_flags(EmergenceOptions.runs, "pairs"), episode_flags(EmergenceOptions), execution_flags()])
     emergence_command.add_flags(emergence)
-    population = exp.add_parser("population", help=population_command.HELP, parents=[common_flags(None, "")])
+    population = exp.add_parser("population", help=population_command.HELP, parents=[
+        common_flags(None, ""), execution_flags(lab=True, pool=False)])
     population_command.add_flags(population)
     thesis = exp.add_parser("thesis", help=thesis_command.HELP, parents=[common_flags(None, ""),
                                                                         execution_flags(bus=False)])

@@ -242,10 +242,17 @@ class PopulationOptions(_Options):
     sample_s: float = 30.0
     render: bool = True            # shares.png, map.png and population.gif
     brain: BrainParams | None = None
+    bus: bool = False              # every robot's agent in its own controller node, over Zenoh (docs/bus.md)
+    lab: str | None = None         # a lab.toml: the lab's robots; newcomers replace brains in place (spawn "replace")
+    clock_scale: float | None = None    # an emulated lab's clock this many times faster than real time (default 1)
+    zenoh_clients: str | None = None    # over a secured router: the folder of the users' client configs
 
     def __post_init__(self) -> None:
         super().__post_init__()
         self.config()                  # the population's own checks
+        if self.lab is not None and self.spawn != "replace":
+            raise ValueError(f"spawn: a lab cannot move its robots by hand: a newcomer is a new brain on a robot "
+                             f"where it stands (--spawn replace), not {self.spawn!r}")
 
     def config(self):
         """The chains.population.PopulationConfig of these options."""
@@ -623,11 +630,17 @@ def population(options: PopulationOptions | None = None, out=None, *, progress: 
     from . import population_summary
     from .population import run_population
 
+    from .population_bus import population_rig
+
     params = options.brain_params()
     config = options.config()
+    if options.lab is not None and options.arena_size is None:      # the lab's own arena
+        from firmware_bridge.lab import load_runnable_lab
+        config = dataclasses.replace(config, arena_size=load_runnable_lab(options.lab).arena_size_m)
     with _run_folder(options, out, command) as folder:
-        with _progress(progress, round(config.duration_s / 0.1), f"population x{options.agents}") as update:
-            pop = run_population(config, options.seed, params, progress=update)
+        with population_rig(options.bus, options.lab, config, options.clock_scale or 1.0, options.zenoh_clients) as rig, \
+                _progress(progress, round(config.duration_s / 0.1), f"population x{options.agents}") as update:
+            pop = run_population(config, options.seed, params, progress=update, rig=rig)
         header = {**results.header("population", command, population_summary.config_record(config, params)),
                   "seed": options.seed}
         summary = population_summary.write(pop, folder, params, header, render=options.render)

@@ -55,7 +55,8 @@ def add_flags(parser) -> None:
 def options(args, brain) -> PopulationOptions:
     return PopulationOptions(agents=args.agents, seed=args.seed, hours=args.hours, lifetime_s=args.lifetime,
                              spawn=args.spawn, arena_size=args.arena_size, experts=args.experts,
-                             sample_s=args.sample, render=args.render, brain=brain)
+                             sample_s=args.sample, render=args.render, brain=brain, bus=args.bus, lab=args.lab,
+                             clock_scale=args.clock_scale, zenoh_clients=args.zenoh_clients)
 
 
 def report(summary: dict) -> str:

@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 from . import messages as m
-from ..agent import EVENT_LETTER, Agents
+from ..agent import EVENT_LETTER, Agents, Decoupling
 from ..behaviours import ActionParams
 from ..epuck import MAX_WHEEL_SPEED
 from .session import Refused, answer_brain_query, control_command, publisher, query_payload, reply_exception, reply_json
@@ -73,11 +73,17 @@ class ControllerNode:
 
     # ---- commands ------------------------------------------------------------
     def configure(self, cmd: dict) -> dict:
-        """A new agent on this robot: kind, seed, learning, brain and action parameters, first tick."""
+        """A new agent on this robot: kind, seed, learning, brain and action parameters, decoupling (a
+        population's: {"dance_max_s", "release_s"}, or none), first tick. A lockstep tick up to ``tick0``
+        takes no DA: a verdict judged before the agent came is not its own."""
         kind = cmd.get("kind", "learner")
+        decouple = cmd.get("decouple")
+        if decouple is not None and (not isinstance(decouple, dict) or set(decouple) - {"dance_max_s", "release_s"}):
+            raise ValueError("decouple takes {\"dance_max_s\": s, \"release_s\": s}")
         agents = Agents([kind], [int(cmd.get("seed", 0))], learning=bool(cmd.get("learning", True)),
                         brain_params=BrainParams.from_dict(cmd["brain"]) if "brain" in cmd else None,
-                        action_params=action_params_from_dict(cmd.get("action", {})))
+                        action_params=action_params_from_dict(cmd.get("action", {})),
+                        decoupling=Decoupling(**decouple) if decouple is not None else None)
         self.agents, self.kind = agents, kind
         self.tick0 = int(cmd.get("tick0", 0))
         self.held = bool(cmd.get("hold", False))
@@ -182,7 +188,8 @@ class ControllerNode:
             k = min(self._ir)
             if k > self.tick0 and k not in self._da:
                 return
-            self._tick(self._ir.pop(k), self._da.pop(k, 0.0))
+            da = self._da.pop(k, 0.0)
+            self._tick(self._ir.pop(k), da if k > self.tick0 else 0.0)
             for old in [s for s in self._da if s < k]:
                 del self._da[old]
 
