@@ -637,13 +637,17 @@ def population(options: PopulationOptions | None = None, out=None, *, progress: 
     if options.lab is not None and options.arena_size is None:      # the lab's own arena
         from firmware_bridge.lab import load_runnable_lab
         config = dataclasses.replace(config, arena_size=load_runnable_lab(options.lab).arena_size_m)
+    rig_name = f"--lab {options.lab}" if options.lab else "--bus" if options.bus else "in-process"
     with _run_folder(options, out, command) as folder:
         with population_rig(options.bus, options.lab, config, options.clock_scale or 1.0, options.zenoh_clients) as rig, \
                 _progress(progress, round(config.duration_s / 0.1), f"population x{options.agents}") as update:
             pop = run_population(config, options.seed, params, progress=update, rig=rig)
-        header = {**results.header("population", command, population_summary.config_record(config, params)),
+        header = {**results.header("population", command, population_summary.config_record(config, params, rig_name)),
                   "seed": options.seed}
         summary = population_summary.write(pop, folder, params, header, render=options.render)
+    if pop.stopped:
+        raise IncompleteRun(f"{pop.stopped}; the first {pop.ran_s:g} s are in {out if out is not None else 'the result'} "
+                            "(its summary says so in warnings)")
     return PopulationResult(summary, None if out is None else Path(out), pop)
 
 

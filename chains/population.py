@@ -122,6 +122,8 @@ class Population:
     snapshots: list                   # (t_s, slot, agent, x, y, heading, age_s, preference, adult)
     interactions: list                # (t_s, agent_i, agent_j, "dance" | "crash")
     final_state: NeuralState | None = None
+    stopped: str | None = None        # why the rig stopped before config.duration_s (a lab robot, a bus node)
+    ran_s: float | None = None        # the time run (config.duration_s unless stopped)
 
 
 def _free_spot(rng, config, others, edge: bool):
@@ -157,6 +159,7 @@ class InProcessPopulationRig:
     robot, moved or not) and ``finish`` (the learners' neural states)."""
     name = "in-process"
     can_place = True
+    failures = ()                     # nothing here stops a run midway but a bug
 
     def __init__(self, world=None):
         self.world = world
@@ -347,9 +350,22 @@ def run_population(config: PopulationConfig = PopulationConfig(), seed: int = 0,
     rig = rig if rig is not None else InProcessPopulationRig(world)
     run = _Run(config, seed, PAIR_BRAIN if brain_params is None else brain_params, rig)
     step = max(1, round(config.sample_s / TICK_S))
-    for k in range(run.n_ticks):
-        run.tick(k)
-        if progress is not None and (k + 1) % step == 0:
-            progress(step)
-    return Population(config, int(seed), run.records, run.samples, run.snapshots, run.interactions, rig.finish())
+    stopped, k = None, 0
+    try:
+        for k in range(run.n_ticks):
+            run.tick(k)
+            if progress is not None and (k + 1) % step == 0:
+                progress(step)
+        k = run.n_ticks
+    except rig.failures as exc:      # what was recorded before the stop is kept, and said to be incomplete
+        stopped = f"{rig.name} stopped at t = {k * TICK_S:.1f} s of {config.duration_s:g} s: {exc}"
+    state = None
+    try:
+        if stopped:
+            run._log(*rig.collect())
+        state = rig.finish()
+    except rig.failures as exc:
+        stopped = stopped or f"{rig.name} stopped at the end: {exc}"
+    return Population(config, int(seed), run.records, run.samples, run.snapshots, run.interactions, state,
+                      stopped, round(k * TICK_S, 6))
 

@@ -32,7 +32,11 @@ class _NodesRig:
     lockstep = True
 
     def __init__(self, stack):
+        from controller.bus.remote import BusError
+        from controller.bus.session import BrainServiceError
+
         self.stack = stack
+        self.failures = (BusError, BrainServiceError)     # a node that stops answering
 
     def _configure(self, prefix, kind, seed, **extra) -> None:
         stack, config = self.stack, self.config
@@ -115,6 +119,12 @@ class LabPopulationRig(_NodesRig):
     can_place = False
     lockstep = False
 
+    def __init__(self, stack):
+        from .lab_pairs import LabError
+
+        super().__init__(stack)
+        self.failures = (*self.failures, LabError)        # ... or a robot the tracker lost, that needs a hand
+
     def start(self, config, seed, params, kinds, seeds, places) -> None:
         from .lab_pairs import _BusWheels, _wait_for_poses
 
@@ -158,12 +168,13 @@ class LabPopulationRig(_NodesRig):
         self.kinds[slot] = kind
 
     def finish(self) -> NeuralState | None:
-        for prefix in self.prefixes:
-            self.stack.control(prefix, {"op": "hold", "hold": True})
         self.wheels.set_wheel_speeds(np.zeros((len(self.prefixes), 2)))
         try:
+            for prefix in self.prefixes:
+                self.stack.control(prefix, {"op": "hold", "hold": True})
             return self._states()
         finally:
+            self.wheels.set_wheel_speeds(np.zeros((len(self.prefixes), 2)))
             self.wheels.close()
 
 

@@ -10,8 +10,10 @@ from . import results
 from .population_metrics import inheritance, population_consensus
 
 
-def config_record(config, params: BrainParams) -> dict:
-    return {"experiment": {**dataclasses.asdict(config), "arena_size": list(config.arena)}, "brain": params.to_dict()}
+def config_record(config, params: BrainParams, rig: str = "in-process") -> dict:
+    """``rig``: where the robots were: "in-process", "--bus" or "--lab <lab.toml>"."""
+    return {"experiment": {**dataclasses.asdict(config), "arena_size": list(config.arena)}, "brain": params.to_dict(),
+            "rig": rig}
 
 
 def summarise(pop, header: dict) -> dict:
@@ -19,6 +21,7 @@ def summarise(pop, header: dict) -> dict:
     last = pop.samples[-1] if pop.samples else {}
     return {
         **header,
+        "warnings": [f"incomplete: {pop.stopped}; what was recorded until then is here"] if pop.stopped else [],
         "aggregate": {
             "agents_lived": len(pop.agents),
             "agents_died": sum(a.died_s is not None for a in pop.agents),

@@ -1,6 +1,8 @@
 """Populations over the bus and in the emulated lab (chains/population_bus.py)."""
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from chains.cli import main
@@ -55,3 +57,35 @@ def test_a_lab_population_must_replace_in_place_and_the_error_is_one_line(capsys
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and needle in err and "Traceback" not in err
     assert not (tmp_path / "p").exists()
+
+
+def test_a_rig_that_stops_midway_loses_nothing_recorded_and_says_so(tmp_path):
+    from chains import results
+    from chains.population import InProcessPopulationRig
+    from chains.population_summary import config_record, write
+    from chains.schemas import validate
+    from chains.pair import PAIR_BRAIN
+
+    class RobotLost(RuntimeError):
+        pass
+
+    class FailingRig(InProcessPopulationRig):
+        name = "--lab"
+        failures = (RobotLost,)
+
+        def step(self):
+            if self.k == 250:
+                raise RobotLost("emu-1 could not drive on: it needs a hand")
+            return super().step()
+
+    config = PopulationConfig(n_agents=4, lifetime_s=20.0, duration_s=60.0, sample_s=5.0)
+    pop = run_population(config, seed=1, rig=FailingRig())
+    whole = run_population(config, seed=1)
+    assert pop.stopped.startswith("--lab stopped at t = 25.0 s of 60 s: emu-1 could not drive on")
+    assert pop.ran_s == 25.0 and pop.final_state is not None
+    assert pop.samples == whole.samples[:5]                       # everything before the stop is the whole run's
+    assert [a.responses for a in pop.agents] == [[r for r in a.responses if r[0] <= 25.0] for a in whole.agents[:len(pop.agents)]]
+    header = {**results.header("population", None, config_record(config, PAIR_BRAIN, "--lab x")), "seed": 1}
+    summary = write(pop, tmp_path, PAIR_BRAIN, header, render=False)
+    assert summary["warnings"] and summary["warnings"][0].startswith("incomplete: --lab stopped at t = 25.0 s")
+    validate(json.loads((tmp_path / "summary.json").read_text()))
