@@ -217,6 +217,93 @@ class InProcessPopulationRig:
         return self.agents.brain.snapshot() if self.agents.brain is not None else None
 
 
+class BatchedPopulations:
+    """Several populations of one config (one seed each) in one simulated world, one arena each, stepped
+    together: the brains of every arena in one batch (controller.brain works on (agents, nodes) arrays).
+    ``rigs[b]`` is arena b's rig for chains.population's bookkeeping; each gives the numbers it would alone."""
+
+    def __init__(self, config: PopulationConfig, seeds):
+        from controller import backends
+
+        self.config, self.seeds, n = config, [int(s) for s in seeds], config.n_agents
+        self.world = backends.create("sim", n_arenas=len(self.seeds), robots_per_arena=n, arena_size=config.arena,
+                                     arena_seeds=self.seeds)
+        self._kinds, self._agent_seeds = {}, {}           # each arena's first agents, until every arena has started
+        self._started, self._stepped = 0, 0
+        self.rigs = [_ArenaRig(self, b) for b in range(len(self.seeds))]
+
+    def _start(self, rig, params, kinds, seeds, places) -> None:
+        from .pair import PAIR_TASK
+
+        n, b = self.config.n_agents, rig.b
+        for i, place in enumerate(places):
+            self.world.place(b * n + i, place)
+        self._kinds[b], self._agent_seeds[b], self.params = list(kinds), list(seeds), params
+        self._started += 1
+        if self._started == len(self.rigs):           # every arena's first agents are known: one batch of agents
+            self.world.stop()
+            arenas = range(len(self.rigs))
+            self.agents = Agents([k for b in arenas for k in self._kinds[b]], [s for b in arenas for s in self._agent_seeds[b]],
+                                 brain_params=params, action_params=self.config.action,
+                                 decoupling=self.config.decoupling)
+            self.observer = RewardObserver(len(self.rigs), self.config.task or PAIR_TASK, TICK_S, robots_per_arena=n)
+            self.da = np.zeros(len(self.rigs) * n)
+
+    def step(self) -> None:
+        """One tick of every arena."""
+        world, agents, n = self.world, self.agents, self.config.n_agents
+        t = round((self._stepped + 1) * TICK_S, 6)
+        world.set_wheel_speeds(agents.tick(world.read_proximity(), self.da))
+        world.advance(TICK_S)
+        for i in np.flatnonzero(agents.events):
+            self.rigs[i // n]._events.append((t, int(i % n), EVENT_LETTER[int(agents.events[i])]))
+        self.poses = world.poses()
+        judged = self.observer.update(t, self.poses.reshape(len(self.rigs), n, 3))
+        self.da = judged.robot_da.ravel().copy()
+        for b, outcome in enumerate(judged.pair_outcome):
+            for p in np.flatnonzero(outcome):
+                if outcome[p] in OUTCOME_KIND:
+                    self.rigs[b]._outcomes.append((t, int(p), OUTCOME_KIND[int(outcome[p])]))
+        self._stepped += 1
+
+
+class _ArenaRig:
+    """Arena ``b`` of a BatchedPopulations, as a population rig."""
+    name = "batched"
+    can_place = True
+    failures = ()
+
+    def __init__(self, batch: BatchedPopulations, b: int):
+        self.batch, self.b = batch, b
+        self._events, self._outcomes = [], []
+
+    def start(self, config, seed, params, kinds, seeds, places) -> None:
+        self.batch._start(self, params, kinds, seeds, places)
+
+    def step(self) -> np.ndarray:
+        n = self.batch.config.n_agents
+        return self.batch.poses[self.b * n:(self.b + 1) * n]
+
+    def collect(self):
+        events, outcomes = self._events, self._outcomes
+        self._events, self._outcomes = [], []
+        return events, outcomes
+
+    def replace(self, slot: int, kind: str, seed: int, place=None) -> None:
+        robot = self.b * self.batch.config.n_agents + slot
+        self.batch.agents.replace(robot, kind, seed)
+        self.batch.da[robot] = 0.0
+        if place is not None:
+            self.batch.world.place(robot, place)
+
+    def finish(self) -> NeuralState | None:
+        agents, n = self.batch.agents, self.batch.config.n_agents
+        if agents.brain is None:
+            return None
+        rows = [r for r, i in enumerate(agents.learner_idx) if self.b * n <= i < (self.b + 1) * n]
+        return agents.brain.state.select(rows) if rows else None
+
+
 class _Run:
     """The bookkeeping of one population run over a rig: lifetimes, spawning, records, samples."""
 
@@ -369,3 +456,38 @@ def run_population(config: PopulationConfig = PopulationConfig(), seed: int = 0,
     return Population(config, int(seed), run.records, run.samples, run.snapshots, run.interactions, state,
                       stopped, round(k * TICK_S, 6))
 
+
+
+def run_populations(config: PopulationConfig, seeds, brain_params: BrainParams | None = None, batch: int = 1,
+                    workers: int = 1, progress=None) -> list[Population]:
+    """One population per seed, ``batch`` of them at a time in one world (BatchedPopulations), the batches over
+    ``workers`` processes; each the population run_population(config, seed) gives alone."""
+    from .executors import executor
+
+    seeds = [int(s) for s in seeds]
+    batches = [seeds[i:i + batch] for i in range(0, len(seeds), max(1, batch))]
+    with executor(workers) as (pool, _):
+        if pool is None:
+            done = [_run_batch(config, b, brain_params) for b in batches]
+        else:
+            done = list(pool.map(_run_batch, [config] * len(batches), batches, [brain_params] * len(batches)))
+    out = [pop for b in done for pop in b]
+    if progress is not None:
+        progress(len(out))
+    return out
+
+
+def _run_batch(config: PopulationConfig, seeds, brain_params=None) -> list[Population]:
+    from .pair import PAIR_BRAIN
+
+    params = PAIR_BRAIN if brain_params is None else brain_params
+    if len(seeds) == 1:
+        return [run_population(config, seeds[0], params)]
+    batch = BatchedPopulations(config, seeds)
+    runs = [_Run(config, seed, params, rig) for seed, rig in zip(seeds, batch.rigs)]
+    for k in range(runs[0].n_ticks):
+        batch.step()
+        for run in runs:
+            run.tick(k)
+    return [Population(config, run.seed, run.records, run.samples, run.snapshots, run.interactions, rig.finish(),
+                       None, config.duration_s) for run, rig in zip(runs, batch.rigs)]

@@ -140,3 +140,21 @@ def test_the_command_writes_its_folder(tmp_path):
         assert (out / name).stat().st_size > 0, name
     rows = list(csv.DictReader((out / "agents.csv").open()))
     assert len(rows) == summary["aggregate"]["agents_lived"] == 11
+
+
+def _same(a, b) -> bool:
+    return ([vars(x) for x in a.agents] == [vars(x) for x in b.agents] and a.samples == b.samples
+            and a.snapshots == b.snapshots and a.interactions == b.interactions and a.final_state.equals(b.final_state))
+
+
+def test_the_same_seed_gives_the_same_population_alone_batched_or_over_workers():
+    from chains.population import run_populations
+    config = PopulationConfig(n_agents=4, arena_size=(0.75, 0.75), lifetime_s=40.0, duration_s=90.0, spawn="random",
+                              experts=(("R", 2), ("L", 1)), sample_s=5.0)
+    seeds = [0, 1, 2]
+    alone = [run_population(config, s) for s in seeds]
+    assert sum(len(p.interactions) for p in alone) > 0
+    batched = run_populations(config, seeds, batch=3)                 # three arenas of one world
+    pooled = run_populations(config, seeds, batch=2, workers=2)       # a batch of two and one alone, in two processes
+    assert all(_same(a, b) for a, b in zip(alone, batched))
+    assert all(_same(a, b) for a, b in zip(alone, pooled))
