@@ -22,15 +22,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.agent import EVENT_LETTER, Agents, Decoupling
+from controller.agent import Decoupling
 from controller.behaviours import ActionParams
 from controller.epuck import BODY_RADIUS_M
 from controller.params import BrainParams
 from controller.state import NeuralState
 
-from .observer import OUTCOME_CRASH, OUTCOME_DANCE, RewardObserver, TaskParams
-
-OUTCOME_KIND = {OUTCOME_DANCE: "dance", OUTCOME_CRASH: "crash"}
+from .observer import TaskParams
+from .population_rigs import PopulationArenas, in_process_rig
 
 TICK_S = 0.1
 SPAWNS = ("random", "replace", "edge")
@@ -148,160 +147,6 @@ def agent_seed(seed: int, agent: int) -> int:
 
 
 DANCE_GAP_S = 1.0          # a pair's rewarded ticks this close together are one dance (docs/metrics.md)
-
-
-class InProcessPopulationRig:
-    """The population's robots in this process: the world (a simulator by default), the agents, the observer.
-
-    Every rig of a population (this one, chains.population_bus's over the bus and in a lab) gives the
-    same calls: ``start``, ``step`` (one 0.1 s tick; the poses after it), ``collect`` (the responses and
-    the observer's verdicts since the last call, stamped with their times), ``replace`` (a newcomer on a
-    robot, moved or not) and ``finish`` (the learners' neural states)."""
-    name = "in-process"
-    can_place = True
-    failures = ()                     # nothing here stops a run midway but a bug
-
-    def __init__(self, world=None):
-        self.world = world
-
-    def start(self, config, seed, params, kinds, seeds, places) -> None:
-        from .pair import PAIR_TASK
-
-        n = config.n_agents
-        if self.world is None:
-            from controller import backends
-            self.world = backends.create("sim", n_arenas=1, robots_per_arena=n, arena_size=config.arena,
-                                         arena_seeds=[seed])
-        self.config, self.params = config, params
-        self.agents = Agents(kinds, seeds, brain_params=params, action_params=config.action,
-                             decoupling=config.decoupling)
-        self.observer = RewardObserver(1, config.task or PAIR_TASK, TICK_S, robots_per_arena=n)
-        for i, place in enumerate(places):
-            self.world.place(i, place)
-        self.world.stop()
-        self.da = np.zeros(n)
-        self.k = 0
-        self._events, self._outcomes = [], []
-
-    def step(self) -> np.ndarray:
-        world, agents = self.world, self.agents
-        t = round((self.k + 1) * TICK_S, 6)
-        world.set_wheel_speeds(agents.tick(world.read_proximity(), self.da))
-        world.advance(TICK_S)
-        for i in np.flatnonzero(agents.events):
-            self._events.append((t, int(i), EVENT_LETTER[int(agents.events[i])]))
-        poses = world.poses()
-        judged = self.observer.update(t, poses.reshape(1, self.config.n_agents, 3))
-        self.da = judged.robot_da[0].copy()
-        outcome = judged.pair_outcome[0]
-        for p in np.flatnonzero(outcome):
-            if outcome[p] in OUTCOME_KIND:
-                self._outcomes.append((t, int(p), OUTCOME_KIND[int(outcome[p])]))
-        self.k += 1
-        return poses
-
-    def collect(self):
-        events, outcomes = self._events, self._outcomes
-        self._events, self._outcomes = [], []
-        return events, outcomes
-
-    def replace(self, slot: int, kind: str, seed: int, place=None) -> None:
-        self.agents.replace(slot, kind, seed)
-        self.da[slot] = 0.0                 # the verdict judged before the newcomer came is not its own
-        if place is not None:
-            # (the observer is not reset: the spawn point is out of meeting range of every robot, and the jump
-            # ends any interaction the robot was in)
-            self.world.place(slot, place)
-
-    def finish(self) -> NeuralState | None:
-        return self.agents.brain.snapshot() if self.agents.brain is not None else None
-
-
-class BatchedPopulations:
-    """Several populations of one config (one seed each) in one simulated world, one arena each, stepped
-    together: the brains of every arena in one batch (controller.brain works on (agents, nodes) arrays).
-    ``rigs[b]`` is arena b's rig for chains.population's bookkeeping; each gives the numbers it would alone."""
-
-    def __init__(self, config: PopulationConfig, seeds):
-        from controller import backends
-
-        self.config, self.seeds, n = config, [int(s) for s in seeds], config.n_agents
-        self.world = backends.create("sim", n_arenas=len(self.seeds), robots_per_arena=n, arena_size=config.arena,
-                                     arena_seeds=self.seeds)
-        self._kinds, self._agent_seeds = {}, {}           # each arena's first agents, until every arena has started
-        self._started, self._stepped = 0, 0
-        self.rigs = [_ArenaRig(self, b) for b in range(len(self.seeds))]
-
-    def _start(self, rig, params, kinds, seeds, places) -> None:
-        from .pair import PAIR_TASK
-
-        n, b = self.config.n_agents, rig.b
-        for i, place in enumerate(places):
-            self.world.place(b * n + i, place)
-        self._kinds[b], self._agent_seeds[b], self.params = list(kinds), list(seeds), params
-        self._started += 1
-        if self._started == len(self.rigs):           # every arena's first agents are known: one batch of agents
-            self.world.stop()
-            arenas = range(len(self.rigs))
-            self.agents = Agents([k for b in arenas for k in self._kinds[b]], [s for b in arenas for s in self._agent_seeds[b]],
-                                 brain_params=params, action_params=self.config.action,
-                                 decoupling=self.config.decoupling)
-            self.observer = RewardObserver(len(self.rigs), self.config.task or PAIR_TASK, TICK_S, robots_per_arena=n)
-            self.da = np.zeros(len(self.rigs) * n)
-
-    def step(self) -> None:
-        """One tick of every arena."""
-        world, agents, n = self.world, self.agents, self.config.n_agents
-        t = round((self._stepped + 1) * TICK_S, 6)
-        world.set_wheel_speeds(agents.tick(world.read_proximity(), self.da))
-        world.advance(TICK_S)
-        for i in np.flatnonzero(agents.events):
-            self.rigs[i // n]._events.append((t, int(i % n), EVENT_LETTER[int(agents.events[i])]))
-        self.poses = world.poses()
-        judged = self.observer.update(t, self.poses.reshape(len(self.rigs), n, 3))
-        self.da = judged.robot_da.ravel().copy()
-        for b, outcome in enumerate(judged.pair_outcome):
-            for p in np.flatnonzero(outcome):
-                if outcome[p] in OUTCOME_KIND:
-                    self.rigs[b]._outcomes.append((t, int(p), OUTCOME_KIND[int(outcome[p])]))
-        self._stepped += 1
-
-
-class _ArenaRig:
-    """Arena ``b`` of a BatchedPopulations, as a population rig."""
-    name = "batched"
-    can_place = True
-    failures = ()
-
-    def __init__(self, batch: BatchedPopulations, b: int):
-        self.batch, self.b = batch, b
-        self._events, self._outcomes = [], []
-
-    def start(self, config, seed, params, kinds, seeds, places) -> None:
-        self.batch._start(self, params, kinds, seeds, places)
-
-    def step(self) -> np.ndarray:
-        n = self.batch.config.n_agents
-        return self.batch.poses[self.b * n:(self.b + 1) * n]
-
-    def collect(self):
-        events, outcomes = self._events, self._outcomes
-        self._events, self._outcomes = [], []
-        return events, outcomes
-
-    def replace(self, slot: int, kind: str, seed: int, place=None) -> None:
-        robot = self.b * self.batch.config.n_agents + slot
-        self.batch.agents.replace(robot, kind, seed)
-        self.batch.da[robot] = 0.0
-        if place is not None:
-            self.batch.world.place(robot, place)
-
-    def finish(self) -> NeuralState | None:
-        agents, n = self.batch.agents, self.batch.config.n_agents
-        if agents.brain is None:
-            return None
-        rows = [r for r, i in enumerate(agents.learner_idx) if self.b * n <= i < (self.b + 1) * n]
-        return agents.brain.state.select(rows) if rows else None
 
 
 class _Run:
@@ -434,7 +279,7 @@ def run_population(config: PopulationConfig = PopulationConfig(), seed: int = 0,
     that can run it in lockstep (in process, --bus)."""
     from .pair import PAIR_BRAIN
 
-    rig = rig if rig is not None else InProcessPopulationRig(world)
+    rig = rig if rig is not None else in_process_rig(config, seed, world)
     run = _Run(config, seed, PAIR_BRAIN if brain_params is None else brain_params, rig)
     step = max(1, round(config.sample_s / TICK_S))
     stopped, k = None, 0
@@ -478,16 +323,14 @@ def run_populations(config: PopulationConfig, seeds, brain_params: BrainParams |
 
 
 def _run_batch(config: PopulationConfig, seeds, brain_params=None) -> list[Population]:
+    """The populations of ``seeds`` as the arenas of one world (chains.population_rigs)."""
     from .pair import PAIR_BRAIN
 
     params = PAIR_BRAIN if brain_params is None else brain_params
-    if len(seeds) == 1:
-        return [run_population(config, seeds[0], params)]
-    batch = BatchedPopulations(config, seeds)
-    runs = [_Run(config, seed, params, rig) for seed, rig in zip(seeds, batch.rigs)]
+    rigs = PopulationArenas(config, seeds).rigs
+    runs = [_Run(config, seed, params, rig) for seed, rig in zip(seeds, rigs)]
     for k in range(runs[0].n_ticks):
-        batch.step()
         for run in runs:
             run.tick(k)
     return [Population(config, run.seed, run.records, run.samples, run.snapshots, run.interactions, rig.finish(),
-                       None, config.duration_s) for run, rig in zip(runs, batch.rigs)]
+                       None, config.duration_s) for run, rig in zip(runs, rigs)]

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from chains.cli import main
-from chains.population import (EDGE_BAND_M, SPAWN_CLEARANCE_M, WALL_MARGIN_M, InProcessPopulationRig, PopulationConfig, _Run,
+from chains.population import (EDGE_BAND_M, SPAWN_CLEARANCE_M, WALL_MARGIN_M, PopulationConfig, _Run,
                                run_population)
 from chains.population_metrics import consensus_time, domains
+from chains.population_rigs import in_process_rig
 
 
 def small(**changes) -> PopulationConfig:
@@ -46,7 +47,7 @@ def test_the_same_seed_gives_the_same_population_and_another_seed_another():
 def test_newcomers_are_placed_by_the_spawn_policy(spawn):
     config = small(spawn=spawn, n_agents=6, arena_size=(2.5, 2.5), lifetime_s=30.0)
     from chains.pair import PAIR_BRAIN
-    run = _Run(config, 7, PAIR_BRAIN, InProcessPopulationRig())
+    run = _Run(config, 7, PAIR_BRAIN, in_process_rig(config, 7))
     k = 0
     while not any(a.died_s for a in run.records):
         before = run.rig.world.poses().copy()
@@ -72,7 +73,7 @@ def _dancing_experts(dance_max_s):
     config = PopulationConfig(n_agents=2, arena_size=(2.0, 2.0), lifetime_s=3600.0, duration_s=90.0,
                               experts=(("R", 2),), dance_max_s=dance_max_s, sample_s=5.0)
     from chains.pair import PAIR_BRAIN
-    run = _Run(config, 1, PAIR_BRAIN, InProcessPopulationRig())
+    run = _Run(config, 1, PAIR_BRAIN, in_process_rig(config, 1))
     run.rig.world.place(0, (0.875, 1.0, 0.0))
     run.rig.world.place(1, (1.125, 1.0, math.pi))
     distance = []

@@ -61,7 +61,7 @@ def test_a_lab_population_must_replace_in_place_and_the_error_is_one_line(capsys
 
 def test_a_rig_that_stops_midway_loses_nothing_recorded_and_says_so(tmp_path):
     from chains import results
-    from chains.population import InProcessPopulationRig
+    from chains.population_rigs import ArenaRig, PopulationArenas
     from chains.population_summary import config_record, write
     from chains.schemas import validate
     from chains.pair import PAIR_BRAIN
@@ -69,7 +69,7 @@ def test_a_rig_that_stops_midway_loses_nothing_recorded_and_says_so(tmp_path):
     class RobotLost(RuntimeError):
         pass
 
-    class FailingRig(InProcessPopulationRig):
+    class FailingRig(ArenaRig):
         name = "--lab"
         failures = (RobotLost,)
 
@@ -79,7 +79,7 @@ def test_a_rig_that_stops_midway_loses_nothing_recorded_and_says_so(tmp_path):
             return super().step()
 
     config = PopulationConfig(n_agents=4, lifetime_s=20.0, duration_s=60.0, sample_s=5.0)
-    pop = run_population(config, seed=1, rig=FailingRig())
+    pop = run_population(config, seed=1, rig=FailingRig(PopulationArenas(config, [1]), 0))
     whole = run_population(config, seed=1)
     assert pop.stopped.startswith("--lab stopped at t = 25.0 s of 60 s: emu-1 could not drive on")
     assert pop.ran_s == 25.0 and pop.final_state is not None
