@@ -11,7 +11,12 @@ Variants: ``base`` (the simulator's own IR, physics at 10 ms as in bench/lab_eff
 ``last_command`` (the newest filtered pose advanced by the last commanded speeds: tracker
 perception before the command history), ``history`` (the recent poses reckoned through the
 command history and averaged: what the lab node does now), and ``perfect_camera`` (``history``
-with a noise-free camera that sees every frame). Evidence for docs/reproduction.md,
+with a noise-free camera that sees every frame). The ``_homed`` variants restart the chain at each
+episode's start poses (``TrackedSim.place``), as the lab's homing does: without it the first
+frames of every episode show the previous episode's poses. ``true_poses_homed`` bypasses the
+filter (the camera's true poses at capture time, as late as the frames); ``history_homed_lab_age``
+delays the camera to 90 ms, so that the poses are as old as the lab dry run's (0.12 s median).
+Evidence for docs/reproduction.md,
 "Perception between e-pucks". A script, not a test.
 """
 from __future__ import annotations
@@ -28,7 +33,7 @@ from lab_effects import PHYSICS_DT_S, LabLikeSim, figures, parsed_args  # noqa: 
 
 from chains.pair import PairConfig  # noqa: E402
 from firmware_bridge.perception import TrackedProximity  # noqa: E402
-from firmware_bridge.tracker import LOST, PoseTracker  # noqa: E402
+from firmware_bridge.tracker import LOST, PoseTracker, Track  # noqa: E402
 from sim_backend.backend import SimBackend  # noqa: E402
 from sim_backend.overhead_camera import CameraParams, OverheadCamera  # noqa: E402
 
@@ -38,10 +43,11 @@ ROBOTS = ("r0", "r1")
 class TrackedSim(SimBackend):
     """Pairs whose IR comes from the camera -> tracker -> TrackedProximity chain (one per arena)."""
 
-    def __init__(self, seeds, arena_size, history: bool = True, camera: CameraParams = CameraParams()):
+    def __init__(self, seeds, arena_size, history: bool = True, camera: CameraParams = CameraParams(),
+                 homed: bool = False, filtered: bool = True):
         super().__init__(n_arenas=len(seeds), robots_per_arena=2, arena_size=arena_size, arena_seeds=list(seeds),
                          physics_dt=PHYSICS_DT_S)
-        self.history = history
+        self.history, self.homed, self.filtered = history, homed, filtered
         self.cameras = [OverheadCamera([0, 1], camera, seed=s) for s in seeds]
         self.trackers = [PoseTracker(dict(enumerate(ROBOTS))) for _ in seeds]
         self.tracked = [TrackedProximity(2, arena_size, clock=self.time) for _ in seeds]
@@ -63,7 +69,20 @@ class TrackedSim(SimBackend):
                     tracker.update(frame.detections)
                     for m, pose in enumerate(tracker.poses(frame.t)[r] for r in ROBOTS):
                         if pose.status != LOST:
-                            self.tracked[k].update(m, frame.t, pose.pose)
+                            self.tracked[k].update(m, frame.t, pose.pose if self.filtered else frame.truth[m])
+
+    def place(self, robot, pose):
+        """An episode reset teleports the robot. ``homed``: its perception chain then starts afresh at
+        the new pose, as in a lab, where homing drives the robot to its start pose under the camera
+        and it stands there, tracked, before the episode begins. Without it the tracker and the
+        command history still hold the previous episode's poses for the first frames."""
+        super().place(robot, pose)
+        if self.homed:
+            k, m = divmod(robot, 2)
+            tracker, t = self.trackers[k], self.time()
+            tracker.tracks[m] = Track(tracker.params)
+            tracker.tracks[m].offer(t, [tuple(pose)])
+            self.tracked[k].restart(m, t, pose)
 
     def read_proximity(self):
         rows = [tracked.counts(m, None if self.history else self.commanded[2 * k:2 * k + 2])
@@ -77,6 +96,10 @@ VARIANTS = {
     "last_command": {"history": False},
     "history": {"history": True},
     "perfect_camera": {"history": True, "camera": PERFECT},
+    "history_homed": {"history": True, "homed": True},
+    "last_command_homed": {"history": False, "homed": True},
+    "true_poses_homed": {"history": True, "homed": True, "filtered": False},
+    "history_homed_lab_age": {"history": True, "homed": True, "camera": CameraParams(latency_s=0.09)},
 }
 
 

@@ -85,6 +85,14 @@ class TrackedProximity:
                 self._t[robot], self._poses[robot], self._arrived[robot] = t, pose, time.monotonic()
                 self._recent[robot].append((t, np.asarray(pose, dtype=np.float64)))
 
+    def restart(self, robot: int, t: float, pose) -> None:
+        """Forget the robot's tracked poses: it was moved (placed by hand, or teleported in a
+        simulation) and is now at ``pose`` at time ``t``."""
+        with self._lock:
+            self._recent[robot].clear()
+            self._t[robot] = -np.inf
+        self.update(robot, t, pose)
+
     def command(self, speeds) -> None:
         """The wheel speeds (n, 2) steps/s just sent to the robots (needs the tracker's clock)."""
         if self._clock is not None:

@@ -20,16 +20,10 @@ import math
 from collections import defaultdict
 from dataclasses import dataclass
 
-import numpy as np
-from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import KalmanFilter
-from scipy.linalg import block_diag
 from scipy.stats import chi2
 
 TRACKING, COASTING, LOST = "tracking", "coasting", "lost"
 ACCEPTED, STARTED, REJECTED, DROPPED_OLD, UNKNOWN_MARKER = "accepted", "started", "rejected", "dropped_old", "unknown"
-_H = np.zeros((3, 6))
-_H[0, 0] = _H[1, 2] = _H[2, 4] = 1.0
 
 
 def wrap(angle: float) -> float:
@@ -92,10 +86,47 @@ class TrackedPose:
         return (self.x, self.y, self.heading)
 
 
-def _transition(dt: float, p: TrackerParams):
-    f = np.array([[1.0, dt], [0.0, 1.0]])
-    q_pos = Q_discrete_white_noise(2, dt, p.accel_noise ** 2)
-    return block_diag(f, f, f), block_diag(q_pos, q_pos, Q_discrete_white_noise(2, dt, p.angular_accel_noise ** 2))
+class _Axis:
+    """One coordinate and its rate: a 2-state constant-velocity Kalman filter in plain floats.
+
+    The tracker's 6-state filter is three of these: its transition, process noise (white-noise
+    acceleration per coordinate), measurement matrix and measurement noise are all block-diagonal
+    in (x, vx), (y, vy), (heading, omega), so its covariance stays block-diagonal and the blocks
+    never interact. Written out, one frame costs microseconds instead of the milliseconds of the
+    general matrix code; at 30 fps x the lab's clock scale the tracker node would otherwise fall
+    behind the camera (docs/tracking.md, "Cost")."""
+
+    __slots__ = ("x", "v", "pxx", "pxv", "pvv", "r", "q")
+
+    def __init__(self, x: float, r: float, q: float, x_var: float, v_var: float):
+        self.x, self.v = x, 0.0
+        self.pxx, self.pxv, self.pvv = x_var, 0.0, v_var
+        self.r, self.q = r, q                  # measurement variance; white-noise acceleration variance
+
+    def predicted(self, dt: float) -> tuple:
+        """(x, v, pxx, pxv, pvv) after ``dt`` (Q_discrete_white_noise: q [[dt^4/4, dt^3/2], [dt^3/2, dt^2]])."""
+        q = self.q
+        dt2 = dt * dt
+        pxx = self.pxx + 2.0 * dt * self.pxv + dt2 * self.pvv + q * dt2 * dt2 / 4.0
+        pxv = self.pxv + dt * self.pvv + q * dt2 * dt / 2.0
+        pvv = self.pvv + q * dt2
+        return self.x + dt * self.v, self.v, pxx, pxv, pvv
+
+    def predict(self, dt: float) -> None:
+        self.x, self.v, self.pxx, self.pxv, self.pvv = self.predicted(dt)
+
+    def innovation(self, z: float) -> tuple:
+        """(innovation, its variance)."""
+        return z - self.x, self.pxx + self.r
+
+    def update(self, z: float) -> None:
+        y, s = self.innovation(z)
+        kx, kv = self.pxx / s, self.pxv / s
+        self.x += kx * y
+        self.v += kv * y
+        # P - K H P, symmetric: the Joseph form is not needed for a 2x2 with scalar measurement
+        pxx, pxv, pvv = self.pxx, self.pxv, self.pvv
+        self.pxx, self.pxv, self.pvv = pxx - kx * pxx, pxv - kx * pxv, pvv - kv * pxv
 
 
 class Track:
@@ -103,50 +134,54 @@ class Track:
 
     def __init__(self, params: TrackerParams):
         self.params = params
-        self.kf: KalmanFilter | None = None
+        self.axes: tuple | None = None          # _Axis for x, y, heading (None before the first detection)
         self.t = -math.inf
         self.t_seen = -math.inf
-        self.x_seen = None
+        self.x_seen = None                      # (x, y, heading, vx, vy, omega) at the last accepted detection
         self.rejected_in_a_row = 0
         self.counts = dict.fromkeys((ACCEPTED, STARTED, REJECTED, DROPPED_OLD), 0)
         self._gate = params.gate
-        self._r = np.diag([params.position_noise_m ** 2] * 2 + [params.heading_noise_rad ** 2])
 
     def _start(self, t: float, z) -> None:
         p = self.params
-        kf = KalmanFilter(dim_x=6, dim_z=3)
-        kf.x = np.array([[z[0]], [0.0], [z[1]], [0.0], [z[2]], [0.0]])
-        kf.P = np.diag([p.position_noise_m ** 2, p.initial_speed_std ** 2, p.position_noise_m ** 2,
-                        p.initial_speed_std ** 2, p.heading_noise_rad ** 2, p.initial_turn_std ** 2])
-        kf.H, kf.R = _H.copy(), self._r.copy()
-        self.kf = kf
+        pos_var, head_var = p.position_noise_m ** 2, p.heading_noise_rad ** 2
+        self.axes = (_Axis(float(z[0]), pos_var, p.accel_noise ** 2, pos_var, p.initial_speed_std ** 2),
+                     _Axis(float(z[1]), pos_var, p.accel_noise ** 2, pos_var, p.initial_speed_std ** 2),
+                     _Axis(float(z[2]), head_var, p.angular_accel_noise ** 2, head_var, p.initial_turn_std ** 2))
         self.t = self.t_seen = t
-        self.x_seen = kf.x.copy()
+        self.x_seen = self._state()
         self.rejected_in_a_row = 0
 
-    def _unwrapped(self, z) -> np.ndarray:
-        z = np.asarray(z, dtype=np.float64).reshape(3, 1).copy()
-        z[2, 0] = self.kf.x[4, 0] + wrap(z[2, 0] - self.kf.x[4, 0])
-        return z
+    def _state(self) -> tuple:
+        ax, ay, ah = self.axes
+        return ax.x, ay.x, ah.x, ax.v, ay.v, ah.v
+
+    def _unwrapped(self, z) -> tuple:
+        """The measurement with its heading brought next to the track's (innovation wrapped to (-pi, pi])."""
+        heading = self.axes[2].x
+        return float(z[0]), float(z[1]), heading + wrap(float(z[2]) - heading)
 
     def distance2(self, z) -> float:
         """Squared Mahalanobis distance of measurement ``z`` to the current state (after predict)."""
-        y = self._unwrapped(z) - _H @ self.kf.x
-        s = _H @ self.kf.P @ _H.T + self._r
-        return float((y.T @ np.linalg.solve(s, y)).item())
+        d2 = 0.0
+        for axis, value in zip(self.axes, self._unwrapped(z)):
+            y, s = axis.innovation(value)
+            d2 += y * y / s
+        return d2
 
     def offer(self, t: float, candidates) -> str:
         """Detections of this marker captured at ``t``; the closest one to the prediction is used."""
         if t <= self.t:
             self.counts[DROPPED_OLD] += len(candidates)
             return DROPPED_OLD
-        if self.kf is None or t - self.t_seen > self.params.max_coast_s:
+        if self.axes is None or t - self.t_seen > self.params.max_coast_s:
             self._start(t, candidates[0])
             self.counts[STARTED] += 1
             self.counts[DROPPED_OLD] += len(candidates) - 1
             return STARTED
-        f, q = _transition(t - self.t, self.params)
-        self.kf.predict(F=f, Q=q)
+        dt = t - self.t
+        for axis in self.axes:
+            axis.predict(dt)
         self.t = t
         d2, z = min(((self.distance2(z), z) for z in candidates), key=lambda pair: pair[0])
         if d2 > self._gate:
@@ -157,9 +192,10 @@ class Track:
                 self.counts[STARTED] += 1
                 return STARTED
             return REJECTED
-        self.kf.update(self._unwrapped(z))
+        for axis, value in zip(self.axes, self._unwrapped(z)):
+            axis.update(value)
         self.t_seen = t
-        self.x_seen = self.kf.x.copy()
+        self.x_seen = self._state()
         self.rejected_in_a_row = 0
         self.counts[ACCEPTED] += 1
         self.counts[REJECTED] += len(candidates) - 1
@@ -167,23 +203,19 @@ class Track:
 
     def estimate(self, t: float, robot: str, marker_id: int) -> TrackedPose:
         p = self.params
-        if self.kf is None:
+        if self.axes is None:
             nan = math.nan
             return TrackedPose(robot, marker_id, LOST, t, nan, nan, nan, nan, nan, nan, math.inf, math.inf)
         age = max(0.0, t - self.t_seen)
         if age > p.max_coast_s:
-            x, cov, status = self.x_seen, None, LOST     # never extrapolate a lost robot: its last fix
+            (x, y, heading, vx, vy, omega), std, status = self.x_seen, math.inf, LOST   # never extrapolate a lost robot
         else:
-            x, cov = self.kf.x, self.kf.P
-            dt = t - self.t
-            if dt > 0:
-                f, q = _transition(dt, p)
-                x, cov = f @ x, f @ cov @ f.T + q
+            dt = max(t - self.t, 0.0)
+            (x, vx, pxx, _, _), (y, vy, pyy, _, _), (heading, omega, _, _, _) = (a.predicted(dt) for a in self.axes)
+            std = math.sqrt(max(pxx, pyy))
             status = TRACKING if age <= p.coast_after_s else COASTING
-        std = math.inf if cov is None else math.sqrt(max(cov[0, 0], cov[2, 2]))
-        x = x.ravel()
-        return TrackedPose(robot, marker_id, status, t, float(x[0]), float(x[2]), float(x[4]),
-                           float(x[1]), float(x[3]), float(x[5]), age, std)
+        return TrackedPose(robot, marker_id, status, t, float(x), float(y), float(heading),
+                           float(vx), float(vy), float(omega), age, std)
 
 
 class PoseTracker:

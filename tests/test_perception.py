@@ -200,3 +200,19 @@ def test_with_a_command_history_recent_poses_are_reckoned_through_each_command_a
                        for s, n, t in (_spin_then_ahead([0.002, 0.002, 0.05], seed) for seed in range(100))])
     rms_smoothed, rms_newest = np.sqrt((errors ** 2).mean(axis=0))
     assert rms_smoothed < 0.6 * rms_newest                             # 7 frames averaged: about 1/sqrt(7)
+
+
+def test_a_restarted_robot_is_seen_at_its_new_pose_only():
+    """After ``restart`` (a robot moved by hand, or teleported by a simulation's episode reset) the
+    poses from before the move no longer count: here the partner was touching the robot's front
+    and has been moved away, and the command history would otherwise average it back in."""
+    clock = [0.0]
+    tracked = TrackedProximity(2, (2.0, 2.0), clock=lambda: clock[0])
+    tracked.command(np.zeros((2, 2)))
+    for k in range(6):                                   # 0.2 s of frames: the partner right ahead
+        clock[0] = k / 30
+        tracked.update(0, clock[0], (1.0, 1.0, 0.0))
+        tracked.update(1, clock[0], (1.08, 1.0, math.pi))
+    assert tracked.counts(0).max() > 4 * NOTHING            # the front pair sees the partner 2 cm away
+    tracked.restart(1, clock[0], (1.5, 1.0, math.pi))
+    assert np.all(tracked.counts(0) == NOTHING)

@@ -195,6 +195,71 @@ def test_two_detections_of_one_marker_in_a_frame_use_the_closer_one():
     assert tracker.tracks[0].counts["rejected"] == 1
 
 
+def _matrix_filter(params, frames):
+    """The textbook 6-state constant-velocity Kalman filter, state [x, vx, y, vy, heading, omega], as
+    matrices (the form docs/tracking.md states): each frame's (t, z) -> the filtered state after it."""
+    def cv(dt, var):
+        return np.array([[1.0, dt], [0.0, 1.0]]), var * np.array([[dt ** 4 / 4, dt ** 3 / 2], [dt ** 3 / 2, dt ** 2]])
+    h = np.zeros((3, 6))
+    h[0, 0] = h[1, 2] = h[2, 4] = 1.0
+    r = np.diag([params.position_noise_m ** 2] * 2 + [params.heading_noise_rad ** 2])
+    (t0, z0), out = frames[0], []
+    x = np.array([z0[0], 0.0, z0[1], 0.0, z0[2], 0.0])
+    p = np.diag([params.position_noise_m ** 2, params.initial_speed_std ** 2] * 2
+                + [params.heading_noise_rad ** 2, params.initial_turn_std ** 2])
+    for t, z in frames[1:]:
+        f, q = np.zeros((6, 6)), np.zeros((6, 6))
+        for k, var in enumerate((params.accel_noise ** 2, params.accel_noise ** 2, params.angular_accel_noise ** 2)):
+            f[2 * k:2 * k + 2, 2 * k:2 * k + 2], q[2 * k:2 * k + 2, 2 * k:2 * k + 2] = cv(t - t0, var)
+        x, p = f @ x, f @ p @ f.T + q
+        y = np.asarray(z, dtype=float) - h @ x
+        y[2] = wrap(y[2])
+        s = h @ p @ h.T + r
+        k = p @ h.T @ np.linalg.inv(s)
+        x, p, t0 = x + k @ y, (np.eye(6) - k @ h) @ p, t
+        out.append(x.copy())
+    return out
+
+
+def test_the_filter_is_the_documented_six_state_kalman_filter_during_a_tight_turn():
+    """The per-axis filter gives the matrix filter's estimates (to rounding) on a robot in a tight
+    dance-like turn (0.05 m/s on a 5 cm radius, 1 rad/s) through +-pi, with camera noise."""
+    rng = np.random.default_rng(5)
+    params = TrackerParams()
+    frames = []
+    for k in range(300):
+        t = k / FPS
+        truth = (1.0 + 0.05 * math.sin(t), 1.0 - 0.05 * math.cos(t), t + 2.5)
+        frames.append((t, (truth[0] + rng.normal(0, 0.002), truth[1] + rng.normal(0, 0.002),
+                           wrap(truth[2] + rng.normal(0, 0.05)))))
+    tracker = PoseTracker({0: "r"}, params)
+    expected = _matrix_filter(params, frames)
+    for (t, z), want in zip(frames, [None] + expected):
+        assert tracker.update([Detection(0, *z, t)]) in ({"accepted": 1}, {"started": 1})
+        if want is not None:
+            got = tracker.poses(t)["r"]
+            assert np.allclose([got.x, got.vx, got.y, got.vy, got.heading, got.omega], want, rtol=0, atol=1e-9)
+
+
+def test_the_filter_keeps_up_with_the_camera_at_the_dry_runs_clock_scale():
+    """At 30 fps and clock scale 5 the tracker node gets 150 frames a wall second: filtering two
+    robots' frame must take well under a millisecond of CPU, or the node falls behind the camera
+    and the poses it publishes grow old without bound (docs/tracking.md, "Cost"). The matrix
+    filter this replaced took about 5 ms a frame."""
+    camera = OverheadCamera(list(ROBOTS), seed=2)
+    frames = []
+    for k in range(600):
+        t = k / FPS
+        frames += camera.step(t, np.array([[0.5 + 0.05 * t, 0.5, 0.3 * t], [0.8, 0.5 + 0.02 * t, -t]]))
+    tracker = PoseTracker(ROBOTS)
+    start = time.process_time()
+    for frame in frames:
+        tracker.update(frame.detections)
+        tracker.poses(frame.t)
+    per_frame_s = (time.process_time() - start) / len(frames)
+    assert per_frame_s < 1e-3, f"{per_frame_s * 1e3:.2f} ms of CPU per frame"
+
+
 def test_tracker_inputs_are_validated():
     assert PoseTracker(ROBOTS).update([Detection(99, 0, 0, 0, 1.0)]) == {"unknown": 1}
     never_seen = PoseTracker(ROBOTS).poses(1.0)["a0/r0"]
