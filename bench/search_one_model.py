@@ -4,6 +4,7 @@
     nice -n 10 python bench/search_one_model.py --trials 20            # continues the study in --journal
     nice -n 10 python bench/search_one_model.py --trials 500 --stop-file STOP   # until the file STOP appears
     python bench/search_one_model.py --trials 0 --table                 # the trials so far, as markdown
+    nice -n 19 python bench/search_one_model.py --space v2 --trials 10  # the narrowed space (study one-model-v2)
 
 Each trial draws one reading of every open choice (noise reference and level, dy unit, weight rule, reward
 once / every tick / latched, delay, dance window, crash punishment, start separation; docs/model.md,
@@ -24,6 +25,11 @@ thesis's own sample sizes, on the search seeds below (never the reported seed se
 
 The chain terms (Fig. 5.4's 4/10 failed 12-minute chains, Table 5.1) are not in the objective yet: a chain
 programme costs ~10x a trial. The study lives in a text journal (JSON lines) so later sessions continue it.
+
+Two spaces, one study each in the same journal: "v1" (study "one-model", every reading) and "v2" (study
+"one-model-v2", narrowed by v1's 35 trials: suggest_v2). v2 starts from v1's trials 0 and 1, copied with their
+measurements, and screens: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a trial far off
+either (Screen) is pruned with what it measured.
 """
 from __future__ import annotations
 
@@ -58,8 +64,9 @@ VAT_WMAX_MIN = (6.5, 9.5)                 # §4.1.3: the first weight reaches w_
 BASE_WINDOW = (0.6, 20.0, 10.0)           # PAIR_TASK's dance window (s) and its bearing / heading thresholds (deg)
 
 
-def suggest(trial) -> dict:
-    """One reading of every open choice, as "group.field" overrides of the experiments' constants."""
+def suggest_v1(trial) -> dict:
+    """One reading of every open choice, as "group.field" overrides of the experiments' constants (study
+    "one-model", the first 35 trials)."""
     o = {}
     ref = trial.suggest_categorical("noise_reference", ["fixed", "signal", "input"])
     o["brain.noise_reference"] = ref
@@ -83,6 +90,44 @@ def suggest(trial) -> dict:
     o["task.repeat_crash_until_apart"] = crash == "until apart"
     o["pair.start_separation"] = trial.suggest_float("start_separation", 0.25, 0.6)
     return o
+
+
+def suggest_v2(trial) -> dict:
+    """The space narrowed by the first 35 trials (docs/reproduction.md, "Why the vat fails"; study "one-model-v2").
+
+    Fixed: the magnitude weight rule (under the signed rule the vat's inhibitory weights w23, w32 are rewarded from
+    -2 to about +5, the hidden nodes excite each other and the vat gives null responses: 0/10 at 100 %), white
+    noise (no OU correlation), no 3 s delay (a dance's reward runs into the next episode), no once-per-interaction
+    or every-0.2 s reward (nothing discovers). Noise levels are drawn where the vat can still reach 100 %: fixed
+    power at the thesis's 10 dB, the input-referenced SNR from 18 dB (sigma 1.26) up."""
+    o = {"brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0}
+    ref = trial.suggest_categorical("noise_reference", ["fixed", "signal", "input"])
+    o["brain.noise_reference"] = ref
+    if ref == "fixed":
+        o["brain.snr_db"] = 10.0
+        o["brain.noise_reference_power"] = trial.suggest_float("noise_reference_power", 0.05, 3.0, log=True)
+    elif ref == "signal":
+        o["brain.snr_db"] = trial.suggest_float("snr_db_signal", 5.0, 20.0)
+    else:
+        o["brain.snr_db"] = trial.suggest_float("snr_db_input", 18.0, 35.0)
+    o["brain.dy_time_unit_s"] = trial.suggest_float("dy_time_unit_s", 0.02, 0.06)
+    reward = trial.suggest_categorical("reward", ["every 0.1 s", "latched"])
+    o["task.repeat_dance_s"] = 0.1 if reward == "every 0.1 s" else None
+    o["pair.da_latch"] = reward == "latched"
+    o["pair.da_delay_s"] = trial.suggest_categorical("da_delay_s", [0.0, 1.0])
+    window = trial.suggest_float("dance_window_s", 0.6, 2.0, step=0.2)
+    o["task.dance_window_s"] = window
+    o["task.dance_bearing_deg"] = BASE_WINDOW[1] * window / BASE_WINDOW[0]
+    o["task.dance_heading_deg"] = BASE_WINDOW[2] * window / BASE_WINDOW[0]
+    crash = trial.suggest_categorical("crash", ["once", "while touching", "until apart"])
+    o["task.repeat_crash_s"] = None if crash == "once" else 0.1
+    o["task.repeat_crash_until_apart"] = crash == "until apart"
+    o["pair.start_separation"] = trial.suggest_float("start_separation", 0.25, 0.5)
+    return o
+
+
+V2_START = ((26.0, 0.025), (23.0, 0.035))   # enqueued first in v2: (input SNR dB, dy unit s)
+SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2)}
 
 
 # ---- log-likelihoods of the thesis's figures ----------------------------------------------------------
@@ -139,7 +184,30 @@ def ll_fig63(conditions: list[list], n: int, reps: int = 400, seed: int = 0) -> 
 
 # ---- one trial -------------------------------------------------------------------------------------------
 
-def evaluate(overrides: dict, scale: float = 1.0) -> dict:
+class Screened(Exception):
+    """A trial stopped early by a screen (Screen); ``partial`` holds what was measured."""
+
+    def __init__(self, reason: str, partial: dict):
+        super().__init__(reason)
+        self.reason, self.partial = reason, partial
+
+
+@dataclasses.dataclass(frozen=True)
+class Screen:
+    """Cheap parts first; stop a trial that already misses a target by far. The cut-offs are where a term alone
+    costs more than trial 0's whole gap to a perfect fit (log-likelihood < -4.5 for the vat, < -13 for one
+    Fig. 6.3 condition), not tuned to any trial."""
+    vat_min_full: int = 5               # of 10 runs at 100 %: P(>= 9 of 10) < 0.011 below it
+    half_reward_min_found: int = 10     # of 20 pairs at (DA_r 0.5, DA_p -1): 20 * log(share) < -13 below it
+
+
+HARDEST = (0.5, -1.0)     # every reading that met the mechanism so far lost this condition first
+
+
+def evaluate(overrides: dict, scale: float = 1.0, screen: Screen | None = None) -> dict:
+    """Every term of the objective on the search seeds. With a screen the vat and the (0.5, -1) condition run
+    first and a trial that misses either cut-off raises Screened; the measurements are the same either way (each
+    part has its own seeds)."""
     t0 = time.perf_counter()
     _, brain, _ = build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
     n_vat, n_pairs = 10, max(4, round(20 * scale))
@@ -152,13 +220,28 @@ def evaluate(overrides: dict, scale: float = 1.0) -> dict:
     reached = [t for t in t_wmax if t is not None]
     out["vat"] = {"full": full, "n": n_vat, "t_wmax_min": t_wmax,
                   "median_t_wmax_min": float(np.median(reached)) if reached else None}
+    if screen and full < screen.vat_min_full:
+        raise Screened(f"vat {full}/{n_vat} at 100 %", out)
+    hour = pair_config(overrides, t_learn_s=3600.0)
+
+    def condition(r, p):
+        cond = dataclasses.replace(hour, task=dataclasses.replace(hour.task, da_reward=r, da_punish=p))
+        found = run_emergence(range(SEEDS["conditions"], SEEDS["conditions"] + n_cond), cond, brain, 0.8)
+        return [d.discovered_s for d in found]
+
+    times_of = {}
+    if screen:
+        times_of[HARDEST] = condition(*HARDEST)
+        got = sum(t is not None for t in times_of[HARDEST])
+        if got < screen.half_reward_min_found:
+            out["fig63_hardest"] = {"found": got, "n": n_cond}
+            raise Screened(f"{got}/{n_cond} discover at {HARDEST}", out)
     seeds = list(range(SEEDS["pairs"], SEEDS["pairs"] + n_pairs))
     runs, _ = run_pairs(seeds, ["R" if s % 2 == 0 else "L" for s in seeds], pair_config(overrides, t_learn_s=720.0),
                         brain)
     pairs = {m: [success_at(r, m * 60) for r in runs] for m in THESIS_PAIRS}
     pairs = {m: [0.0 if math.isnan(v) else v for v in vals] for m, vals in pairs.items()}
     out["pairs"] = {m: float(np.mean(v)) for m, v in pairs.items()}
-    hour = pair_config(overrides, t_learn_s=3600.0)
     kept = []
     found = run_emergence(range(SEEDS["emergence"], SEEDS["emergence"] + n_em), hour, brain, 0.9, keep_runs=kept)
     times = [d.discovered_s for d in found]
@@ -171,11 +254,7 @@ def evaluate(overrides: dict, scale: float = 1.0) -> dict:
     out["mechanism"] = {"crash_to_dance": mech["crash_to_dance_ratio"],
                         "band": mech["ratio_band"]["share_of_time"], "no_meeting": mech["no_meeting_share"],
                         "holds": mech["mechanism"]["holds"]}
-    conditions = []
-    for r, p in CONDITIONS:
-        cond = dataclasses.replace(hour, task=dataclasses.replace(hour.task, da_reward=r, da_punish=p))
-        found = run_emergence(range(SEEDS["conditions"], SEEDS["conditions"] + n_cond), cond, brain, 0.8)
-        conditions.append([d.discovered_s for d in found])
+    conditions = [times_of[c] if c in times_of else condition(*c) for c in CONDITIONS]
     out["fig63"] = [{"found": sum(t is not None for t in c), "n": n_cond,
                      "median": float(np.median([math.inf if t is None else t for t in c])) / 60} for c in conditions]
     fig63, parts = ll_fig63(conditions, n_cond)
@@ -194,14 +273,52 @@ def constraints(mechanism: dict) -> dict:
             "ratio in band > half the time": 0.5 - (band if band is not None else 0.0)}
 
 
-def objective(trial, scale: float) -> float:
+def objective(trial, scale: float, suggest=suggest_v1, screen: Screen | None = None) -> float:
+    import optuna
+
     overrides = suggest(trial)
-    result = evaluate(overrides, scale)
     trial.set_user_attr("overrides", overrides)
+    try:
+        result = evaluate(overrides, scale, screen)
+    except Screened as stop:
+        # what was measured, and a partial log-likelihood for the sampler to rank the pruned trial by; marked
+        # infeasible (the mechanism was not measured), so it ranks below every measured trial
+        partial = stop.partial
+        ll = ll_vat(partial["vat"]["full"], partial["vat"]["n"], partial["vat"]["t_wmax_min"])
+        if "fig63_hardest" in partial:
+            h = partial["fig63_hardest"]
+            ll += THESIS_N["fig63"] * math.log((h["found"] + 0.5) / (h["n"] + 1))
+        trial.set_user_attr("screened", stop.reason)
+        trial.set_user_attr("partial", json.loads(json.dumps(partial, default=float)))
+        trial.report(ll, 0)
+        for key in constraints({"crash_to_dance": None, "band": None}):
+            trial.set_constraint(key, 1.0)
+        raise optuna.TrialPruned(stop.reason) from None
     trial.set_user_attr("result", json.loads(json.dumps(result, default=float)))
     for key, value in constraints(result["mechanism"]).items():
         trial.set_constraint(key, value)
     return result["ll_total"]
+
+
+def copy_measured(study, source, numbers, suggest) -> None:
+    """Add trials of an earlier study whose reading lies in this study's space, with their measurements (the
+    evaluation is deterministic on the same seeds, so a reading measured once need not be run again)."""
+    import optuna
+
+    done = {t.user_attrs.get("copied_from") for t in study.trials}
+    for t in source.trials:
+        if t.number not in numbers or t.user_attrs.get("result") is None or f"{source.study_name}#{t.number}" in done:
+            continue
+        probe = optuna.create_study(direction="maximize")
+        probe.enqueue_trial({k: v for k, v in t.params.items()}, skip_if_exists=False)
+        trial = probe.ask()
+        overrides = suggest(trial)
+        if overrides != t.user_attrs["overrides"]:
+            raise ValueError(f"trial {t.number} of {source.study_name} is not a reading of this space")
+        study.add_trial(optuna.trial.create_trial(
+            params=trial.params, distributions=trial.distributions, value=t.value,
+            user_attrs={**t.user_attrs, "copied_from": f"{source.study_name}#{t.number}"},
+            constraints=t.constraints))
 
 
 def table(study) -> str:
@@ -212,7 +329,14 @@ def table(study) -> str:
     for t in sorted(study.trials, key=lambda t: -(t.value if t.value is not None else -math.inf)):
         r = t.user_attrs.get("result")
         if r is None:
+            part = t.user_attrs.get("partial")
+            if part is not None:
+                rows.append(f"| {t.number} | screened: {t.user_attrs['screened']} | - | {part['vat']['full']}/"
+                            f"{part['vat']['n']}, {fmt(part['vat']['median_t_wmax_min'])} | - | - | - | "
+                            f"{', '.join(f'{k}={v:.3g}' if isinstance(v, float) else f'{k}={v}' for k, v in t.params.items())} |")
             continue
+        if t.user_attrs.get("copied_from"):
+            t.number = f"{t.number} (= {t.user_attrs['copied_from']})"
         ll, m, e = r["ll"], r["mechanism"], r["fig62"]
         rows.append(
             f"| {t.number} | {fmt(r['ll_total'])} ({fmt(ll['vat'])} / {fmt(ll['pairs'])} / {fmt(ll['fig62'])} / "
@@ -232,19 +356,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trials", type=int, default=10, help="trials to add to the study (default 10)")
     parser.add_argument("--journal", default=str(Path(__file__).with_name("one_model_study.jsonl")))
-    parser.add_argument("--study", default="one-model")
+    parser.add_argument("--space", choices=sorted(SPACES), default="v1",
+                        help="v1: every reading (study one-model); v2: the space narrowed by v1 (study one-model-v2)")
+    parser.add_argument("--study", help="study name (default: the space's)")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the per-trial sample sizes")
     parser.add_argument("--sampler-seed", type=int, default=13)
+    parser.add_argument("--no-screen", action="store_true", help="v2: measure every trial in full")
     parser.add_argument("--table", action="store_true", help="print the trials as a markdown table")
     parser.add_argument("--stop-file", help="stop after the trial during which this file appears")
     args = parser.parse_args()
+    name, suggest = SPACES[args.space]
     storage = JournalStorage(JournalFileBackend(args.journal))
-    study = optuna.create_study(study_name=args.study, storage=storage, direction="maximize", load_if_exists=True)
+    study = optuna.create_study(study_name=args.study or name, storage=storage, direction="maximize",
+                                load_if_exists=True)
     # the sampler's random state is not stored: offset its seed by the trials so far, or a continued study
     # would draw its first trials again
     study.sampler = optuna.samplers.TPESampler(seed=args.sampler_seed + len(study.trials), multivariate=True,
                                                n_startup_trials=8)
-    if not study.trials:
+    screen = Screen() if args.space == "v2" and not args.no_screen else None
+    if args.space == "v1" and not study.trials:
         # the pair constants as they are, so every later trial is compared with today's model; and the same
         # with DA latched, the one reading alone that met the mechanism and still discovered (docs/reproduction.md)
         today = {"noise_reference": "fixed", "noise_reference_power": 0.1, "snr_db": 10.0, "noise_correlation_s": 0.0,
@@ -252,12 +382,25 @@ def main() -> None:
                  "dance_window_s": 0.6, "crash": "once", "start_separation": 0.25}
         study.enqueue_trial(today)
         study.enqueue_trial({**today, "reward": "latched"})
+    if args.space == "v2" and not study.trials:
+        # trials 0 and 1 of v1 (today's constants; the same with DA latched) lie in this space: copied, not re-run
+        v1 = optuna.load_study(study_name=SPACES["v1"][0], storage=storage)
+        copy_measured(study, v1, {0, 1}, suggest)
+        # then the reading the analysis points to (docs/reproduction.md): the vat passes with the magnitude rule and
+        # noise against the stimulus current at >= 23 dB, and that noise lets half-reward pairs discover under a
+        # latched DA
+        for snr, dy in V2_START:
+            study.enqueue_trial({"noise_reference": "input", "snr_db_input": snr, "dy_time_unit_s": dy,
+                                 "reward": "latched", "da_delay_s": 0.0, "dance_window_s": 0.6, "crash": "once",
+                                 "start_separation": 0.25})
+
     def stop_file(study, _trial):
         if args.stop_file and Path(args.stop_file).exists():
             study.stop()
 
     if args.trials:
-        study.optimize(lambda t: objective(t, args.scale), n_trials=args.trials, callbacks=[stop_file])
+        study.optimize(lambda t: objective(t, args.scale, suggest, screen), n_trials=args.trials,
+                       callbacks=[stop_file])
     if args.table:
         print(table(study))
 
