@@ -126,7 +126,7 @@ def suggest_v2(trial) -> dict:
     return o
 
 
-V2_START = ((26.0, 0.025), (23.0, 0.035))   # enqueued first in v2: (input SNR dB, dy unit s)
+V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
 SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2)}
 
 
