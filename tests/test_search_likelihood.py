@@ -11,6 +11,7 @@ BENCH = Path(__file__).resolve().parents[1] / "bench"
 sys.path.insert(0, str(BENCH))
 spec = importlib.util.spec_from_file_location("search_one_model", BENCH / "search_one_model.py")
 search = importlib.util.module_from_spec(spec)
+sys.modules["search_one_model"] = search     # dataclasses look their module up while the class is made
 spec.loader.exec_module(search)
 
 
@@ -43,3 +44,77 @@ def test_vat_and_pair_likelihoods():
     on_target = {m: [v - 0.01, v + 0.01] * 10 for m, v in search.THESIS_PAIRS.items()}
     off_target = {m: [v - 0.11, v - 0.09] * 10 for m, v in search.THESIS_PAIRS.items()}
     assert search.ll_pairs(on_target) > search.ll_pairs(off_target)
+
+
+V2_READING = {"noise_reference": "signal", "snr_db_signal": 10.0, "dy_time_unit_s": 0.05, "reward": "latched",
+              "da_delay_s": 0.0, "dance_window_s": 1.2, "crash": "until apart", "start_separation": 0.3}
+
+
+def test_v2_space_fixes_the_magnitude_rule_and_builds_valid_constants():
+    optuna = pytest.importorskip("optuna")
+    overrides = search.suggest_v2(optuna.trial.FixedTrial(V2_READING))
+    assert overrides["brain.weight_rule"] == "magnitude" and overrides["brain.noise_correlation_s"] == 0.0
+    assert overrides["task.repeat_dance_s"] is None and overrides["pair.da_latch"] is True
+    assert overrides["task.dance_bearing_deg"] == pytest.approx(40.0)          # 20 deg scaled with the 1.2 s window
+    assert overrides["task.repeat_crash_s"] == 0.1 and overrides["task.repeat_crash_until_apart"] is True
+    _, brain, _ = search.build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
+    assert brain.noise_reference == "signal" and brain.snr_db == 10.0 and brain.dy_time_unit_s == 0.05
+    config = search.pair_config(overrides, t_learn_s=60.0)
+    assert config.da_latch and config.start_separation == 0.3
+
+
+def _study_with(optuna, params, overrides, value=-40.0, constraint=0.5):
+    source = optuna.create_study(study_name="source", direction="maximize")
+    probe = optuna.create_study(direction="maximize")
+    probe.enqueue_trial(params)
+    trial = probe.ask()
+    search.suggest_v1(trial) if "weight_rule" in params else search.suggest_v2(trial)
+    source.add_trial(optuna.trial.create_trial(
+        params=trial.params, distributions=trial.distributions, value=value,
+        user_attrs={"overrides": overrides, "result": {"ll_total": value}},
+        constraints={"crash decrease >= dance increase / 3": constraint}))
+    return source
+
+
+def test_copy_measured_keeps_value_and_constraints_and_refuses_other_readings():
+    optuna = pytest.importorskip("optuna")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    overrides = search.suggest_v2(optuna.trial.FixedTrial(V2_READING))
+    source = _study_with(optuna, V2_READING, overrides)
+    target = optuna.create_study(direction="maximize")
+    search.copy_measured(target, source, {0}, search.suggest_v2)
+    search.copy_measured(target, source, {0}, search.suggest_v2)           # a second call copies nothing again
+    assert len(target.trials) == 1
+    copied = target.trials[0]
+    assert copied.value == -40.0 and copied.constraints == {"crash decrease >= dance increase / 3": 0.5}
+    assert copied.user_attrs["copied_from"] == "source#0" and copied.params == V2_READING
+    signed = {"noise_reference": "input", "snr_db": 20.0, "noise_correlation_s": 0.0, "dy_time_unit_s": 0.05,
+              "weight_rule": "signed", "reward": "latched", "da_delay_s": 0.0, "dance_window_s": 0.6, "crash": "once",
+              "start_separation": 0.25}
+    probe = optuna.create_study(direction="maximize")
+    probe.enqueue_trial(signed)
+    v1_overrides = search.suggest_v1(probe.ask())
+    with pytest.raises(ValueError, match="not a reading of this space"):
+        search.copy_measured(optuna.create_study(direction="maximize"), _study_with(optuna, signed, v1_overrides),
+                             {0}, search.suggest_v2)
+
+
+def test_a_screened_trial_is_pruned_with_what_it_measured_and_ranked_infeasible(monkeypatch):
+    optuna = pytest.importorskip("optuna")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    vat = {"full": 2, "n": 10, "t_wmax_min": [3.0] * 10, "median_t_wmax_min": 3.0}
+
+    def screened(overrides, scale, screen):
+        assert screen == search.Screen()
+        raise search.Screened("vat 2/10 at 100 %", {"vat": vat})
+
+    monkeypatch.setattr(search, "evaluate", screened)
+    study = optuna.create_study(direction="maximize")
+    study.enqueue_trial(V2_READING)
+    study.optimize(lambda t: search.objective(t, 1.0, search.suggest_v2, search.Screen()), n_trials=1)
+    trial = study.trials[0]
+    assert trial.state == optuna.trial.TrialState.PRUNED
+    assert trial.user_attrs["screened"] == "vat 2/10 at 100 %" and trial.user_attrs["partial"]["vat"]["full"] == 2
+    assert trial.intermediate_values[0] == pytest.approx(search.ll_vat(2, 10, [3.0] * 10))
+    assert all(v > 0 for v in trial.constraints.values()) and len(trial.constraints) == 2
+    assert "screened: vat 2/10" in search.table(study)
