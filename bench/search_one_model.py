@@ -81,15 +81,7 @@ def suggest_v1(trial) -> dict:
     o["task.repeat_dance_s"] = {"once": None, "every 0.1 s": 0.1, "every 0.2 s": 0.2, "latched": None}[reward]
     o["pair.da_latch"] = reward == "latched"
     o["pair.da_delay_s"] = trial.suggest_categorical("da_delay_s", [0.0, 1.0, 3.0])
-    window = trial.suggest_float("dance_window_s", 0.6, 3.0, step=0.2)
-    o["task.dance_window_s"] = window
-    o["task.dance_bearing_deg"] = BASE_WINDOW[1] * window / BASE_WINDOW[0]
-    o["task.dance_heading_deg"] = BASE_WINDOW[2] * window / BASE_WINDOW[0]
-    crash = trial.suggest_categorical("crash", ["once", "while touching", "until apart"])
-    o["task.repeat_crash_s"] = None if crash == "once" else 0.1
-    o["task.repeat_crash_until_apart"] = crash == "until apart"
-    o["pair.start_separation"] = trial.suggest_float("start_separation", 0.25, 0.6)
-    return o
+    return _suggest_window_crash_start(trial, o, max_window_s=3.0, max_separation_m=0.6)
 
 
 def suggest_v2(trial) -> dict:
@@ -115,14 +107,19 @@ def suggest_v2(trial) -> dict:
     o["task.repeat_dance_s"] = 0.1 if reward == "every 0.1 s" else None
     o["pair.da_latch"] = reward == "latched"
     o["pair.da_delay_s"] = trial.suggest_categorical("da_delay_s", [0.0, 1.0])
-    window = trial.suggest_float("dance_window_s", 0.6, 2.0, step=0.2)
+    return _suggest_window_crash_start(trial, o, max_window_s=2.0, max_separation_m=0.5)
+
+
+def _suggest_window_crash_start(trial, o: dict, max_window_s: float, max_separation_m: float) -> dict:
+    """The dance window (its thresholds scaled with it), the crash punishment and the start separation."""
+    window = trial.suggest_float("dance_window_s", 0.6, max_window_s, step=0.2)
     o["task.dance_window_s"] = window
     o["task.dance_bearing_deg"] = BASE_WINDOW[1] * window / BASE_WINDOW[0]
     o["task.dance_heading_deg"] = BASE_WINDOW[2] * window / BASE_WINDOW[0]
     crash = trial.suggest_categorical("crash", ["once", "while touching", "until apart"])
     o["task.repeat_crash_s"] = None if crash == "once" else 0.1
     o["task.repeat_crash_until_apart"] = crash == "until apart"
-    o["pair.start_separation"] = trial.suggest_float("start_separation", 0.25, 0.5)
+    o["pair.start_separation"] = trial.suggest_float("start_separation", 0.25, max_separation_m)
     return o
 
 
