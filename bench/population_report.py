@@ -1,0 +1,237 @@
+"""The analyses of docs/populations.md from the JSON lines of bench/population_grid.py --jsonl.
+
+    python bench/population_report.py cells RUNS.jsonl [--csv docs/population-runs.csv]
+    python bench/population_report.py persistence RUNS.jsonl [--null-runs 1000]
+
+`cells`: per cell (N, spawn, initial experts) over its seeds: the mean share of the last hour's more common
+direction among the adults, how many runs reached consensus, inheritance (mean over runs, and pooled over
+agents), domains and border share.
+
+`persistence`, per group of runs: inheritance tested against 0.5 (scipy.stats.binomtest, over runs and, pooled,
+over agents), and four measures against a null without transmission built from the runs themselves: every
+agent's R and L swapped with probability 1/2, independently (each agent keeps its own history: when it
+responds, how often it changes its mind, when it is an adult; what is lost is any agreement between agents).
+Without transmission, and with R and L symmetric, the swapped runs are as likely as the real one. The
+measures: inheritance from the samples (an agent's direction at its last sample against all agents' majority
+at the sample before its birth), the adults' majority flips per lifetime, its longest spell, and the last
+hour's border share. p: the share of null draws at least as extreme as the observed mean over the runs.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import statistics
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from population_grid import read_jsonl  # noqa: E402
+
+T, ADULTS, SHARE_R, SHARE_L, SHARE_N, BORDER, DOM_R, DOM_L, LARGEST = range(9)   # columns of a run's "samples"
+
+
+def experts_label(r) -> str:
+    return ",".join(f"{d}:{k}" for d, k in r["experts"]) or "none"
+
+
+def majority_share(r) -> float | None:
+    """The last hour's more common direction's mean share of the adults."""
+    return None if r["R"] is None else max(r["R"], r["L"])
+
+
+def fmt(v, digits=2):
+    return "–" if v is None else f"{v:.{digits}f}"
+
+
+def mean_of(values):
+    values = [v for v in values if v is not None]
+    return statistics.fmean(values) if values else None
+
+
+def inheritance_counts(r) -> tuple[int, int]:
+    """(agents whose final direction is their birth majority, agents with both a direction and a birth majority)."""
+    pairs = [(p, m) for p, m, *_ in r["inherit"] if p in ("R", "L") and m in ("R", "L")]
+    return sum(p == m for p, m in pairs), len(pairs)
+
+
+# ---- cells -----------------------------------------------------------------------------------------------
+def cells(rows, csv_path=None) -> str:
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["n"], r["spawn"], experts_label(r)), []).append(r)
+    lines = ["| N | spawn | initial experts | runs (seeds) | majority share, mean (range) | consensus reached | "
+             "inheritance, mean of runs (agents pooled) | domains | border |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for (n, spawn, ex), rs in groups.items():
+        shares = [majority_share(r) for r in rs]
+        reached = [r for r in rs if r["consensus"]]
+        k, total = map(sum, zip(*(inheritance_counts(r) for r in rs)))
+        seeds = ",".join(str(r["seed"]) for r in rs)
+        lines.append(f"| {n} | {spawn} | {ex} | {len(rs)} ({seeds}) | {fmt(mean_of(shares))} ({fmt(min(shares))}–"
+                     f"{fmt(max(shares))}) | {len(reached)} of {len(rs)} | {fmt(mean_of(r['inheritance'] for r in rs))} "
+                     f"({k}/{total} = {fmt(k / total if total else None)}) | {fmt(mean_of(r['domains'] for r in rs), 1)} "
+                     f"| {fmt(mean_of(r['border'] for r in rs))} |")
+    if csv_path:
+        keys = ["n", "m2_per_agent", "lifetime_min", "hours", "spawn", "experts", "seed", "consensus_t_min", "consensus",
+                "R", "L", "N", "domains", "border", "dances_per_agent_hour", "crashes_per_agent_hour", "inheritance",
+                "speed"]
+        with open(csv_path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(keys)
+            for r in rows:
+                w.writerow([experts_label(r) if k == "experts" else
+                            (f"{r[k]:.4g}" if isinstance(r[k], float) else ("" if r[k] is None else r[k])) for k in keys])
+    return "\n".join(lines)
+
+
+# ---- persistence ---------------------------------------------------------------------------------------------
+SIGN = {"R": 1, "L": -1}
+
+
+class Snapshots:
+    """A run's samples as arrays: sign[k, slot] (+1 R, -1 L, 0 N or none), agent[k, slot], adult[k, slot], xy."""
+
+    def __init__(self, r):
+        snaps = r["snapshots"]
+        self.t = np.array([s[0] for s in snaps], dtype=float)
+        self.agent = np.array([s[1] for s in snaps], dtype=np.int64)
+        self.sign = np.array([[SIGN.get(c, 0) for c in s[2]] for s in snaps], dtype=np.int64)
+        self.adult = np.array([[c == "1" for c in s[3]] for s in snaps], dtype=bool)
+        self.xy = np.stack([np.array([s[4] for s in snaps]), np.array([s[5] for s in snaps])], axis=-1) / 1000.0
+        self.n_agents = int(self.agent.max()) + 1
+        self.min_adults = max(2, math.ceil(r["n"] / 4))
+        # the dead agents born inside the run: their last sample, and the sample before their first
+        last_k = {}
+        first_k = {}
+        for k in range(len(self.t)):
+            for slot, a in enumerate(self.agent[k]):
+                first_k.setdefault(int(a), (k, slot))
+                last_k[int(a)] = (k, slot)
+        end = len(self.t) - 1
+        born = [(a, first_k[a][0] - 1, last_k[a]) for a in first_k if first_k[a][0] > 0 and last_k[a][0] < end]
+        self.heir = np.array([a for a, _, _ in born], dtype=np.int64)
+        self.heir_birth_k = np.array([b for _, b, _ in born], dtype=np.int64)
+        self.heir_last = np.array([[k, slot] for _, _, (k, slot) in born], dtype=np.int64).reshape(-1, 2)
+        # neighbouring adult pairs with a direction over the last hour: (sample, i, j)
+        late = np.flatnonzero(self.t > self.t[-1] - 3600.0)
+        pairs = []
+        for k in late:
+            idx = np.flatnonzero(self.adult[k] & (self.sign[k] != 0))
+            for u, i in enumerate(idx):
+                for j in idx[u + 1:]:
+                    if math.dist(self.xy[k, i], self.xy[k, j]) < 0.5:
+                        pairs.append((k, i, j))
+        self.pairs = np.array(pairs, dtype=np.int64).reshape(-1, 3)
+
+    def measures(self, swap, lifetime_s):
+        """Inheritance (snapshot-based), majority flips per lifetime, longest spell in lifetimes, last hour's border
+        share, with every agent whose ``swap`` is -1 seeing R as L and L as R."""
+        sign = self.sign * swap[self.agent]
+        # inheritance: the direction at an agent's last sample against the majority of all agents just before its birth
+        final = sign[self.heir_last[:, 0], self.heir_last[:, 1]]
+        birth = np.sign(sign[self.heir_birth_k].sum(axis=1))
+        ok = (final != 0) & (birth != 0)
+        inherit = (int((final[ok] == birth[ok]).sum()), int(ok.sum()))
+        # the adults' majority direction at each sample with enough adults, ties left out
+        votes = (sign * self.adult).sum(axis=1)
+        valid = (self.adult.sum(axis=1) >= self.min_adults) & (votes != 0)
+        d, t = np.sign(votes[valid]), self.t[valid]
+        if len(d):
+            change = np.flatnonzero(d[1:] != d[:-1]) + 1
+            starts = np.concatenate([[t[0]], t[change]])
+            lengths = np.diff(np.concatenate([starts, [self.t[-1]]]))
+            span = self.t[-1] - lifetime_s / 2
+            flips, longest = len(change) / (span / lifetime_s), float(lengths.max()) / lifetime_s
+        else:
+            flips = longest = None
+        # border share, per sample as in chains.population_metrics.domains, then averaged
+        border = None
+        if len(self.pairs):
+            k, i, j = self.pairs.T
+            differ = sign[k, i] != sign[k, j]
+            per = [differ[k == kk].mean() for kk in np.unique(k)]
+            border = float(np.mean(per))
+        return {"inherit": inherit, "flips": flips, "longest": longest, "border": border}
+
+
+def persistence(rows, null_runs: int = 1000) -> str:
+    """Per group of runs: the binomial tests of inheritance against 0.5, and each measure against its null in which
+    every agent's R and L are swapped with probability 1/2 (each agent keeps its own history, the agents' agreement
+    with each other is broken)."""
+    rng = np.random.default_rng(16)
+    out = []
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["n"], r["m2_per_agent"], r["lifetime_min"], r["hours"], r["spawn"], experts_label(r)), []).append(r)
+    for (n, m2, life_min, hours, spawn, ex), rs in groups.items():
+        life = life_min * 60
+        out.append(f"### {n} agents, {m2:g} m² each, lifetime {life_min:g} min, {hours:g} h, spawn {spawn}, experts {ex}: "
+                   f"{len(rs)} runs (seeds {', '.join(str(r['seed']) for r in rs)})")
+        inh = [r["inheritance"] for r in rs if r["inheritance"] is not None]
+        above, below = sum(v > 0.5 for v in inh), sum(v < 0.5 for v in inh)
+        out.append(f"- inheritance by run: {' '.join(fmt(v) for v in inh)}; mean {fmt(mean_of(inh))}")
+        if above + below:
+            test = stats.binomtest(above, above + below, 0.5, alternative="greater")
+            out.append(f"- over runs: {above} of {above + below} above 0.5 (ties dropped), binomtest one-sided p = {test.pvalue:.3g}")
+        k, total = map(sum, zip(*(inheritance_counts(r) for r in rs)))
+        if total:
+            test = stats.binomtest(k, total, 0.5, alternative="greater")
+            ci = stats.binomtest(k, total, 0.5).proportion_ci(0.95)
+            out.append(f"- agents pooled: {k} of {total} died with their birth majority ({k / total:.2f}, 95 % CI "
+                       f"{ci.low:.2f}–{ci.high:.2f}), binomtest one-sided p = {test.pvalue:.3g} (agents of a run are not "
+                       f"independent)")
+        out.append(f"- last hour: majority share {fmt(mean_of(majority_share(r) for r in rs))}, domains "
+                   f"{fmt(mean_of(r['domains'] for r in rs), 1)}, consensus reached in "
+                   f"{sum(bool(r['consensus']) for r in rs)} of {len(rs)}")
+        snaps = [Snapshots(r) for r in rs if r.get("snapshots")]
+        if not snaps:
+            out.append("")
+            continue
+        obs = [s.measures(np.ones(s.n_agents, dtype=np.int64), life) for s in snaps]
+        null = [[s.measures(rng.choice(np.array([-1, 1]), s.n_agents), life) for _ in range(null_runs)] for s in snaps]
+        # pooled inheritance: total matches over the runs against the same total with independent swaps in every run
+        obs_total = sum(o["inherit"][0] for o in obs)
+        null_total = np.sum([[m["inherit"][0] for m in nr] for nr in null], axis=0)
+        n_inh = sum(o["inherit"][1] for o in obs)
+        p = (1 + np.sum(null_total >= obs_total)) / (1 + null_runs)
+        out.append(f"- inheritance from the samples: {obs_total} of {n_inh} "
+                   f"({obs_total / n_inh if n_inh else float('nan'):.2f}); swap null mean "
+                   f"{null_total.mean() / max(n_inh, 1):.2f} (95th percentile "
+                   f"{np.quantile(null_total, 0.95) / max(n_inh, 1):.2f}); one-sided p = {p:.3g}")
+        for name, label, side in (("flips", "majority flips per lifetime", "less"),
+                                  ("longest", "longest spell of one majority, in lifetimes", "greater"),
+                                  ("border", "border share, last hour", "less")):
+            o = [x[name] for x in obs]
+            if any(v is None for v in o):
+                out.append(f"- {label}: undefined in some runs")
+                continue
+            z = np.array([[m[name] if m[name] is not None else np.nan for m in nr] for nr in null])
+            stat, zstat = float(np.mean(o)), np.nanmean(z, axis=0)          # mean over runs, observed and per null draw
+            p = (1 + np.sum(zstat <= stat if side == "less" else zstat >= stat)) / (1 + null_runs)
+            out.append(f"- {label}: runs {' '.join(fmt(v) for v in o)} (mean {fmt(stat)}); swap null mean "
+                       f"{fmt(float(np.mean(zstat)))} (5–95 %: {fmt(float(np.quantile(zstat, 0.05)))}–"
+                       f"{fmt(float(np.quantile(zstat, 0.95)))}); one-sided p = {p:.3g}")
+        out.append("")
+    return "\n".join(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("analysis", choices=("cells", "persistence"))
+    ap.add_argument("runs", nargs="+", help="JSON lines of bench/population_grid.py --jsonl")
+    ap.add_argument("--csv", default=None, help="cells: also write every run's row here")
+    ap.add_argument("--null-runs", type=int, default=1000)
+    args = ap.parse_args()
+    rows = [r for path in args.runs for r in read_jsonl(path)]
+    if not rows:
+        sys.exit(f"population_report: no runs in {', '.join(args.runs)}")
+    print(cells(rows, args.csv) if args.analysis == "cells" else persistence(rows, args.null_runs))
+
+
+if __name__ == "__main__":
+    main()
