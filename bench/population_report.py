@@ -1,6 +1,6 @@
 """The analyses of docs/populations.md from the JSON lines of bench/population_grid.py --jsonl.
 
-    python bench/population_report.py cells RUNS.jsonl [--csv docs/population-runs.csv]
+    python bench/population_report.py cells RUNS.jsonl [--table EARLIER.md] [--csv docs/population-runs.csv]
     python bench/population_report.py persistence RUNS.jsonl [--null-runs 1000]
 
 `cells`: per cell (N, spawn, initial experts) over its seeds: the mean share of the last hour's more common
@@ -13,8 +13,9 @@ agent's R and L swapped with probability 1/2, independently (each agent keeps it
 responds, how often it changes its mind, when it is an adult; what is lost is any agreement between agents).
 Without transmission, and with R and L symmetric, the swapped runs are as likely as the real one. The
 measures: inheritance from the samples (an agent's direction at its last sample against all agents' majority
-at the sample before its birth), the adults' majority flips per lifetime, its longest spell, and the last
-hour's border share. p: the share of null draws at least as extreme as the observed mean over the runs.
+at the sample before its birth), the adults' majority flips per lifetime, its longest spell, the run's lean
+(the adults' mean vote for R against L after the first half lifetime: a majority that outlives its agents
+makes it large), and the last hour's border share. p: the share of null draws at least as extreme as the observed mean over the runs.
 """
 from __future__ import annotations
 
@@ -59,6 +60,28 @@ def inheritance_counts(r) -> tuple[int, int]:
     return sum(p == m for p, m in pairs), len(pairs)
 
 
+def rows_from_table(path, hours=2.0, m2_per_agent=1.0, lifetime_min=24.0) -> list[dict]:
+    """Runs from a per-run markdown table of bench/population_grid.py (an earlier session's, in docs): the row
+    fields the cells analysis reads, without the samples."""
+    rows = []
+    for line in Path(path).read_text().splitlines():
+        cols = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cols) != 11 or not cols[0].isdigit():
+            continue
+        n, spawn, ex, seed, cons, shares, dom, border, inter, inh, speed = cols
+        num = lambda v: None if v == "–" else float(v)  # noqa: E731
+        r_, l_, n_ = (num(v) for v in shares.split(" / "))
+        dances, crashes = (num(v) for v in inter.split(" / "))
+        rows.append({"n": int(n), "spawn": spawn, "experts": [] if ex == "none" else
+                     [[d, int(k)] for d, k in (e.split(":") for e in ex.split(","))], "seed": int(seed), "hours": hours,
+                     "m2_per_agent": m2_per_agent, "lifetime_min": lifetime_min, "speed": float(speed),
+                     "consensus_t_min": None if cons == "–" else float(cons.split()[0]),
+                     "consensus": None if cons == "–" else cons.split()[1], "R": r_, "L": l_, "N": n_,
+                     "domains": num(dom), "border": num(border), "dances_per_agent_hour": dances,
+                     "crashes_per_agent_hour": crashes, "inheritance": num(inh), "inherit": None})
+    return rows
+
+
 # ---- cells -----------------------------------------------------------------------------------------------
 def cells(rows, csv_path=None) -> str:
     groups = {}
@@ -70,11 +93,14 @@ def cells(rows, csv_path=None) -> str:
     for (n, spawn, ex), rs in groups.items():
         shares = [majority_share(r) for r in rs]
         reached = [r for r in rs if r["consensus"]]
-        k, total = map(sum, zip(*(inheritance_counts(r) for r in rs)))
+        counted = [inheritance_counts(r) for r in rs if r.get("inherit") is not None]
+        k, total = map(sum, zip(*counted)) if counted else (0, 0)
+        pooled = "" if not total else f"({k}/{total} = {k / total:.2f}" + (
+            f", {len(counted)} runs" if len(counted) < len(rs) else "") + ")"
         seeds = ",".join(str(r["seed"]) for r in rs)
         lines.append(f"| {n} | {spawn} | {ex} | {len(rs)} ({seeds}) | {fmt(mean_of(shares))} ({fmt(min(shares))}–"
                      f"{fmt(max(shares))}) | {len(reached)} of {len(rs)} | {fmt(mean_of(r['inheritance'] for r in rs))} "
-                     f"({k}/{total} = {fmt(k / total if total else None)}) | {fmt(mean_of(r['domains'] for r in rs), 1)} "
+                     f"{pooled} | {fmt(mean_of(r['domains'] for r in rs), 1)} "
                      f"| {fmt(mean_of(r['border'] for r in rs))} |")
     if csv_path:
         keys = ["n", "m2_per_agent", "lifetime_min", "hours", "spawn", "experts", "seed", "consensus_t_min", "consensus",
@@ -129,8 +155,8 @@ class Snapshots:
         self.pairs = np.array(pairs, dtype=np.int64).reshape(-1, 3)
 
     def measures(self, swap, lifetime_s):
-        """Inheritance (snapshot-based), majority flips per lifetime, longest spell in lifetimes, last hour's border
-        share, with every agent whose ``swap`` is -1 seeing R as L and L as R."""
+        """Inheritance (snapshot-based), majority flips per lifetime, longest spell in lifetimes, the run's lean, the
+        last hour's border share, with every agent whose ``swap`` is -1 seeing R as L and L as R."""
         sign = self.sign * swap[self.agent]
         # inheritance: the direction at an agent's last sample against the majority of all agents just before its birth
         final = sign[self.heir_last[:, 0], self.heir_last[:, 1]]
@@ -149,6 +175,10 @@ class Snapshots:
             flips, longest = len(change) / (span / lifetime_s), float(lengths.max()) / lifetime_s
         else:
             flips = longest = None
+        # the lean: the adults' mean vote (R - L) / (R + L) over the run after half a lifetime, its size
+        decided = (np.abs(sign) * self.adult).sum(axis=1)
+        later = (self.t >= lifetime_s / 2) & (decided > 0)
+        lean = float(abs(np.mean(votes[later] / decided[later]))) if later.any() else None
         # border share, per sample as in chains.population_metrics.domains, then averaged
         border = None
         if len(self.pairs):
@@ -156,7 +186,7 @@ class Snapshots:
             differ = sign[k, i] != sign[k, j]
             per = [differ[k == kk].mean() for kk in np.unique(k)]
             border = float(np.mean(per))
-        return {"inherit": inherit, "flips": flips, "longest": longest, "border": border}
+        return {"inherit": inherit, "flips": flips, "longest": longest, "lean": lean, "border": border}
 
 
 def persistence(rows, null_runs: int = 1000) -> str:
@@ -205,6 +235,7 @@ def persistence(rows, null_runs: int = 1000) -> str:
                    f"{np.quantile(null_total, 0.95) / max(n_inh, 1):.2f}); one-sided p = {p:.3g}")
         for name, label, side in (("flips", "majority flips per lifetime", "less"),
                                   ("longest", "longest spell of one majority, in lifetimes", "greater"),
+                                  ("lean", "lean: |mean of (R - L) / (R + L)| of the adults over the run", "greater"),
                                   ("border", "border share, last hour", "less")):
             o = [x[name] for x in obs]
             if any(v is None for v in o):
@@ -225,9 +256,11 @@ def main() -> None:
     ap.add_argument("analysis", choices=("cells", "persistence"))
     ap.add_argument("runs", nargs="+", help="JSON lines of bench/population_grid.py --jsonl")
     ap.add_argument("--csv", default=None, help="cells: also write every run's row here")
+    ap.add_argument("--table", action="append", default=[],
+                    help="cells: also a per-run markdown table of bench/population_grid.py (2 h, 1 m², 24 min lives)")
     ap.add_argument("--null-runs", type=int, default=1000)
     args = ap.parse_args()
-    rows = [r for path in args.runs for r in read_jsonl(path)]
+    rows = [r for path in args.table for r in rows_from_table(path)] + [r for path in args.runs for r in read_jsonl(path)]
     if not rows:
         sys.exit(f"population_report: no runs in {', '.join(args.runs)}")
     print(cells(rows, args.csv) if args.analysis == "cells" else persistence(rows, args.null_runs))

@@ -51,6 +51,7 @@ def test_inheritance_from_the_samples_and_its_swap_symmetry():
     assert list(snaps.heir) == [3]
     keep = snaps.measures(np.ones(snaps.n_agents, dtype=np.int64), 60.0)
     assert keep["inherit"] == (1, 1)
+    assert abs(keep["lean"] - (1 / 3 + 1 / 3 + 1 + 1 + 1 / 3) / 5) < 1e-12     # the adults' mean (R - L) / (R + L)
     # swapping every agent swaps every direction: nothing measured changes
     assert snaps.measures(-np.ones(snaps.n_agents, dtype=np.int64), 60.0) == keep
     # swapping the heir alone makes it disagree with the majority it was born into
