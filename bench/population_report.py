@@ -95,13 +95,20 @@ def cells(rows, csv_path=None) -> str:
         reached = [r for r in rs if r["consensus"]]
         counted = [inheritance_counts(r) for r in rs if r.get("inherit") is not None]
         k, total = map(sum, zip(*counted)) if counted else (0, 0)
-        pooled = "" if not total else f"({k}/{total} = {k / total:.2f}" + (
+        pooled = "" if not total else f" ({k}/{total} = {k / total:.2f}" + (
             f", {len(counted)} runs" if len(counted) < len(rs) else "") + ")"
         seeds = ",".join(str(r["seed"]) for r in rs)
         lines.append(f"| {n} | {spawn} | {ex} | {len(rs)} ({seeds}) | {fmt(mean_of(shares))} ({fmt(min(shares))}–"
-                     f"{fmt(max(shares))}) | {len(reached)} of {len(rs)} | {fmt(mean_of(r['inheritance'] for r in rs))} "
+                     f"{fmt(max(shares))}) | {len(reached)} of {len(rs)} | {fmt(mean_of(r['inheritance'] for r in rs))}"
                      f"{pooled} | {fmt(mean_of(r['domains'] for r in rs), 1)} "
                      f"| {fmt(mean_of(r['border'] for r in rs))} |")
+    inh = [r["inheritance"] for r in rows if r["inheritance"] is not None]
+    above, below = sum(v > 0.5 for v in inh), sum(v < 0.5 for v in inh)
+    test = stats.binomtest(above, above + below, 0.5, alternative="greater") if above + below else None
+    lines.append("")
+    lines.append(f"All {len(rows)} runs: majority share {fmt(mean_of(majority_share(r) for r in rows))}, consensus reached in "
+                 f"{sum(bool(r['consensus']) for r in rows)}; inheritance mean {fmt(mean_of(inh))}, above 0.5 in {above} and "
+                 f"below in {below} runs" + (f" (binomtest one-sided p = {test.pvalue:.2g})" if test else ""))
     if csv_path:
         keys = ["n", "m2_per_agent", "lifetime_min", "hours", "spawn", "experts", "seed", "consensus_t_min", "consensus",
                 "R", "L", "N", "domains", "border", "dances_per_agent_hour", "crashes_per_agent_hour", "inheritance",
