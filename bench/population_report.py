@@ -185,7 +185,8 @@ class Snapshots:
         # the lean: the adults' mean vote (R - L) / (R + L) over the run after half a lifetime, its size
         decided = (np.abs(sign) * self.adult).sum(axis=1)
         later = (self.t >= lifetime_s / 2) & (decided > 0)
-        lean = float(abs(np.mean(votes[later] / decided[later]))) if later.any() else None
+        signed = float(np.mean(votes[later] / decided[later])) if later.any() else None
+        lean = None if signed is None else abs(signed)
         # border share, per sample as in chains.population_metrics.domains, then averaged
         border = None
         if len(self.pairs):
@@ -193,7 +194,7 @@ class Snapshots:
             differ = sign[k, i] != sign[k, j]
             per = [differ[k == kk].mean() for kk in np.unique(k)]
             border = float(np.mean(per))
-        return {"inherit": inherit, "flips": flips, "longest": longest, "lean": lean, "border": border}
+        return {"inherit": inherit, "flips": flips, "longest": longest, "lean": lean, "signed_lean": signed, "border": border}
 
 
 def persistence(rows, null_runs: int = 1000) -> str:
@@ -251,9 +252,16 @@ def persistence(rows, null_runs: int = 1000) -> str:
             z = np.array([[m[name] if m[name] is not None else np.nan for m in nr] for nr in null])
             stat, zstat = float(np.mean(o)), np.nanmean(z, axis=0)          # mean over runs, observed and per null draw
             p = (1 + np.sum(zstat <= stat if side == "less" else zstat >= stat)) / (1 + null_runs)
+            # each run against its own null: beyond its 5 % (or 95 %) point on the tested side
+            edge = np.nanquantile(z, 0.05 if side == "less" else 0.95, axis=1)
+            beyond = sum((v < e) if side == "less" else (v > e) for v, e in zip(o, edge))
             out.append(f"- {label}: runs {' '.join(fmt(v) for v in o)} (mean {fmt(stat)}); swap null mean "
                        f"{fmt(float(np.mean(zstat)))} (5–95 %: {fmt(float(np.quantile(zstat, 0.05)))}–"
-                       f"{fmt(float(np.quantile(zstat, 0.95)))}); one-sided p = {p:.3g}")
+                       f"{fmt(float(np.quantile(zstat, 0.95)))}); one-sided p = {p:.3g}; runs beyond their own "
+                       f"null's {'5' if side == 'less' else '95'} % point: {beyond} of {len(o)}")
+            if name == "lean":
+                out.append("  - the direction each run leans to: " + " ".join(
+                    "R" if x["signed_lean"] > 0 else "L" for x in obs if x["signed_lean"] is not None))
         out.append("")
     return "\n".join(out)
 

@@ -52,8 +52,10 @@ def test_inheritance_from_the_samples_and_its_swap_symmetry():
     keep = snaps.measures(np.ones(snaps.n_agents, dtype=np.int64), 60.0)
     assert keep["inherit"] == (1, 1)
     assert abs(keep["lean"] - (1 / 3 + 1 / 3 + 1 + 1 + 1 / 3) / 5) < 1e-12     # the adults' mean (R - L) / (R + L)
-    # swapping every agent swaps every direction: nothing measured changes
-    assert snaps.measures(-np.ones(snaps.n_agents, dtype=np.int64), 60.0) == keep
+    # swapping every agent swaps every direction: nothing measured changes but the side the run leans to
+    swapped = snaps.measures(-np.ones(snaps.n_agents, dtype=np.int64), 60.0)
+    assert swapped.pop("signed_lean") == -keep["signed_lean"]
+    assert swapped == {k: v for k, v in keep.items() if k != "signed_lean"}
     # swapping the heir alone makes it disagree with the majority it was born into
     swap = np.ones(snaps.n_agents, dtype=np.int64)
     swap[3] = -1
