@@ -192,8 +192,8 @@ class Snapshots:
         if len(self.pairs):
             k, i, j = self.pairs.T
             differ = sign[k, i] != sign[k, j]
-            per = [differ[k == kk].mean() for kk in np.unique(k)]
-            border = float(np.mean(per))
+            _, which = np.unique(k, return_inverse=True)
+            border = float(np.mean(np.bincount(which, weights=differ) / np.bincount(which)))
         return {"inherit": inherit, "flips": flips, "longest": longest, "lean": lean, "signed_lean": signed, "border": border}
 
 
