@@ -168,7 +168,6 @@ class LabPopulationRig(_NodesRig):
         self.kinds[slot] = kind
 
     def finish(self) -> NeuralState | None:
-        self.wheels.set_wheel_speeds(np.zeros((len(self.prefixes), 2)))
         try:
             for prefix in self.prefixes:
                 self.stack.control(prefix, {"op": "hold", "hold": True})
