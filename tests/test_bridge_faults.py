@@ -25,7 +25,7 @@ def wait_for(condition, limit_s: float, step_s: float = 0.005) -> float:
 def test_garbled_bytes_never_give_impossible_readings(protocol):
     emu = Epuck1Emulator(seed=21, garble=0.3)
     try:
-        with HardwareBackend([emu.port], timeout=0.3, protocol=protocol, watchdog_s=None) as b:
+        with HardwareBackend([emu.port], timeout=0.6, protocol=protocol, watchdog_s=None) as b:
             readings = np.concatenate([b.read_proximity() for _ in range(25)])
             b.set_wheel_speeds([[100, -100]])
         assert readings.shape == (25, 8) and readings.min() >= 0 and readings.max() <= 4095
@@ -39,7 +39,9 @@ def test_garbled_bytes_never_give_impossible_readings(protocol):
 def test_lost_replies_are_asked_again(protocol):
     emu = Epuck1Emulator(seed=22, lose_replies=0.25)
     try:
-        with HardwareBackend([emu.port], timeout=0.2, protocol=protocol, watchdog_s=None) as b:
+        # A timeout long enough that only the emulator's seeded losses, never a loaded CI machine, miss a reply:
+        # at 0.2 s, one reply in 4 attempts under load came late and the read failed (CI, stop 20).
+        with HardwareBackend([emu.port], timeout=0.6, protocol=protocol, watchdog_s=None) as b:
             for _ in range(15):
                 assert b.read_proximity().shape == (1, 8)
         assert emu.received[(protocol, "N")] > 15

@@ -109,27 +109,6 @@ def test_epuck2_sercom_v2_bytes_and_emulated_robot():
     assert emu.speeds.tolist() == [0.0, 0.0]
 
 
-def test_lost_replies_are_retried():
-    emu = Epuck1Emulator(seed=6, lose_replies=0.3)
-    b = HardwareBackend([emu.port], timeout=0.4, on_close=emu.stop)
-    try:
-        for _ in range(20):
-            assert b.read_proximity().shape == (1, 8)      # P(4 losses in a row) = 0.3^4 per read
-    finally:
-        b.close()
-
-
-def test_garbled_bytes_never_give_impossible_readings():
-    emu = Epuck1Emulator(seed=7, garble=0.5)
-    b = HardwareBackend([emu.port], timeout=0.5, on_close=emu.stop)
-    try:
-        for _ in range(20):
-            raw = b.read_proximity()
-            assert raw.min() >= 0 and raw.max() <= 4095
-    finally:
-        b.close()
-
-
 def test_a_pause_is_survived_and_a_dropped_link_is_a_clear_error():
     import time
     emu = Epuck1Emulator(seed=8)
