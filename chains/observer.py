@@ -394,7 +394,7 @@ class RewardObserver:
         if poses.shape != shape:
             raise ValueError(f"RewardObserver.update: poses must have shape (n_arenas, robots_per_arena, 3) = "
                              f"{shape} for (arena, robot, x/y/heading), got {poses.shape}")
-        if not np.isfinite(poses).all():
+        if not math.isfinite(poses.sum()) and not np.isfinite(poses).all():   # one reduction when all is well
             raise ValueError("RewardObserver.update: poses contain NaN or infinity "
                              f"(arenas {np.flatnonzero(~np.isfinite(poses).all(axis=(1, 2))).tolist()})")
         if not (math.isfinite(t) and t > self._last_t):

@@ -179,6 +179,8 @@ class _Run:
         from .observer import robot_pairs
         self.pairs = robot_pairs(n)
         self._wall_r = BODY_RADIUS_M + 0.005
+        self._wall_ticks = np.zeros(n, dtype=np.int64)   # each slot's wall-contact ticks since its agent's birth
+        self._next_death = int(self.born.min()) + self.lifetime
 
     # ---- one tick ------------------------------------------------------------
     def tick(self, k: int) -> None:
@@ -186,7 +188,7 @@ class _Run:
         t = round((k + 1) * TICK_S, 6)
         poses = self.rig.step()
         self._wall_contacts(poses)
-        due = k + 1 < self.n_ticks and bool(np.any(k + 1 - self.born >= self.lifetime))   # at the end, the old live
+        due = k + 1 < self.n_ticks and k + 1 >= self._next_death       # at the end, the old live
         sample = (k + 1) % round(config.sample_s / TICK_S) == 0
         if due or sample or k + 1 == self.n_ticks:
             self._log(*self.rig.collect())
@@ -215,11 +217,24 @@ class _Run:
     def _wall_contacts(self, poses) -> None:
         (w, h), r = self.config.arena, self._wall_r
         x, y = poses[:, 0], poses[:, 1]
-        for i in np.flatnonzero((x < r) | (y < r) | (x > w - r) | (y > h - r)):
-            self.records[self.current[i]].wall_ticks += 1
+        self._wall_ticks += (x < r) | (y < r) | (x > w - r) | (y > h - r)
+
+    def end_lives(self, slots) -> None:
+        """The wall contacts counted on ``slots`` go to their agents' records (before a newcomer, at the end)."""
+        for slot in slots:
+            self.records[self.current[slot]].wall_ticks += int(self._wall_ticks[slot])
+            self._wall_ticks[slot] = 0
+
+    def population(self, state, stopped: str | None = None, ran_s: float | None = None) -> "Population":
+        """The run's record, ``state`` the learners' neural states at its end."""
+        self.end_lives(range(self.config.n_agents))
+        return Population(self.config, self.seed, self.records, self.samples, self.snapshots, self.interactions, state,
+                          stopped, self.config.duration_s if ran_s is None else ran_s)
 
     def _replace_the_old(self, k: int, t: float, poses) -> None:
-        for slot in np.flatnonzero(k - self.born >= self.lifetime):
+        dying = np.flatnonzero(k - self.born >= self.lifetime)
+        self.end_lives(dying)
+        for slot in dying:
             old = self.records[self.current[slot]]
             old.died_s = t
             agent = len(self.records)
@@ -238,6 +253,7 @@ class _Run:
             for p, (i, j) in enumerate(self.pairs):      # a newcomer's first dance is a new interaction
                 if slot in (i, j):
                     self.last_kind[p] = None
+        self._next_death = int(self.born.min()) + self.lifetime
 
     # ---- measures ------------------------------------------------------------
     def adults(self, k: int) -> list[int]:
@@ -298,8 +314,7 @@ def run_population(config: PopulationConfig = PopulationConfig(), seed: int = 0,
         state = rig.finish()
     except rig.failures as exc:
         stopped = stopped or f"{rig.name} stopped at the end: {exc}"
-    return Population(config, int(seed), run.records, run.samples, run.snapshots, run.interactions, state,
-                      stopped, round(k * TICK_S, 6))
+    return run.population(state, stopped, round(k * TICK_S, 6))
 
 
 
@@ -332,5 +347,4 @@ def _run_batch(config: PopulationConfig, seeds, brain_params=None) -> list[Popul
     for k in range(runs[0].n_ticks):
         for run in runs:
             run.tick(k)
-    return [Population(config, run.seed, run.records, run.samples, run.snapshots, run.interactions, rig.finish(),
-                       None, config.duration_s) for run, rig in zip(runs, rigs)]
+    return [run.population(rig.finish()) for run, rig in zip(runs, rigs)]

@@ -9,6 +9,7 @@ turn it into wheel speeds (crash recovery first).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -56,7 +57,7 @@ class Decoupling:
             if not (math.isfinite(value) and value > 0 and abs(value / self.tick_s - round(value / self.tick_s)) < 1e-6):
                 raise ValueError(f"decoupling: {name} must be a positive whole number of {self.tick_s} s ticks, got {value!r}")
 
-    @property
+    @functools.cached_property
     def ticks(self) -> tuple[int, int]:
         return round(self.dance_max_s / self.tick_s), round(self.release_s / self.tick_s)
 
@@ -120,11 +121,14 @@ class Agents:
         dance_max, release = self.decoupling.ticks
         blind = self.blind_ticks > 0
         detected &= ~blind
-        self.blind_ticks[blind] -= 1
-        self.detecting_ticks = np.where(detected, self.detecting_ticks + 1, 0)
-        freed = self.detecting_ticks >= dance_max
-        self.blind_ticks[freed] = release
-        self.detecting_ticks[freed] = 0
+        self.blind_ticks -= blind
+        detecting = self.detecting_ticks
+        detecting += 1
+        detecting *= detected
+        freed = detecting >= dance_max
+        if freed.any():
+            self.blind_ticks[freed] = release
+            detecting[freed] = 0
 
     def replace(self, robot: int, kind: str, seed: int, state=None) -> None:
         """A new agent on robot ``robot`` (a population's newcomer): kind "learner" (a fresh brain of

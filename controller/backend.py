@@ -22,6 +22,7 @@ Every backend runs the same conformance suite (``controller.conformance``).
 from __future__ import annotations
 
 import abc
+import math
 from types import MappingProxyType
 
 import numpy as np
@@ -108,9 +109,10 @@ class Backend(abc.ABC):
         speeds = np.asarray(speeds, dtype=np.float64)
         if speeds.shape != (self.n_robots, 2):
             raise ValueError(f"wheel speeds must have shape ({self.n_robots}, 2), got {speeds.shape}")
-        if not np.all(np.isfinite(speeds)):
+        if not math.isfinite(speeds.sum()) and not np.all(np.isfinite(speeds)):   # one reduction when all is well
             raise ValueError("wheel speeds must be finite")
-        return np.clip(np.rint(speeds), -MAX_WHEEL_SPEED, MAX_WHEEL_SPEED)
+        out = np.rint(speeds)
+        return np.minimum(np.maximum(out, -MAX_WHEEL_SPEED, out=out), MAX_WHEEL_SPEED, out=out)
 
     def __enter__(self):
         return self

@@ -207,7 +207,7 @@ def _checked_poses(poses) -> np.ndarray:
     poses = np.ascontiguousarray(poses, dtype=np.float64)
     if poses.ndim != 3 or poses.shape[2] != 3:
         raise ValueError(f"poses must be (arenas, robots, 3), got {poses.shape}")
-    if not np.all(np.isfinite(poses)):
+    if not math.isfinite(poses.sum()) and not np.all(np.isfinite(poses)):   # one reduction when all is well
         raise ValueError("poses must be finite")
     return poses
 
@@ -217,6 +217,9 @@ def reflectance_array(reflectance, n_arenas: int, n_robots: int) -> np.ndarray:
     shape = (n_arenas, n_robots)
     if reflectance is None:
         return np.ones(shape)
+    if (type(reflectance) is np.ndarray and reflectance.shape == shape and reflectance.dtype == np.float64
+            and reflectance.flags.c_contiguous and 0 < reflectance.min() and reflectance.max() <= 1):
+        return reflectance               # the per-tick case (a backend's own array): no copy, two reductions
     r = np.asarray(reflectance, dtype=np.float64)
     if r.ndim == 1 and r.size == n_arenas * n_robots:
         r = r.reshape(shape)

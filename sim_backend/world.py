@@ -88,6 +88,7 @@ class _Block:
         self.bodies: list[pymunk.Body] = []
         self.controls: list[pymunk.Body] = []
         self._read_buf, self._write_buf = pb.Buffer(), pb.Buffer()
+        self._records = None             # the bodies' records as last read, until a step or a placement
 
     def index(self) -> None:
         """Rows of our bodies in pymunk's native iteration order (stable until add/remove)."""
@@ -100,10 +101,16 @@ class _Block:
         self._velocities = np.zeros((self.n_records, 3))
 
     def records(self) -> np.ndarray:
-        buf = self._read_buf
-        buf.clear()
-        pb.get_space_bodies(self.space, _READ, buf)
-        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self.n_records, 6)
+        """The bodies' records (read once between changes: the poses read after a step serve the next step)."""
+        if self._records is None:
+            buf = self._read_buf
+            buf.clear()
+            pb.get_space_bodies(self.space, _READ, buf)
+            self._records = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(self.n_records, 6)
+        return self._records
+
+    def changed(self) -> None:
+        self._records = None
 
     def attach(self, commands: np.ndarray, poses: np.ndarray, offsets: np.ndarray, robots_per_arena: int) -> None:
         """The block's rows of the world's command and pose arrays and its arenas' offsets (views)."""
@@ -117,6 +124,7 @@ class _Block:
         self._write_buf.set_float_buf(self._velocities.ravel())
         pb.set_space_bodies(self.space, _WRITE, self._write_buf)
         self.space.step(dt)
+        self._records = None
 
 
 class World:
@@ -209,6 +217,7 @@ class World:
             body.angle = heading
             body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
         block.space.reindex_shapes_for_body(block.bodies[i])
+        block.changed()
         self._poses_valid = False
 
     # ---- time -------------------------------------------------------------------
