@@ -85,9 +85,8 @@ class TrackedSim(SimBackend):
             self.tracked[k].restart(m, t, pose)
 
     def read_proximity(self):
-        rows = [tracked.counts(m, None if self.history else self.commanded[2 * k:2 * k + 2])
-                for k, tracked in enumerate(self.tracked) for m in range(2)]
-        return np.array(rows)
+        return np.concatenate([tracked.counts_many([0, 1], None if self.history else self.commanded[2 * k:2 * k + 2])
+                               for k, tracked in enumerate(self.tracked)])
 
 
 PERFECT = CameraParams(position_noise_m=0.0, heading_noise_rad=0.0, dropout_probability=0.0, outlier_probability=0.0)

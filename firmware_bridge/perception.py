@@ -20,11 +20,13 @@ threshold, so each source is turned into the counts the simulator would give:
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
 
 import numpy as np
+from numba import njit
 
 from controller.backend import IR_MAX_RAW, N_IR
 from controller.epuck import EpuckGeometry
@@ -37,6 +39,51 @@ FRONT = (0, 7)                                           # ps0 and ps7 look 17 d
 TOF_OUT_OF_RANGE_MM = 8000
 MAX_POSE_AGE_S = 0.5        # a pose is dead-reckoned this long at most (the camera runs at 30 fps)
 SMOOTH_WINDOW_S = 0.2       # poses this much older than a robot's newest are averaged in (about 6 frames)
+
+
+@njit(cache=True)
+def _reckon(times, poses, cmd_t, cmd_speeds, end, max_age, half_mps, mps_axle, out):
+    """Each pose (P, 3), captured at ``times`` (P,), driven on to ``end`` through one robot's command
+    history: (left, right) steps/s ``cmd_speeds`` (C, 2) in force from ``cmd_t`` (C,) on (the first also
+    before it), for ``max_age`` s at most; arcs of constant speeds (results into ``out``)."""
+    n_cmd = cmd_t.shape[0]
+    for p in range(poses.shape[0]):
+        x, y, th = poses[p, 0], poses[p, 1], poses[p, 2]
+        begin = max(times[p], end - max_age)
+        while True:
+            k = 0                                   # the command in force at ``begin``
+            while k + 1 < n_cmd and cmd_t[k + 1] <= begin:
+                k += 1
+            stop = min(end, cmd_t[k + 1]) if k + 1 < n_cmd else end
+            step = stop - begin
+            if not step > 0.0:
+                break
+            left, right = cmd_speeds[k, 0], cmd_speeds[k, 1]
+            v, w = (left + right) * half_mps, (right - left) * mps_axle
+            turn = w * step
+            if abs(turn) < 1e-9:
+                x += v * step * math.cos(th)
+                y += v * step * math.sin(th)
+            else:
+                x += v / w * (math.sin(th + turn) - math.sin(th))
+                y -= v / w * (math.cos(th + turn) - math.cos(th))
+            th += turn
+            begin = stop
+        out[p, 0], out[p, 1], out[p, 2] = x, y, th
+
+
+@njit(cache=True)
+def _mean_pose(poses):
+    """The mean of poses (P, 3); headings averaged as differences from the newest (the last), wrapped."""
+    n = poses.shape[0]
+    last = poses[n - 1, 2]
+    x = y = turn = 0.0
+    for p in range(n):
+        x += poses[p, 0]
+        y += poses[p, 1]
+        d = poses[p, 2] - last
+        turn += math.atan2(math.sin(d), math.cos(d))
+    return np.array([x / n, y / n, last + turn / n])
 
 
 def tof_counts(tof_mm: int) -> np.ndarray:
@@ -103,51 +150,68 @@ class TrackedProximity:
         """The robot's 8 counts; ``speeds`` (n, 2) steps/s: each robot's commanded wheel speeds, to
         advance its pose over its age (dead reckoning); None: through the ``command`` history if
         there is one (smoothed over the recent poses), else the poses as tracked."""
-        with self._lock:
-            poses, times, t, arrived = self._poses.copy(), self._t.copy(), self._t[robot], self._arrived[robot]
-            recent = [list(r) for r in self._recent]
-            commands = list(self._commands)
-        if not np.isfinite(poses[robot]).all():
-            self.unknown += 1
-            return np.full(N_IR, NOTHING)
-        seen = np.isfinite(poses).all(axis=1)             # a robot never tracked is no obstacle
-        if speeds is None and commands:
-            now = self._clock()
-            for i in np.flatnonzero(seen):
-                poses[i] = self._smoothed(i, recent[i], commands, now)
-        elif speeds is not None and self._clock is not None:
-            poses[seen] = self._advanced(poses[seen], np.asarray(speeds, dtype=np.float64)[seen],
-                                         np.clip(self._clock() - times[seen], 0.0, self.max_age_s))
-        age = self._clock() - t if self._clock is not None else time.monotonic() - arrived
-        self.stale += int(age > self.max_age_s)   # dead-reckoned for max_age_s at most (the tracker lost it)
-        others = seen.copy()
-        others[robot] = False
-        # this robot's own rays, among every other tracked robot of the arena (as many as there are)
-        arena = np.concatenate([poses[robot:robot + 1], poses[others]])
-        d = ir.ray_distances(arena[None], self.arena_size, self.radius, robots=[0])[0, 0]
-        self.latencies_s.append(age)
-        return np.clip(ir.raw_from_distance(d, 0.0), 0, IR_MAX_RAW).astype(np.float64)
+        return self.counts_many([robot], speeds)[0]
 
-    def _smoothed(self, robot: int, recent, commands, now: float) -> np.ndarray:
+    def counts_many(self, robots, speeds=None) -> np.ndarray:
+        """(len(robots), 8): the counts of each robot of ``robots``, as ``counts`` gives them, from one
+        reckoning of every tracked pose (a robot node asks for all its robots each tick)."""
+        robots = [int(r) for r in robots]
+        poses, times, arrived, recent, commands = self._snapshot()
+        out = np.full((len(robots), N_IR), NOTHING)
+        seen = np.isfinite(poses).all(axis=1)             # a robot never tracked is no obstacle
+        rows_out = [k for k, r in enumerate(robots) if seen[r]]
+        wanted = [robots[k] for k in rows_out]
+        self.unknown += len(robots) - len(wanted)
+        if not wanted:
+            return out
+        now = self._clock() if self._clock is not None else None
+        if speeds is None and commands:
+            self._reckon_through(poses, seen, recent, commands, now)
+        elif speeds is not None and now is not None:
+            poses[seen] = self._advanced(poses[seen], np.asarray(speeds, dtype=np.float64)[seen],
+                                         np.clip(now - times[seen], 0.0, self.max_age_s))
+        for r in wanted:
+            age = now - times[r] if now is not None else time.monotonic() - arrived[r]
+            self.stale += int(age > self.max_age_s)   # dead-reckoned for max_age_s at most (the tracker lost it)
+            self.latencies_s.append(age)
+        # each wanted robot's own rays, among every other tracked robot of the arena (as many as there are)
+        rows = np.flatnonzero(seen)
+        casters = np.searchsorted(rows, wanted)
+        d = ir.ray_distances(poses[rows][None], self.arena_size, self.radius, robots=casters)[0]
+        counts = np.clip(ir.raw_from_distance(d, 0.0), 0, IR_MAX_RAW).astype(np.float64)
+        out[rows_out] = counts
+        return out
+
+    def poses_now(self) -> np.ndarray:
+        """(n, 3): every robot's pose as ``counts`` sees it now (through the command history, if there is one;
+        NaN: never tracked)."""
+        poses, _, _, recent, commands = self._snapshot()
+        if commands:
+            self._reckon_through(poses, np.isfinite(poses).all(axis=1), recent, commands, self._clock())
+        return poses
+
+    def _snapshot(self):
+        with self._lock:
+            return (self._poses.copy(), self._t.copy(), self._arrived.copy(), [list(r) for r in self._recent],
+                    list(self._commands))
+
+    def _reckon_through(self, poses, seen, recent, commands, now: float) -> None:
+        """``poses`` of the ``seen`` robots replaced, in place, by their recent poses reckoned to ``now``."""
+        cmd_t = np.array([c[0] for c in commands])
+        cmd_speeds = np.stack([c[1] for c in commands])
+        for i in np.flatnonzero(seen):
+            poses[i] = self._smoothed(recent[i], cmd_t, cmd_speeds[:, i], now)
+
+    def _smoothed(self, recent, cmd_t, cmd_speeds, now: float) -> np.ndarray:
         """The mean of the robot's poses of the last smooth_window_s, each reckoned to ``now``."""
         newest = recent[-1][0]
         window = [(t, p) for t, p in recent if t >= newest - self.smooth_window_s]
         starts = np.array([t for t, _ in window])
-        reckoned = np.array([p for _, p in window])
-        times = np.array([c[0] for c in commands])
-        end = np.full(len(window), max(now, newest))
-        begin = np.maximum(starts, end - self.max_age_s)
-        while True:                                   # piecewise: the command in force at each pose's time
-            k = np.clip(np.searchsorted(times, begin, side="right") - 1, 0, len(commands) - 1)
-            stop = np.minimum(end, np.where(k + 1 < len(times), times[np.minimum(k + 1, len(times) - 1)], np.inf))
-            step = np.maximum(stop - begin, 0.0)
-            if not np.any(step > 0):
-                break
-            speeds = np.array([commands[j][1][robot] for j in k])
-            reckoned = self._advanced(reckoned, speeds, step)
-            begin = np.where(step > 0, stop, end)
-        heading = reckoned[-1, 2] + np.mean(np.angle(np.exp(1j * (reckoned[:, 2] - reckoned[-1, 2]))))
-        return np.array([reckoned[:, 0].mean(), reckoned[:, 1].mean(), heading])
+        reckoned = np.array([p for _, p in window], dtype=np.float64)
+        g = self._geometry
+        _reckon(starts, reckoned.copy(), cmd_t, np.ascontiguousarray(cmd_speeds), max(now, newest), self.max_age_s,
+                0.5 * g.metres_per_step, g.metres_per_step / g.axle, reckoned)
+        return _mean_pose(reckoned)
 
     def _advanced(self, poses, speeds, dt):
         """Poses moved by (left, right) steps/s for dt seconds (constant speeds: an arc)."""

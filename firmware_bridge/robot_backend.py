@@ -118,11 +118,12 @@ class RobotBackend(Backend):
         for i, source in enumerate(self.perception):
             if source == "tof":
                 raw[i] = np.rint(tof_counts(tof[i]))
-            elif source == "tracker":
-                if self.tracked is None:
-                    raise RuntimeError("perception 'tracker' needs tracked poses: set backend.tracked "
-                                       "(the lab node does, from the tracker's pose topics)")
-                raw[i] = np.rint(self.tracked.counts(i))
+        tracked = [i for i, source in enumerate(self.perception) if source == "tracker"]
+        if tracked:
+            if self.tracked is None:
+                raise RuntimeError("perception 'tracker' needs tracked poses: set backend.tracked "
+                                   "(the lab node does, from the tracker's pose topics)")
+            raw[tracked] = np.rint(self.tracked.counts_many(tracked))   # one reckoning for all of them
         return raw
 
     def _tell_tracked(self) -> None:

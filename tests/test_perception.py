@@ -187,10 +187,9 @@ def _spin_then_ahead(noise, seed):
     for t in np.arange(0.0, 0.2001, 1 / 30):
         tracked.update(0, t, exact(t) + rng.normal(0, noise))
     now[0] = 0.25
-    with tracked._lock:
-        recent, commands = list(tracked._recent[0]), list(tracked._commands)
-    newest = tracked._advanced(recent[-1][1][None], ahead, np.array([now[0] - recent[-1][0]]))[0]
-    return tracked._smoothed(0, recent, commands, now[0]), newest, exact(now[0])
+    last_t, last_pose = tracked._recent[0][-1]
+    newest = tracked._advanced(last_pose[None], ahead, np.array([now[0] - last_t]))[0]
+    return tracked.poses_now()[0], newest, exact(now[0])
 
 
 def test_with_a_command_history_recent_poses_are_reckoned_through_each_command_and_averaged():
