@@ -89,3 +89,27 @@ def test_a_rig_that_stops_midway_loses_nothing_recorded_and_says_so(tmp_path):
     summary = write(pop, tmp_path, PAIR_BRAIN, header, render=False)
     assert summary["warnings"] and summary["warnings"][0].startswith("incomplete: --lab stopped at t = 25.0 s")
     validate(json.loads((tmp_path / "summary.json").read_text()))
+
+
+@pytest.mark.realtime
+def test_a_bus_node_killed_midway_ends_a_population_with_its_record_written(tmp_path, monkeypatch):
+    from chains import experiments
+    from chains.population_bus import BusPopulationRig
+
+    step = BusPopulationRig.step
+
+    def step_then_kill(rig):
+        if rig.k == 200:                                      # 20 s in: a controller process dies
+            rig.stack.processes[next(label for label in rig.stack.processes if label.startswith("controller"))].kill()
+        return step(rig)
+
+    monkeypatch.setattr(BusPopulationRig, "step", step_then_kill)
+    options = experiments.PopulationOptions(agents=4, seed=0, hours=60 / 3600, lifetime_s=30.0, spawn="replace",
+                                            sample_s=5.0, render=False, bus=True)
+    with pytest.raises(experiments.IncompleteRun) as stop:
+        experiments.population(options, tmp_path / "pop")
+    assert "--bus stopped at t = 20.0 s of 60 s" in str(stop.value)
+    summary = json.loads((tmp_path / "pop" / "summary.json").read_text())
+    assert summary["warnings"][0].startswith("incomplete: --bus stopped at t = 20.0 s")
+    samples = (tmp_path / "pop" / "samples.csv").read_text().splitlines()
+    assert len(samples) == 1 + 4                              # the header and the samples at 5, 10, 15 and 20 s
