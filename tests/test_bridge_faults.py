@@ -37,14 +37,19 @@ def test_garbled_bytes_never_give_impossible_readings(protocol):
 
 @pytest.mark.parametrize("protocol", ["binary", "ascii"])
 def test_lost_replies_are_asked_again(protocol):
-    emu = Epuck1Emulator(seed=22, lose_replies=0.25)
+    # exact losses (a random loss rate fails now and then by chance: four losses in a row are a link error)
+    emu = Epuck1Emulator(seed=22)
     try:
-        # A timeout long enough that only the emulator's seeded losses, never a loaded CI machine, miss a reply:
-        # at 0.2 s, one reply in 4 attempts under load came late and the read failed (CI, stop 20).
-        with HardwareBackend([emu.port], timeout=0.6, protocol=protocol, watchdog_s=None) as b:
-            for _ in range(15):
+        with HardwareBackend([emu.port], timeout=0.3, protocol=protocol, watchdog_s=None) as b:
+            for lost in (1, 2, 3):                          # up to the 3 retries: the read succeeds
+                asked = emu.received[(protocol, "N")]
+                emu.lose_next(lost)
                 assert b.read_proximity().shape == (1, 8)
-        assert emu.received[(protocol, "N")] > 15
+                assert emu.received[(protocol, "N")] == asked + lost + 1
+            emu.lose_next(4)                                # one more than the retries: a clear error
+            with pytest.raises(LinkError, match="after 4 attempts"):
+                b.read_proximity()
+            assert b.read_proximity().shape == (1, 8)      # and the link works on
     finally:
         emu.stop()
 

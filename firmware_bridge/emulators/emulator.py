@@ -80,6 +80,7 @@ class Epuck1Emulator:
         self._payload = E2_PAYLOAD if model == "e-puck2" else E1_PAYLOAD
         self._pending = bytearray(pending)
         self._delay_next = 0.0
+        self._lose_next = 0
         self.last_reply = b""
         self.lose_replies, self.garble, self.delay_s = lose_replies, garble, delay_s
         self.drop_after, self.calibration_s = drop_after, calibration_s
@@ -276,6 +277,9 @@ class Epuck1Emulator:
     def _reply(self, data: bytes) -> None:
         if not data:
             return
+        if self._lose_next > 0:
+            self._lose_next -= 1
+            return
         if self._faults.random() < self.lose_replies:
             return
         if self._faults.random() < self.garble:
@@ -297,6 +301,10 @@ class Epuck1Emulator:
             os.write(self.master, data)
         except OSError:
             pass                                            # the link went away meanwhile
+
+    def lose_next(self, n: int) -> None:
+        """The next ``n`` replies are not sent (exact tests; ``lose_replies`` is the random fault)."""
+        self._lose_next = n
 
     def pause(self, seconds: float) -> None:
         """The link goes silent for ``seconds``: nothing is answered, what is sent meanwhile is lost."""
