@@ -39,6 +39,7 @@ def test_garbled_bytes_never_give_impossible_readings(protocol):
 def test_lost_replies_are_asked_again(protocol):
     # exact losses (a random loss rate fails now and then by chance: four losses in a row are a link error)
     emu = Epuck1Emulator(seed=22)
+    emu.world.proximity(0)    # compiled here, not in the emulator's thread behind the first timed-out read
     try:
         with HardwareBackend([emu.port], timeout=0.3, protocol=protocol, watchdog_s=None) as b:
             for lost in (1, 2, 3):                          # up to the 3 retries: the read succeeds

@@ -167,8 +167,11 @@ def _all_exit(pids, within_s: float = 10.0) -> bool:
 
 def _start(argv, out: Path):
     """A run in its own session (as a terminal's Ctrl-C reaches a whole process group), once its workers run."""
+    # SIGINT at its default: a suite started in the background of a non-interactive shell ignores it, and an
+    # ignored signal stays ignored across exec (a Ctrl-C test would then test nothing)
     proc = subprocess.Popen([sys.executable, "-m", "chains", *argv, "--out", str(out)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     # two workers and the resource tracker, each past its start-up (it ignores SIGINT from then on)
     while not (len(kids := _children(proc.pid)) >= 3 and all(map(_ignores_sigint, kids))):
