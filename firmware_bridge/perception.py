@@ -42,6 +42,23 @@ SMOOTH_WINDOW_S = 0.2       # poses this much older than a robot's newest are av
 
 
 @njit(cache=True)
+def _arc(x, y, th, v, w, dt):
+    """A pose moved at forward speed v (m/s) and turn rate w (rad/s) for dt s (constant speeds: an arc)."""
+    turn = w * dt
+    if abs(turn) < 1e-9:
+        return x + v * dt * math.cos(th), y + v * dt * math.sin(th), th + turn
+    return x + v / w * (math.sin(th + turn) - math.sin(th)), y - v / w * (math.cos(th + turn) - math.cos(th)), th + turn
+
+
+@njit(cache=True)
+def _arcs(poses, v, w, dt):
+    out = np.empty_like(poses)
+    for p in range(poses.shape[0]):
+        out[p, 0], out[p, 1], out[p, 2] = _arc(poses[p, 0], poses[p, 1], poses[p, 2], v[p], w[p], dt[p])
+    return out
+
+
+@njit(cache=True)
 def _reckon(times, poses, cmd_t, cmd_speeds, end, max_age, half_mps, mps_axle, out):
     """Each pose (P, 3), captured at ``times`` (P,), driven on to ``end`` through one robot's command
     history: (left, right) steps/s ``cmd_speeds`` (C, 2) in force from ``cmd_t`` (C,) on (the first also
@@ -59,15 +76,7 @@ def _reckon(times, poses, cmd_t, cmd_speeds, end, max_age, half_mps, mps_axle, o
             if not step > 0.0:
                 break
             left, right = cmd_speeds[k, 0], cmd_speeds[k, 1]
-            v, w = (left + right) * half_mps, (right - left) * mps_axle
-            turn = w * step
-            if abs(turn) < 1e-9:
-                x += v * step * math.cos(th)
-                y += v * step * math.sin(th)
-            else:
-                x += v / w * (math.sin(th + turn) - math.sin(th))
-                y -= v / w * (math.cos(th + turn) - math.cos(th))
-            th += turn
+            x, y, th = _arc(x, y, th, (left + right) * half_mps, (right - left) * mps_axle, step)
             begin = stop
         out[p, 0], out[p, 1], out[p, 2] = x, y, th
 
@@ -216,13 +225,8 @@ class TrackedProximity:
     def _advanced(self, poses, speeds, dt):
         """Poses moved by (left, right) steps/s for dt seconds (constant speeds: an arc)."""
         v, w = self._geometry.body_velocity(speeds[:, 0], speeds[:, 1])
-        th = poses[:, 2]
-        turn = w * dt
-        straight = np.abs(turn) < 1e-9
-        safe_w = np.where(straight, 1.0, w)
-        dx = np.where(straight, v * dt * np.cos(th), v / safe_w * (np.sin(th + turn) - np.sin(th)))
-        dy = np.where(straight, v * dt * np.sin(th), -v / safe_w * (np.cos(th + turn) - np.cos(th)))
-        return np.column_stack([poses[:, 0] + dx, poses[:, 1] + dy, th + turn])
+        dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=np.float64), v.shape))
+        return _arcs(np.ascontiguousarray(poses, dtype=np.float64), v, w, dt)
 
     def latency_summary(self) -> dict:
         if not self.latencies_s:
