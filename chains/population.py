@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from controller.agent import Decoupling
 from controller.behaviours import ActionParams
@@ -149,6 +150,15 @@ def agent_seed(seed: int, agent: int) -> int:
 DANCE_GAP_S = 1.0          # a pair's rewarded ticks this close together are one dance (docs/metrics.md)
 
 
+@njit(cache=True)
+def _count_wall_contacts(poses, w, h, r, ticks):
+    """One more tick on each robot within ``r`` of a wall of the w x h arena."""
+    for i in range(poses.shape[0]):
+        x, y = poses[i, 0], poses[i, 1]
+        if x < r or y < r or x > w - r or y > h - r:
+            ticks[i] += 1
+
+
 class _Run:
     """The bookkeeping of one population run over a rig: lifetimes, spawning, records, samples."""
 
@@ -216,8 +226,7 @@ class _Run:
 
     def _wall_contacts(self, poses) -> None:
         (w, h), r = self.config.arena, self._wall_r
-        x, y = poses[:, 0], poses[:, 1]
-        self._wall_ticks += (x < r) | (y < r) | (x > w - r) | (y > h - r)
+        _count_wall_contacts(np.asarray(poses, dtype=np.float64), float(w), float(h), r, self._wall_ticks)
 
     def end_lives(self, slots) -> None:
         """The wall contacts counted on ``slots`` go to their agents' records (before a newcomer, at the end)."""

@@ -64,15 +64,17 @@ class PopulationArenas:
         t = round((self.ticks + 1) * TICK_S, 6)
         world.set_wheel_speeds(agents.tick(world.read_proximity(), self.da))
         world.advance(TICK_S)
-        for i in np.flatnonzero(agents.events):
-            self.logs[i // n][0].append((t, int(i % n), EVENT_LETTER[int(agents.events[i])]))
+        if np.count_nonzero(agents.events):        # (most ticks have no response: one cheap test)
+            for i in np.flatnonzero(agents.events):
+                self.logs[i // n][0].append((t, int(i % n), EVENT_LETTER[int(agents.events[i])]))
         self.poses = world.poses()
         judged = self.observer.update(t, self.poses.reshape(self.n_arenas, n, 3))
-        self.da = judged.robot_da.ravel().copy()
-        for b, outcome in enumerate(judged.pair_outcome):
-            for p in np.flatnonzero(outcome):
-                if outcome[p] in OUTCOME_KIND:
-                    self.logs[b][1].append((t, int(p), OUTCOME_KIND[int(outcome[p])]))
+        self.da = judged.robot_da.reshape(-1)      # a fresh array each update: ours to change
+        if np.count_nonzero(judged.pair_outcome):
+            for b, outcome in enumerate(judged.pair_outcome):
+                for p in np.flatnonzero(outcome):
+                    if outcome[p] in OUTCOME_KIND:
+                        self.logs[b][1].append((t, int(p), OUTCOME_KIND[int(outcome[p])]))
         self.ticks += 1
 
 

@@ -42,6 +42,20 @@ def _expert_tick(detected, engaged, expert_idx, expert_behaviour, behaviour, eve
         engaged[i] = detected[i]
 
 
+@njit(cache=True)
+def _decouple(detected, detecting_ticks, blind_ticks, dance_max, release):
+    """Blind robots detect nothing this tick; a robot that has detected something for dance_max ticks
+    goes blind for release ticks (in place, on ``detected``)."""
+    for i in range(detected.shape[0]):
+        if blind_ticks[i] > 0:
+            detected[i] = False
+            blind_ticks[i] -= 1
+        detecting_ticks[i] = detecting_ticks[i] + 1 if detected[i] else 0
+        if detecting_ticks[i] >= dance_max:
+            blind_ticks[i] = release
+            detecting_ticks[i] = 0
+
+
 @dataclass(frozen=True)
 class Decoupling:
     """How an agent ends a dance on its own, without an arena reset (a population, docs/populations.md):
@@ -101,7 +115,7 @@ class Agents:
         """One control tick: (n, 8) raw IR, (n,) DA delivered now -> (n, 2) wheel speeds."""
         detected = self.proximity.update(raw_ir)
         if self.decoupling is not None:
-            self._decouple(detected)
+            _decouple(detected, self.detecting_ticks, self.blind_ticks, *self.decoupling.ticks)
         self.detected = detected
         self.events[:] = EVENT_NONE
         if self.brain is not None:
@@ -114,21 +128,6 @@ class Agents:
             self.behaviour[li] = self.brain.state.behaviour
         _expert_tick(detected, self._engaged, self.expert_idx, self.expert_behaviour, self.behaviour, self.events)
         return self.actions.command(raw_ir, self.behaviour)
-
-    def _decouple(self, detected) -> None:
-        """Blind robots detect nothing this tick; a robot that has detected something for dance_max_s
-        goes blind for release_s (in place, on ``detected``)."""
-        dance_max, release = self.decoupling.ticks
-        blind = self.blind_ticks > 0
-        detected &= ~blind
-        self.blind_ticks -= blind
-        detecting = self.detecting_ticks
-        detecting += 1
-        detecting *= detected
-        freed = detecting >= dance_max
-        if freed.any():
-            self.blind_ticks[freed] = release
-            detecting[freed] = 0
 
     def replace(self, robot: int, kind: str, seed: int, state=None) -> None:
         """A new agent on robot ``robot`` (a population's newcomer): kind "learner" (a fresh brain of

@@ -26,6 +26,7 @@ import math
 from types import MappingProxyType
 
 import numpy as np
+from numba import njit
 
 from .epuck import IR_MAX_RAW, MAX_WHEEL_SPEED, N_IR   # noqa: F401 (part of the contract)
 
@@ -34,6 +35,18 @@ TRUE_POSES = "true_poses"    # poses(): ground-truth poses (simulators)
 ADD_REMOVE = "add_remove"    # add_robot()/remove_robot()
 DETERMINISTIC = "deterministic"  # same seed and calls -> bit-identical readings
 OPTIONAL_FEATURES = (PLACE, TRUE_POSES, ADD_REMOVE, DETERMINISTIC)
+
+
+@njit(cache=True)
+def _whole_and_clipped(speeds, limit, out) -> bool:
+    """``out``: ``speeds`` rounded (half to even, as np.rint) and clipped to +-limit; False if one is not finite."""
+    for i in range(speeds.shape[0]):
+        for j in range(speeds.shape[1]):
+            v = speeds[i, j]
+            if not math.isfinite(v):
+                return False
+            out[i, j] = min(max(np.rint(v), -limit), limit)
+    return True
 
 
 class NotSupported(NotImplementedError):
@@ -109,10 +122,10 @@ class Backend(abc.ABC):
         speeds = np.asarray(speeds, dtype=np.float64)
         if speeds.shape != (self.n_robots, 2):
             raise ValueError(f"wheel speeds must have shape ({self.n_robots}, 2), got {speeds.shape}")
-        if not math.isfinite(speeds.sum()) and not np.all(np.isfinite(speeds)):   # one reduction when all is well
+        out = np.empty((self.n_robots, 2))
+        if not _whole_and_clipped(speeds, float(MAX_WHEEL_SPEED), out):
             raise ValueError("wheel speeds must be finite")
-        out = np.rint(speeds)
-        return np.minimum(np.maximum(out, -MAX_WHEEL_SPEED, out=out), MAX_WHEEL_SPEED, out=out)
+        return out
 
     def __enter__(self):
         return self

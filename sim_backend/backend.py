@@ -4,6 +4,7 @@ from __future__ import annotations
 from types import MappingProxyType
 
 import numpy as np
+from numba import njit
 
 from controller import rng
 from controller.backend import ADD_REMOVE, DETERMINISTIC, N_IR, PLACE, TRUE_POSES, Backend
@@ -11,6 +12,14 @@ from controller.epuck import EpuckGeometry
 
 from . import ir
 from .world import World
+
+
+@njit(cache=True)
+def _body_commands(speeds, forward, turn, commands):
+    """EpuckGeometry.body_velocity of every robot's (left, right), into the world's (v, omega) commands."""
+    for i in range(speeds.shape[0]):
+        commands[i, 0] = (speeds[i, 0] + speeds[i, 1]) * forward
+        commands[i, 1] = (speeds[i, 1] - speeds[i, 0]) * turn
 
 
 class SimBackend(Backend):
@@ -57,7 +66,8 @@ class SimBackend(Backend):
         return raw.reshape(self.n_robots, N_IR)
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
-        self.world.commands[:, 0], self.world.commands[:, 1] = self.geometry.body_velocity(speeds[:, 0], speeds[:, 1])
+        g = self.geometry
+        _body_commands(speeds, 0.5 * g.metres_per_step, g.metres_per_step / g.axle, self.world.commands)
 
     def time(self) -> float:
         return self.world.time

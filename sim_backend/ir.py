@@ -40,6 +40,7 @@ batch it runs in.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -233,6 +234,13 @@ def reflectance_array(reflectance, n_arenas: int, n_robots: int) -> np.ndarray:
     return r
 
 
+@functools.lru_cache(maxsize=None)
+def _every_robot(m: int) -> np.ndarray:
+    casters = np.arange(m, dtype=np.int64)
+    casters.setflags(write=False)           # shared by every call
+    return casters
+
+
 def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M, reflectance=None, robots=None):
     """Distance (m) from every sensor to what its ray hits first, as the IR sees it.
 
@@ -249,10 +257,12 @@ def ray_distances(poses, arena_size, robot_radius, max_range=MAX_RANGE_M, reflec
     sizes = np.asarray(arena_size, dtype=np.float64)
     if sizes.shape != (k, 2) or not sizes.flags.c_contiguous:
         sizes = np.ascontiguousarray(np.broadcast_to(sizes, (k, 2)))
-    casters = np.arange(poses.shape[1]) if robots is None else np.asarray(robots).reshape(-1)
-    casters = casters.astype(np.int64)
-    if casters.size and not (0 <= casters.min() and casters.max() < poses.shape[1]):
-        raise ValueError(f"robots must be indices below {poses.shape[1]}, got {casters.tolist()}")
+    if robots is None:
+        casters = _every_robot(poses.shape[1])
+    else:
+        casters = np.asarray(robots).reshape(-1).astype(np.int64)
+        if casters.size and not (0 <= casters.min() and casters.max() < poses.shape[1]):
+            raise ValueError(f"robots must be indices below {poses.shape[1]}, got {casters.tolist()}")
     out = np.empty((k, casters.size, N_IR))
     _cast(poses, sizes, float(robot_radius), float(max_range), SENSOR_POSITIONS, _UNIT_HEADINGS,
           reflectance_array(reflectance, *poses.shape[:2]), casters, out)
