@@ -361,6 +361,9 @@ def main() -> None:
     parser.add_argument("--no-screen", action="store_true", help="v2: measure every trial in full")
     parser.add_argument("--table", action="store_true", help="print the trials as a markdown table")
     parser.add_argument("--stop-file", help="stop after the trial during which this file appears")
+    parser.add_argument("--enqueue", action="append", default=[], metavar="JSON",
+                        help='a reading to measure next, before the sampler\'s own (the parameters of --space, e.g. '
+                             '\'{"noise_reference": "signal", "snr_db_signal": 10, ...}\'); repeatable')
     args = parser.parse_args()
     name, suggest = SPACES[args.space]
     storage = JournalStorage(JournalFileBackend(args.journal))
@@ -390,6 +393,9 @@ def main() -> None:
             study.enqueue_trial({"noise_reference": "input", "snr_db_input": snr, "dy_time_unit_s": dy,
                                  "reward": "latched", "da_delay_s": 0.0, "dance_window_s": 0.6, "crash": "once",
                                  "start_separation": 0.25})
+
+    for text in args.enqueue:
+        study.enqueue_trial(json.loads(text), skip_if_exists=True)
 
     def stop_file(study, _trial):
         if args.stop_file and Path(args.stop_file).exists():

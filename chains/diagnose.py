@@ -54,6 +54,26 @@ def weight_deltas(weights, network: Network | None = None) -> np.ndarray:
     return np.diff(w, axis=0)
 
 
+def first_responses(responses, n_episodes: int) -> list:
+    """Per episode: the agent's first R or L response in it, or None (no response, or only nulls)."""
+    first = [None] * n_episodes
+    for _, episode, letter in responses:
+        if 0 <= episode < n_episodes and first[episode] is None and letter in "RL":
+            first[episode] = letter
+    return first
+
+
+def chosen_pathway_deltas(pathways: np.ndarray, first) -> list:
+    """Per episode with a response: (Δ of the pathway the agent chose first, Δ of the other), from the (episodes
+    + 1, 2) w_R, w_L series; None where the agent chose nothing."""
+    delta = np.diff(pathways, axis=0)
+    out = []
+    for d, letter in zip(delta, first):
+        chosen = {"R": 0, "L": 1}.get(letter)
+        out.append(None if chosen is None else (float(d[chosen]), float(d[1 - chosen])))
+    return out
+
+
 def first_meeting_delays(meetings, t_reset_s: float) -> list[float]:
     """Seconds from each episode's reset to the robots' first meeting in it (episodes with a meeting)."""
     return [round(t - episode * t_reset_s, 6) for episode, t in meetings]
@@ -92,6 +112,7 @@ class PairMechanism:
     dance_deltas: list             # per agent with a brain: (dance episodes, nodes, nodes) weight changes
     crash_deltas: list
     pathway_deltas: dict           # kind -> list of Δ(w_R + w_L), both agents pooled
+    chosen_deltas: dict            # kind -> list of (Δ chosen pathway, Δ other pathway), both agents pooled
     band_share: float | None       # share of pre-discovery episode ends with w_L / w_R in RATIO_BAND, both agents
     meeting_delays: list           # s from reset to first meeting, episodes before discovery
 
@@ -102,9 +123,10 @@ class PairMechanism:
         return self.discovered_s - self.discovered_80_s
 
 
-def agent_weight_logs(run) -> list:
-    """The weights at each episode end of every agent of the pair with a brain (agent0, agent1)."""
-    return [w for w in (run.agent0_episode_weights, run.episode_weights) if len(w)]
+def agent_logs(run) -> list:
+    """(weights at each episode end, responses) of every agent of the pair with a brain (agent0, agent1)."""
+    return [(w, r) for w, r in ((run.agent0_episode_weights, run.agent0_responses), (run.episode_weights, run.responses))
+            if len(w)]
 
 
 def pair_mechanism(run, episode_ends, t_reset_s: float, threshold: float = 0.9, network: Network | None = None
@@ -118,7 +140,8 @@ def pair_mechanism(run, episode_ends, t_reset_s: float, threshold: float = 0.9, 
     kinds = episode_kinds(run.outcomes, run.meetings, len(ends))[:n_before]
     dance, crash, band_rows = [], [], []
     by_kind = {k: [] for k in KINDS}
-    for log in agent_weight_logs(run):
+    chosen = {k: [] for k in KINDS}
+    for log, responses in agent_logs(run):
         deltas = weight_deltas(log[:n_before], network)
         paths = pathway_series(log[:n_before], network)
         path_delta = np.diff(paths.sum(axis=1))
@@ -126,11 +149,14 @@ def pair_mechanism(run, episode_ends, t_reset_s: float, threshold: float = 0.9, 
         crash.append(deltas[[k == "crash" for k in kinds]])
         for k, d in zip(kinds, path_delta):
             by_kind[k].append(float(d))
+        for k, pair in zip(kinds, chosen_pathway_deltas(paths, first_responses(responses, n_before))):
+            if pair is not None:
+                chosen[k].append(pair)
         band_rows.append(paths[1:])
     band = ratio_band_share(np.concatenate(band_rows)) if band_rows else None
     delays = [d for (e, _), d in zip(run.meetings, first_meeting_delays(run.meetings, t_reset_s)) if e < n_before]
     return PairMechanism(run.seed, t_found, t_80, n_before, {k: kinds.count(k) for k in KINDS}, dance, crash,
-                         by_kind, band, delays)
+                         by_kind, chosen, band, delays)
 
 
 def _mean(values):
@@ -153,6 +179,10 @@ def summarise_mechanism(pairs: list[PairMechanism], network: Network | None = No
                              for n, i, j in zip(names, pre, post)}
         connections[kind]["episodes"] = int(len(all_d))
     pathway = {k: _mean(d for p in pairs for d in p.pathway_deltas[k]) for k in KINDS}
+    chosen = {}
+    for k in ("dance", "crash"):
+        rows = [c for p in pairs for c in p.chosen_deltas[k]]
+        chosen[k] = {"chosen": _mean(c for c, _ in rows), "other": _mean(o for _, o in rows), "episodes": len(rows)}
     kinds = {k: sum(p.kinds[k] for p in pairs) for k in KINDS}
     n_episodes = sum(kinds.values())
     delays = [d for p in pairs for d in p.meeting_delays]
@@ -177,6 +207,7 @@ def summarise_mechanism(pairs: list[PairMechanism], network: Network | None = No
         "connection_delta_per_episode": connections,
         "pathway_total_delta_per_episode": pathway,
         "crash_to_dance_ratio": (-loss / gain) if gain and loss is not None else None,
+        "chosen_pathway_delta_per_episode": chosen,
         "first_meeting_s": {"mean": _mean(delays), "median": float(np.median(delays)) if delays else None,
                             "episodes": len(delays)},
         "ratio_band": {"band": list(RATIO_BAND), "share_of_time": band_all,

@@ -142,6 +142,9 @@ def report_markdown(s: dict) -> str:
              f"| mean Δ(w_R + w_L) per dance episode | {_fmt(s['pathway_total_delta_per_episode']['dance'], 4)} |",
              f"| mean Δ(w_R + w_L) per crash episode | {_fmt(s['pathway_total_delta_per_episode']['crash'], 4)} |",
              f"| crash decrease / dance increase | {_fmt(s['crash_to_dance_ratio'], 4)} |",
+             *(f"| mean Δ per {kind} episode of the pathway the agent chose first / of the other | "
+               f"{_fmt(s['chosen_pathway_delta_per_episode'][kind]['chosen'], 4)} / "
+               f"{_fmt(s['chosen_pathway_delta_per_episode'][kind]['other'], 4)} |" for kind in ("dance", "crash")),
              f"| reset to first meeting: mean / median (s) | {_fmt(s['first_meeting_s']['mean'], 2)} / "
              f"{_fmt(s['first_meeting_s']['median'], 2)} |",
              f"| share of time with w_L / w_R in [0.8, 1.25] | {_fmt(s['ratio_band']['share_of_time'], 3)} "

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from chains.cli import main
-from chains.diagnose import (episode_kinds, example_pairs, first_meeting_delays, pair_mechanism, pathway_series,
-                             ratio_band_share, summarise_mechanism, weight_deltas, window_rates)
+from chains.diagnose import (chosen_pathway_deltas, episode_kinds, example_pairs, first_meeting_delays,
+                             first_responses, pair_mechanism, pathway_series, ratio_band_share, summarise_mechanism,
+                             weight_deltas, window_rates)
 from chains.pair import PairRun
 from controller.network import dancer_network
 
@@ -36,6 +37,38 @@ def test_pathways_and_deltas_from_the_initial_weights():
     assert deltas.shape == (2, 5, 5)
     assert deltas[0, 0, 1] == 1.0 and deltas[0, 1, 3] == 1.0 and deltas[1, 0, 2] == 0.5
     assert deltas[1, 0, 1] == 0.0
+
+
+def test_the_chosen_pathway_is_the_first_r_or_l_response_of_the_episode():
+    log = [(1.0, 0, "N"), (2.0, 0, "L"), (3.0, 0, "R"), (16.0, 1, "R"), (31.0, 2, "N")]
+    first = first_responses(log, 4)
+    assert first == ["L", "R", None, None]
+    paths = np.array([[10.0, 10.0], [10.0, 12.0], [11.5, 12.0], [11.0, 11.0], [11.0, 11.0]])
+    assert chosen_pathway_deltas(paths, first) == [(2.0, 0.0), (1.5, 0.0), None, None]
+
+
+def test_a_dance_that_strengthens_only_the_chosen_pathway_is_told_apart():
+    """agent0 alternates R, L; each dance raises only the pathway it chose (w12 after R, w13 after L), each crash
+    lowers only that one: the summary says chosen +, other 0."""
+    run = PairRun(seed=3, expert="learner")
+    letters = ["RL"[i % 2] for i in range(10)]
+    run.agent0_responses = one_per_episode(letters)
+    run.responses = one_per_episode(["R"] * 10)
+    w = W0.copy()
+    for e, x in enumerate(letters):
+        run.meetings.append((e, ENDS[e] - 13.6))
+        same = x == "R"
+        run.outcomes.append((ENDS[e] - 5.0, e, "dance" if same else "crash", 1.0 if same else -0.5))
+        w = w.copy()
+        w[0, 1 if x == "R" else 2] += 0.1 if same else -0.05
+        run.agent0_episode_weights.append(w)
+    run.episode_success = [(t, None) for t in ENDS[:10]]
+    pair = pair_mechanism(run, ENDS[:10], 15.0)
+    chosen = summarise_mechanism([pair])["chosen_pathway_delta_per_episode"]
+    assert chosen["dance"]["episodes"] == 5 and chosen["crash"]["episodes"] == 5
+    assert chosen["dance"]["chosen"] == pytest.approx(0.1 * W0[1, 3])
+    assert chosen["crash"]["chosen"] == pytest.approx(-0.05 * W0[2, 4])
+    assert chosen["dance"]["other"] == 0.0 and chosen["crash"]["other"] == 0.0
 
 
 def test_first_meeting_delays_are_from_each_reset():
