@@ -48,22 +48,12 @@ def test_the_chosen_pathway_is_the_first_r_or_l_response_of_the_episode():
 
 
 def test_a_dance_that_strengthens_only_the_chosen_pathway_is_told_apart():
-    """agent0 alternates R, L; each dance raises only the pathway it chose (w12 after R, w13 after L), each crash
-    lowers only that one: the summary says chosen +, other 0."""
-    run = PairRun(seed=3, expert="learner")
-    letters = ["RL"[i % 2] for i in range(10)]
-    run.agent0_responses = one_per_episode(letters)
-    run.responses = one_per_episode(["R"] * 10)
-    w = W0.copy()
-    for e, x in enumerate(letters):
-        run.meetings.append((e, ENDS[e] - 13.6))
-        same = x == "R"
-        run.outcomes.append((ENDS[e] - 5.0, e, "dance" if same else "crash", 1.0 if same else -0.5))
-        w = w.copy()
-        w[0, 1 if x == "R" else 2] += 0.1 if same else -0.05
-        run.agent0_episode_weights.append(w)
-    run.episode_success = [(t, None) for t in ENDS[:10]]
-    pair = pair_mechanism(run, ENDS[:10], 15.0)
+    """agent0 alternates R, L; each dance raises only the pathway it chose (w12 after R), each crash lowers only
+    the one it chose (w13 after L): the summary says chosen +/-, other 0."""
+    def move(w, letter, danced):
+        w[0, 1 if letter == "R" else 2] += 0.1 if danced else -0.05
+        return w
+    pair = pair_mechanism(made_pair(["RL"[i % 2] for i in range(10)], move, both_agents=False), ENDS[:10], 15.0)
     chosen = summarise_mechanism([pair])["chosen_pathway_delta_per_episode"]
     assert chosen["dance"]["episodes"] == 5 and chosen["crash"]["episodes"] == 5
     assert chosen["dance"]["chosen"] == pytest.approx(0.1 * W0[1, 3])
@@ -87,26 +77,34 @@ def test_window_rates_are_over_the_last_episodes():
     np.testing.assert_allclose(rates, [[1, 0], [0.5, 0.5], [0, 2 / 3], [1 / 3, 1 / 3], [1, 0]])
 
 
-def hand_made_pair(dance_gain: float, crash_loss: float) -> PairRun:
-    """agent1 always R, agent0 alternating R, L for 20 episodes and then R: dance, crash, ..., then dances.
-    The weights of both agents move by the given amounts on w12 and w13 (never down to w_min)."""
+def made_pair(letters, move, both_agents: bool = True) -> PairRun:
+    """agent1 always R, agent0 responding ``letters`` (one per episode): a dance where they agree, a crash where
+    not; after each episode the weights become ``move(w, letter, danced)`` (agent0's, and agent1's the same)."""
     run = PairRun(seed=7, expert="learner")
-    letters = ["RL"[i % 2] if i < 20 else "R" for i in range(40)]
     run.agent0_responses = one_per_episode(letters)
-    run.responses = one_per_episode(["R"] * 40)
+    run.responses = one_per_episode(["R"] * len(letters))
     w = W0.copy()
     for e, x in enumerate(letters):
         run.meetings.append((e, ENDS[e] - 13.6))
         same = x == "R"
         run.outcomes.append((ENDS[e] - 5.0, e, "dance" if same else "crash", 1.0 if same else -0.5))
-        step = dance_gain if same else -crash_loss
-        w = w.copy()
+        w = move(w.copy(), x, same)
+        run.agent0_episode_weights.append(w)
+        if both_agents:
+            run.episode_weights.append(w)
+    run.episode_success = [(t, None) for t in ENDS[:len(letters)]]
+    return run
+
+
+def hand_made_pair(dance_gain: float, crash_loss: float) -> PairRun:
+    """agent0 alternating R, L for 20 episodes and then R: dance, crash, ..., then dances. The weights of both
+    agents move by the given amounts on w12 and w13 (never down to w_min)."""
+    def move(w, _letter, danced):
+        step = dance_gain if danced else -crash_loss
         w[0, 1] = max(2.0, w[0, 1] + step)
         w[0, 2] = max(2.0, w[0, 2] + step)
-        run.episode_weights.append(w)
-        run.agent0_episode_weights.append(w)
-    run.episode_success = [(t, None) for t in ENDS]
-    return run
+        return w
+    return made_pair(["RL"[i % 2] if i < 20 else "R" for i in range(40)], move)
 
 
 def test_mechanism_holds_when_crashes_weaken_as_dances_strengthen():
