@@ -2,6 +2,7 @@
 
     python bench/population_report.py cells RUNS.jsonl [--table EARLIER.md] [--csv docs/population-runs.csv]
     python bench/population_report.py persistence RUNS.jsonl [--null-runs 1000]
+    python bench/population_report.py compare RUNS.jsonl [--null-runs 1000]
 
 `cells`: per cell (N, spawn, initial experts) over its seeds: the mean share of the last hour's more common
 direction among the adults, how many runs reached consensus, inheritance (mean over runs, and pooled over
@@ -16,6 +17,11 @@ measures: inheritance from the samples (an agent's direction at its last sample 
 at the sample before its birth), the adults' majority flips per lifetime, its longest spell, the run's lean
 (the adults' mean vote for R against L after the first half lifetime: a majority that outlives its agents
 makes it large), and the last hour's border share. p: the share of null draws at least as extreme as the observed mean over the runs.
+
+`compare`: the spawn policies against each other, within each group of runs that differ only in the policy: each
+run's majority flips and lean against its own swap null (flips over the null's mean, lean minus the null's mean),
+and the difference of two policies' means over their runs tested by permuting the runs between them
+(scipy.stats.permutation_test, two-sided).
 """
 from __future__ import annotations
 
@@ -266,9 +272,58 @@ def persistence(rows, null_runs: int = 1000) -> str:
     return "\n".join(out)
 
 
+def against_own_null(snaps: "Snapshots", life_s: float, rng, null_runs: int) -> dict:
+    """A run's flips per lifetime over its own swap null's mean (below 1: a majority that holds longer than chance)
+    and its lean minus its null's mean lean (above 0: leaning to one side more than chance)."""
+    obs = snaps.measures(np.ones(snaps.n_agents, dtype=np.int64), life_s)
+    null = [snaps.measures(rng.choice(np.array([-1, 1]), snaps.n_agents), life_s) for _ in range(null_runs)]
+    def null_mean(name):
+        values = [m[name] for m in null if m[name] is not None]
+        return float(np.mean(values)) if values else None
+    flips, lean = null_mean("flips"), null_mean("lean")
+    return {"flips": obs["flips"] / flips if obs["flips"] is not None and flips else None,
+            "lean": obs["lean"] - lean if obs["lean"] is not None and lean is not None else None}
+
+
+def compare(rows, null_runs: int = 1000) -> str:
+    """Spawn policies against each other, within each group of runs that differ only in the policy: each run's flips
+    and lean measured against its own swap null (against_own_null), and the difference of the policies' means
+    tested by permutation of the runs between them (scipy.stats.permutation_test, two-sided)."""
+    rng = np.random.default_rng(17)
+    groups = {}
+    for r in rows:
+        if r.get("snapshots"):
+            key = (r["n"], r["m2_per_agent"], r["lifetime_min"], r["hours"], experts_label(r))
+            groups.setdefault(key, {}).setdefault(r["spawn"], []).append(r)
+    out = []
+    for (n, m2, life_min, hours, ex), by_spawn in groups.items():
+        if len(by_spawn) < 2:
+            continue
+        out.append(f"### {n} agents, {m2:g} m² each, lifetime {life_min:g} min, {hours:g} h, experts {ex}")
+        per_run = {spawn: [against_own_null(Snapshots(r), life_min * 60, rng, null_runs) for r in rs]
+                   for spawn, rs in sorted(by_spawn.items())}
+        for name, label in (("flips", "majority flips per lifetime / the run's own null mean"),
+                            ("lean", "lean minus the run's own null mean")):
+            values = {spawn: [m[name] for m in ms if m[name] is not None] for spawn, ms in per_run.items()}
+            out.append(f"- {label}: " + "; ".join(f"{spawn} {' '.join(fmt(v) for v in vs)} (mean {fmt(mean_of(vs))})"
+                                                   for spawn, vs in values.items()))
+            spawns = sorted(values)
+            for i, a in enumerate(spawns):
+                for b in spawns[i + 1:]:
+                    if len(values[a]) < 2 or len(values[b]) < 2:
+                        continue
+                    test = stats.permutation_test((values[a], values[b]), lambda x, y: np.mean(x) - np.mean(y),
+                                                  permutation_type="independent", alternative="two-sided",
+                                                  n_resamples=9999, random_state=rng)
+                    out.append(f"  - {a} − {b}: {fmt(float(test.statistic))}, permutation p = {test.pvalue:.3g} "
+                               f"({len(values[a])} and {len(values[b])} runs)")
+        out.append("")
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("analysis", choices=("cells", "persistence"))
+    ap.add_argument("analysis", choices=("cells", "persistence", "compare"))
     ap.add_argument("runs", nargs="+", help="JSON lines of bench/population_grid.py --jsonl")
     ap.add_argument("--csv", default=None, help="cells: also write every run's row here")
     ap.add_argument("--table", action="append", default=[],
@@ -278,7 +333,9 @@ def main() -> None:
     rows = [r for path in args.table for r in rows_from_table(path)] + [r for path in args.runs for r in read_jsonl(path)]
     if not rows:
         sys.exit(f"population_report: no runs in {', '.join(args.runs)}")
-    print(cells(rows, args.csv) if args.analysis == "cells" else persistence(rows, args.null_runs))
+    analyses = {"cells": lambda: cells(rows, args.csv), "persistence": lambda: persistence(rows, args.null_runs),
+                "compare": lambda: compare(rows, args.null_runs)}
+    print(analyses[args.analysis]())
 
 
 if __name__ == "__main__":
