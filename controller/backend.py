@@ -119,7 +119,9 @@ class Backend(abc.ABC):
         return NotSupported(f"{self.name} backend: {feature} is not supported: {reason}")
 
     def validate_speeds(self, speeds) -> np.ndarray:
-        speeds = np.asarray(speeds, dtype=np.float64)
+        # a fresh C-ordered copy: one compiled form of the kernel below serves every caller (a read-only or
+        # strided array would compile another, a second-long stall in a running robot node)
+        speeds = np.array(speeds, dtype=np.float64, order="C")
         if speeds.shape != (self.n_robots, 2):
             raise ValueError(f"wheel speeds must have shape ({self.n_robots}, 2), got {speeds.shape}")
         out = np.empty((self.n_robots, 2))
