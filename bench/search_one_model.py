@@ -365,6 +365,14 @@ def main() -> None:
                         help='a reading to measure next, before the sampler\'s own (the parameters of --space, e.g. '
                              '\'{"noise_reference": "signal", "snr_db_signal": 10, ...}\'); repeatable')
     args = parser.parse_args()
+    readings = []
+    for text in args.enqueue:
+        try:
+            readings.append(json.loads(text))
+        except json.JSONDecodeError as exc:
+            parser.error(f"--enqueue {text!r}: not JSON ({exc})")
+        if not isinstance(readings[-1], dict):
+            parser.error(f"--enqueue {text!r}: not a JSON object of parameters")
     name, suggest = SPACES[args.space]
     storage = JournalStorage(JournalFileBackend(args.journal))
     study = optuna.create_study(study_name=args.study or name, storage=storage, direction="maximize",
@@ -394,8 +402,8 @@ def main() -> None:
                                  "reward": "latched", "da_delay_s": 0.0, "dance_window_s": 0.6, "crash": "once",
                                  "start_separation": 0.25})
 
-    for text in args.enqueue:
-        study.enqueue_trial(json.loads(text), skip_if_exists=True)
+    for reading in readings:
+        study.enqueue_trial(reading, skip_if_exists=True)
 
     def stop_file(study, _trial):
         if args.stop_file and Path(args.stop_file).exists():

@@ -38,14 +38,14 @@ OPTIONAL_FEATURES = (PLACE, TRUE_POSES, ADD_REMOVE, DETERMINISTIC)
 
 
 @njit(cache=True)
-def _whole_and_clipped(speeds, limit, out) -> bool:
-    """``out``: ``speeds`` rounded (half to even, as np.rint) and clipped to +-limit; False if one is not finite."""
+def _whole_and_clipped(speeds, limit) -> bool:
+    """``speeds`` rounded (half to even, as np.rint) and clipped to +-limit, in place; False if one is not finite."""
     for i in range(speeds.shape[0]):
         for j in range(speeds.shape[1]):
             v = speeds[i, j]
             if not math.isfinite(v):
                 return False
-            out[i, j] = min(max(np.rint(v), -limit), limit)
+            speeds[i, j] = min(max(np.rint(v), -limit), limit)
     return True
 
 
@@ -119,15 +119,15 @@ class Backend(abc.ABC):
         return NotSupported(f"{self.name} backend: {feature} is not supported: {reason}")
 
     def validate_speeds(self, speeds) -> np.ndarray:
-        # a fresh C-ordered copy: one compiled form of the kernel below serves every caller (a read-only or
-        # strided array would compile another, a second-long stall in a running robot node)
+        # a fresh C-ordered copy, rounded and clipped in place: the caller's array is untouched, and one compiled
+        # form of the kernel serves every caller (a read-only or strided array would compile another: a
+        # second-long stall in a running robot node)
         speeds = np.array(speeds, dtype=np.float64, order="C")
         if speeds.shape != (self.n_robots, 2):
             raise ValueError(f"wheel speeds must have shape ({self.n_robots}, 2), got {speeds.shape}")
-        out = np.empty((self.n_robots, 2))
-        if not _whole_and_clipped(speeds, float(MAX_WHEEL_SPEED), out):
+        if not _whole_and_clipped(speeds, float(MAX_WHEEL_SPEED)):
             raise ValueError("wheel speeds must be finite")
-        return out
+        return speeds
 
     def __enter__(self):
         return self

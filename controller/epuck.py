@@ -92,6 +92,13 @@ class EpuckGeometry:
     def metres_per_step(self) -> float:
         return metres_per_step(self.wheel_radius)
 
+    @property
+    def per_step(self) -> tuple[float, float]:
+        """(m/s of forward speed per step/s of left + right, rad/s of turn per step/s of right - left): the
+        factors of body_velocity, for compiled kernels that apply it themselves."""
+        return 0.5 * self.metres_per_step, self.metres_per_step / self.axle
+
     def body_velocity(self, left, right):
         """Wheel speeds (steps/s) -> forward speed (m/s) and turn rate (rad/s, CCW +)."""
-        return (left + right) * (0.5 * self.metres_per_step), (right - left) * (self.metres_per_step / self.axle)
+        forward, turn = self.per_step
+        return (left + right) * forward, (right - left) * turn

@@ -219,7 +219,7 @@ class TrackedProximity:
         reckoned = np.array([p for _, p in window], dtype=np.float64)
         g = self._geometry
         _reckon(starts, reckoned.copy(), cmd_t, np.ascontiguousarray(cmd_speeds), max(now, newest), self.max_age_s,
-                0.5 * g.metres_per_step, g.metres_per_step / g.axle, reckoned)
+                *g.per_step, reckoned)
         return _mean_pose(reckoned)
 
     def _advanced(self, poses, speeds, dt):

@@ -66,8 +66,7 @@ class SimBackend(Backend):
         return raw.reshape(self.n_robots, N_IR)
 
     def _apply_wheel_speeds(self, speeds: np.ndarray) -> None:
-        g = self.geometry
-        _body_commands(speeds, 0.5 * g.metres_per_step, g.metres_per_step / g.axle, self.world.commands)
+        _body_commands(speeds, *self.geometry.per_step, self.world.commands)
 
     def time(self) -> float:
         return self.world.time
