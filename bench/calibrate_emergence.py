@@ -40,6 +40,8 @@ CONDITIONS = [(1.0, -0.5), (1.0, -1.0), (0.5, -0.5), (0.5, -1.0)]
 def groups_of(overrides: dict) -> dict:
     groups = {"task": {}, "brain": {}, "action": {}, "pair": {}}
     for key, value in overrides.items():
+        if key == "pair.da_latch":           # its key in the trials journaled before the latch became the observer's
+            key = "task.da_latch"
         group, name = key.split(".", 1)
         groups[group][name] = value
     return groups

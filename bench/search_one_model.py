@@ -79,7 +79,7 @@ def suggest_v1(trial) -> dict:
     o["brain.weight_rule"] = trial.suggest_categorical("weight_rule", ["magnitude", "signed"])
     reward = trial.suggest_categorical("reward", ["once", "every 0.1 s", "every 0.2 s", "latched"])
     o["task.repeat_dance_s"] = {"once": None, "every 0.1 s": 0.1, "every 0.2 s": 0.2, "latched": None}[reward]
-    o["pair.da_latch"] = reward == "latched"
+    o["task.da_latch"] = reward == "latched"
     o["pair.da_delay_s"] = trial.suggest_categorical("da_delay_s", [0.0, 1.0, 3.0])
     return _suggest_window_crash_start(trial, o, max_window_s=3.0, max_separation_m=0.6)
 
@@ -105,7 +105,7 @@ def suggest_v2(trial) -> dict:
     o["brain.dy_time_unit_s"] = trial.suggest_float("dy_time_unit_s", 0.02, 0.06)
     reward = trial.suggest_categorical("reward", ["every 0.1 s", "latched"])
     o["task.repeat_dance_s"] = 0.1 if reward == "every 0.1 s" else None
-    o["pair.da_latch"] = reward == "latched"
+    o["task.da_latch"] = reward == "latched"
     o["pair.da_delay_s"] = trial.suggest_categorical("da_delay_s", [0.0, 1.0])
     return _suggest_window_crash_start(trial, o, max_window_s=2.0, max_separation_m=0.5)
 

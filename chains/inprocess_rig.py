@@ -14,30 +14,19 @@ from .rig import RIG_OPTIONS, TICK_S, EpisodeLog, Layout
 
 
 class Delivery:
-    """What the brains receive, tick by tick, of the DA the observer judges (PairConfig.da_latch, da_delay_s).
-
-    Latched: a judged value is held until the next message, i.e. until another value is judged or the
-    interaction ends (the observer then sends 0) or the episode is reset. Delayed: every value arrives
-    da_delay_s after it was judged, across resets too (the brain does not know the robots were moved).
-    By default it passes the judged DA through unchanged.
+    """What the brains receive, tick by tick, of the DA the observer delivers (PairConfig.da_delay_s): every
+    value arrives da_delay_s after it was sent, across resets too (the brain does not know the robots were
+    moved). By default it passes the DA through unchanged. (DA latched is the observer's: TaskParams.da_latch.)
     """
 
     def __init__(self, n_pairs: int, config):
-        self.latch = config.da_latch
-        self.latched = np.zeros(n_pairs)
-        self.line = np.zeros((round(config.da_delay_s / TICK_S), n_pairs))   # a ring of the last judged values
+        self.line = np.zeros((round(config.da_delay_s / TICK_S), n_pairs))   # a ring of the last sent values
         self.head = 0
 
-    def reset(self) -> None:
-        self.latched[:] = 0.0
-
-    def __call__(self, da: np.ndarray, interacting: np.ndarray) -> np.ndarray:
-        if self.latch:
-            self.latched[:] = np.where(da != 0, da, np.where(interacting, self.latched, 0.0))
-            da = self.latched.copy()
+    def __call__(self, da: np.ndarray) -> np.ndarray:
         if len(self.line):
-            judged, da = da, self.line[self.head].copy()
-            self.line[self.head] = judged
+            sent, da = da, self.line[self.head].copy()
+            self.line[self.head] = sent
             self.head = (self.head + 1) % len(self.line)
         return da
 
@@ -79,7 +68,6 @@ class InProcessRig:
     def _reset(self) -> None:
         self.stalled[:] = False
         self.stall_ticks[:] = 0
-        self.delivery.reset()
         for k in range(self.n):
             for j, pose in enumerate(self.poses):
                 self.world.place(2 * k + j, pose)
@@ -106,8 +94,8 @@ class InProcessRig:
                 log.responses[i].append((t, EVENT_LETTER[int(events[i])]))
             judged = self.observer.update(t, world.poses().reshape(n, 2, 3))
             outcome, interacting, judged_da = judged.outcome, judged.interacting, judged.da   # each read builds a view
-            da = self._stall(outcome, judged_da, t, log) if self.punish_ticks else judged_da
-            da = self.delivery(da, interacting)
+            sent = judged.robot_da[:, 0]                    # both robots of an arena are sent the same DA
+            da = self.delivery(self._stall(outcome, sent, t, log) if self.punish_ticks else sent)
             for k in np.flatnonzero(interacting & ~met):
                 log.meetings[k].append(t)
             met |= interacting

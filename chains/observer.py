@@ -49,6 +49,10 @@ class TaskParams:
     # with repeat_crash_s: punish again until the robots part (the interaction ends), touching or not -- the crash
     # "lasting" while the robots, still mobile, back off (docs/model.md, "Readings of the reward delivery")
     repeat_crash_until_apart: bool = False
+    # DA latched: a judged value is delivered every tick until the pair's next judgement or the end of its
+    # interaction (the observer then sends 0), as a ROS topic's last value is read every tick (docs/model.md,
+    # "Readings of the reward delivery"); off: delivered once, on the tick it is judged
+    da_latch: bool = False
     da_reward: float = 1.0            # DA to both robots on a dance
     da_punish: float = -0.5           # DA to both robots on a crash
 
@@ -105,9 +109,10 @@ class Judgement:
     pairs: tuple                  # ((i, j), ...) robot indices within an arena, i < j
     pair_outcome: np.ndarray      # int8 (n_arenas, P): OUTCOME_NONE / OUTCOME_DANCE / OUTCOME_CRASH
     pair_direction: np.ndarray    # int8 (n_arenas, P): LEFT (+1, CCW) or RIGHT (-1, CW) for a dance, else 0
-    pair_da: np.ndarray           # float (n_arenas, P): DA to BOTH robots of the pair this tick
+    pair_da: np.ndarray           # float (n_arenas, P): DA judged for BOTH robots of the pair this tick
     pair_interacting: np.ndarray  # bool (n_arenas, P): the pair is inside an interaction
-    robot_da: np.ndarray          # float (n_arenas, R): each robot's DA, the sum over its pairs
+    robot_da: np.ndarray          # float (n_arenas, R): each robot's delivered DA, the sum over its pairs (with
+    #                               task.da_latch a pair delivers its last judged DA until its interaction ends)
 
     outcome = _OnePair()         # (n_arenas,), R = 2: the arena's pair's pair_outcome ...
     direction = _OnePair()
@@ -235,7 +240,7 @@ def observer_constants(params: TaskParams, tick_s: float) -> np.ndarray:
         "crash_distance": params.crash_distance, "dance_window_s": params.dance_window_s,
         "repeat_dance_s": params.repeat_dance_s or -1.0,          # <= 0: one reward per interaction
         "repeat_crash_s": params.repeat_crash_s or -1.0,          # <= 0: one punishment per interaction
-        "repeat_crash_until_apart": bool(params.repeat_crash_until_apart),
+        "repeat_crash_until_apart": bool(params.repeat_crash_until_apart), "da_latch": bool(params.da_latch),
         "da_reward": params.da_reward, "da_punish": params.da_punish,
         "dance_bearing_rad": math.radians(params.dance_bearing_deg),
         "dance_heading_rad": math.radians(params.dance_heading_deg), "min_speed": params.min_speed,
@@ -257,9 +262,10 @@ def _touching(ring_dist, head, hold_n, crash_d):
 
 @njit(cache=True)
 def _judge(t, poses, head, ring_t, ring_poses, ring_dist, pairs, n_in, danced, crashed, last_dance_t, last_da_t,
-           consts, outcome, direction, da, interacting, robot_da):
+           held, consts, outcome, direction, da, interacting, robot_da):
     """One observer update for every pair of every arena: store the newest poses at ring slot ``head``,
-    judge each pair, then sum each robot's DA over its pairs. ``consts``: observer_constants."""
+    judge each pair, then sum each robot's delivered DA over its pairs (with da_latch the pair's ``held``
+    value: its last judged DA while the interaction goes on). ``consts``: observer_constants."""
     c = consts[0]
     window_n, hold_n, crash_d = c.window_n, c.hold_n, c.crash_distance
     size = ring_t.shape[0]
@@ -310,8 +316,13 @@ def _judge(t, poses, head, ring_t, ring_poses, ring_dist, pairs, n_in, danced, c
         for r in range(robot_da.shape[1]):
             robot_da[k, r] = 0.0
         for q in range(pairs.shape[0]):
-            robot_da[k, pairs[q, 0]] += da[k, q]
-            robot_da[k, pairs[q, 1]] += da[k, q]
+            delivered = da[k, q]
+            if c.da_latch:
+                if delivered == 0.0 and interacting[k, q]:
+                    delivered = held[k, q]
+                held[k, q] = delivered
+            robot_da[k, pairs[q, 0]] += delivered
+            robot_da[k, pairs[q, 1]] += delivered
 
 
 def dance_direction(t, window, params: TaskParams) -> np.ndarray:
@@ -338,8 +349,9 @@ class RewardObserver:
     out): the first dance is rewarded, and again every repeat_dance_s while it goes on if that is
     set. Contact is a crash, punished once, unless the pair has danced within the last
     dance_window_s (a graze while circling is not a crash); after a crash nothing more is judged
-    for that pair until its interaction ends. Call reset() for arenas whose robots are teleported
-    (episode resets).
+    for that pair until its interaction ends. With task.da_latch each pair's last judged DA is delivered
+    again every tick (robot_da) until the pair's next judgement or the end of its interaction. Call reset()
+    for arenas whose robots are teleported (episode resets).
     """
 
     def __init__(self, n_arenas: int, task: TaskParams = TaskParams(), tick_s: float = 0.1,
@@ -371,6 +383,7 @@ class RewardObserver:
         self._crashed = np.zeros(shape, dtype=bool)        # a crash was punished in this interaction
         self._last_dance_t = np.full(shape, -math.inf)     # last time the dance rules held
         self._last_da_t = np.full(shape, -math.inf)        # last time a dance or crash was given DA
+        self._held = np.zeros(shape)                       # with task.da_latch: the DA each pair is delivered
 
     @property
     def pair_interacting(self) -> np.ndarray:
@@ -386,6 +399,7 @@ class RewardObserver:
         self._n_in[mask] = 0
         self._danced[mask] = self._crashed[mask] = False
         self._last_dance_t[mask] = self._last_da_t[mask] = -math.inf
+        self._held[mask] = 0.0
 
     def update(self, t: float, poses) -> Judgement:
         """Judge every pair at time t (s) from poses (n_arenas, R, 3): x, y (m), heading (rad, any wrapping)."""
@@ -411,6 +425,6 @@ class RewardObserver:
         now_in = np.zeros(per_pair, dtype=bool)
         robot_da = np.zeros((self.n_arenas, self.robots_per_arena))
         _judge(t, poses, self._head, self._t, self._poses, self._dist, self._pairs, self._n_in, self._danced,
-               self._crashed, self._last_dance_t, self._last_da_t, self._consts, outcome, direction, da, now_in,
-               robot_da)
+               self._crashed, self._last_dance_t, self._last_da_t, self._held, self._consts, outcome, direction, da,
+               now_in, robot_da)
         return Judgement(self.pairs, outcome, direction, da, now_in, robot_da)

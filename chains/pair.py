@@ -47,13 +47,10 @@ class PairConfig:
     # the pair stalls (wheels at zero) until the episode's reset, as Stage stalls colliding robots, and
     # the crash is punished again every tick for the first crash_stall_s of the stall.
     crash_stall_s: float = 0.0
-    # Readings of the reward delivery the thesis allows, off by default (docs/model.md, "Readings of the reward
+    # A reading of the reward delivery the thesis allows, off by default (docs/model.md, "Readings of the reward
     # delivery"; in-process only): DA reaches the brains this long after the observer's judgement (the vat's
-    # "delayed reward of an actual task", §4.1.3) ...
+    # "delayed reward of an actual task", §4.1.3). (DA latched is the observer's: TaskParams.da_latch.)
     da_delay_s: float = 0.0
-    # ... and DA latched: the last judged value is held, every tick, until the next message (the observer's
-    # next judgement, or the end of the interaction, when it sends 0), as a ROS topic's last value is.
-    da_latch: bool = False
 
     def __post_init__(self) -> None:
         if not (self.da_delay_s >= 0 and abs(self.da_delay_s / TICK_S - round(self.da_delay_s / TICK_S)) < 1e-6):

@@ -25,7 +25,7 @@ ROBOTS_PER_ARENA = 2
 KINDS = ("R", "L", "learner")
 
 #: options of PairConfig that only some rigs implement (their default value is "off")
-RIG_OPTIONS = ("crash_stall_s", "da_delay_s", "da_latch")
+RIG_OPTIONS = ("crash_stall_s", "da_delay_s")
 
 
 @dataclass(frozen=True)

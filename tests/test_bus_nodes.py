@@ -5,6 +5,7 @@ test starts is stopped by it (BusStack.close, or terminate/join here).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -12,6 +13,7 @@ import signal
 import threading
 import time
 
+import numpy as np
 import pytest
 
 zenoh = pytest.importorskip("zenoh")
@@ -207,6 +209,19 @@ def test_a_node_killed_during_a_lockstep_run_pauses_the_run_and_it_resumes(victi
         assert state.ticks[0] == 450 - 50     # back to its last episode-end state: 50 ticks of learning lost
     reference, _ = run_pairs([7], ["R"], config)
     assert runs[0].responses[:1] == reference[0].responses[:1]      # identical up to the fault
+
+
+def test_latched_da_over_the_bus_is_the_in_process_run():
+    """DA latched is the observer's (TaskParams.da_latch): the bus carries what the in-process loop passes."""
+    task = dataclasses.replace(PairConfig().task, da_latch=True, repeat_dance_s=None)
+    config = PairConfig(t_learn_s=30.0, task=task)
+    with BusStack.simulated(1, config.arena_size, step_timeout=2.0) as stack:
+        bus, _ = run_pairs([7], ["R"], config, rig=stack.rig(log=lambda _: None))
+    alone, _ = run_pairs([7], ["R"], config)
+    plain, _ = run_pairs([7], ["R"], dataclasses.replace(config, task=dataclasses.replace(task, da_latch=False)))
+    assert alone[0].outcomes and bus[0].responses == alone[0].responses
+    assert np.array_equal(bus[0].final_weights, alone[0].final_weights)
+    assert not np.array_equal(plain[0].final_weights, alone[0].final_weights)    # the latch was in effect
 
 
 def test_a_node_runs_on_its_own_from_the_command_line_and_stops_on_sigterm():

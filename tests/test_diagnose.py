@@ -163,5 +163,5 @@ def test_diagnose_rejects_unknown_fields(tmp_path, capsys):
 
 def test_diagnose_rejects_a_bad_value(tmp_path):
     with pytest.raises(SystemExit) as exc:
-        main(["diagnose", "emergence", "--out", str(tmp_path), "--pair", "da_latch=maybe"])
-    assert "--pair da_latch='maybe'" in str(exc.value)
+        main(["diagnose", "emergence", "--out", str(tmp_path), "--pair", "start_separation=far"])
+    assert "--pair start_separation='far'" in str(exc.value)

@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from chains.observer import OUTCOME_CRASH, TaskParams, centre_distance
+from chains.observer import OUTCOME_CRASH, RewardObserver, TaskParams, centre_distance
 from chains.bus_pairs import BusRig
 from chains.lab_pairs import LabRig
 from chains.pair import PAIR_BRAIN, PairConfig, Delivery, run_pairs
@@ -19,27 +19,37 @@ from tests.test_observer import TICK, events, head_on, run
 def test_delivery_passes_da_through_by_default():
     delivery = Delivery(2, PairConfig())
     da = np.array([1.0, -0.5])
-    assert np.array_equal(delivery(da, np.array([True, True])), da)
+    assert np.array_equal(delivery(da), da)
 
 
-def test_latched_da_is_held_until_the_interaction_ends_or_the_next_value():
-    delivery = Delivery(1, PairConfig(da_latch=True))
-    seen = [float(delivery(np.array([da]), np.array([inside]))[0])
-            for da, inside in [(0, True), (1, True), (0, True), (0, True), (-0.5, True), (0, True), (0, False)]]
-    assert seen == [0, 1, 1, 1, -0.5, -0.5, 0]
-    delivery(np.array([1.0]), np.array([True]))
-    delivery.reset()
-    assert delivery(np.array([0.0]), np.array([True]))[0] == 0
+def test_latched_da_is_held_until_the_interaction_ends_or_is_reset():
+    """The crash is judged once; latched, both robots are sent its DA every tick until the robots part."""
+    seq = head_on()                                    # contact, stalled, backing off at 4.5 s
+    params = TaskParams(da_latch=True)
+    obs = RewardObserver(1, params, TICK)
+    times = np.arange(len(seq)) * TICK
+    judged = [obs.update(t, p[None]) for t, p in zip(times, seq)]
+    crash = [k for k, j in enumerate(judged) if j.outcome[0] == OUTCOME_CRASH]
+    assert len(crash) == 1                             # judged once, as without the latch
+    inside = np.array([j.interacting[0] for j in judged])
+    sent = np.array([j.robot_da[0] for j in judged])   # (T, 2)
+    end = crash[0] + int(np.argmin(inside[crash[0]:]))  # the first tick after the interaction
+    assert end > crash[0] + 10
+    assert (sent[crash[0]:end] == params.da_punish).all() and (sent[:crash[0]] == 0).all() and (sent[end:] == 0).all()
+    unlatched = RewardObserver(1, TaskParams(), TICK)
+    sent_once = np.array([unlatched.update(t, p[None]).robot_da[0] for t, p in zip(times, seq)])
+    assert (sent_once != 0).any(axis=1).sum() == 1     # without the latch: the crash tick only
+    obs.reset()
+    for t, p in zip(times[:crash[0] + 3] + times[-1] + TICK, seq[:crash[0] + 3]):
+        last = obs.update(t, p[None])
+    assert last.robot_da[0, 0] == params.da_punish     # a reset forgets the held value: judged anew, then held
+    obs.reset()
+    assert obs.update(times[-1] * 3, seq[crash[0] + 1][None]).robot_da[0, 0] == 0
 
 
 def test_delayed_da_arrives_the_delay_later_across_resets():
     delivery = Delivery(1, PairConfig(da_delay_s=0.3))
-    judged = [1.0, 0, -0.5, 0, 0, 0, 0]
-    seen = []
-    for k, da in enumerate(judged):
-        if k == 2:
-            delivery.reset()
-        seen.append(float(delivery(np.array([da]), np.array([True]))[0]))
+    seen = [float(delivery(np.array([da]))[0]) for da in [1.0, 0, -0.5, 0, 0, 0, 0]]
     assert seen == [0, 0, 0, 1.0, 0, -0.5, 0]
 
 
@@ -47,7 +57,7 @@ def test_delay_must_be_whole_ticks_and_the_readings_are_in_process_only():
     with pytest.raises(ValueError, match="da_delay_s"):
         PairConfig(da_delay_s=0.25)
     for rig in (BusRig(stack=None), LabRig(stack=None)):
-        for changes in ({"da_latch": True}, {"da_delay_s": 3.0}, {"crash_stall_s": 1.0}):
+        for changes in ({"da_delay_s": 3.0}, {"crash_stall_s": 1.0}):
             with pytest.raises(ValueError, match="in-process"):
                 run_pairs([3], ["R"], PairConfig(t_learn_s=1.0, **changes), rig=rig)
 
@@ -55,7 +65,7 @@ def test_delay_must_be_whole_ticks_and_the_readings_are_in_process_only():
 def test_a_delay_changes_the_run_and_no_option_changes_the_default():
     config = PairConfig(t_learn_s=60.0)
     base, _ = run_pairs([3], ["R"], config)
-    same, _ = run_pairs([3], ["R"], dataclasses.replace(config, da_delay_s=0.0, da_latch=False))
+    same, _ = run_pairs([3], ["R"], dataclasses.replace(config, da_delay_s=0.0))
     late, _ = run_pairs([3], ["R"], dataclasses.replace(config, da_delay_s=3.0))
     assert np.array_equal(base[0].final_weights, same[0].final_weights)
     assert not np.array_equal(base[0].final_weights, late[0].final_weights)
@@ -119,5 +129,5 @@ def test_signed_rule_is_validated_on_values():
 
 def test_pair_brain_default_is_unchanged():
     assert PAIR_BRAIN.weight_rule == "magnitude" and PAIR_BRAIN.noise_reference == "fixed"
-    assert PairConfig().da_delay_s == 0 and not PairConfig().da_latch
-    assert not TaskParams().repeat_crash_until_apart
+    assert PairConfig().da_delay_s == 0
+    assert not TaskParams().repeat_crash_until_apart and not TaskParams().da_latch

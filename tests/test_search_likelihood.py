@@ -54,13 +54,13 @@ def test_v2_space_fixes_the_magnitude_rule_and_builds_valid_constants():
     optuna = pytest.importorskip("optuna")
     overrides = search.suggest_v2(optuna.trial.FixedTrial(V2_READING))
     assert overrides["brain.weight_rule"] == "magnitude" and overrides["brain.noise_correlation_s"] == 0.0
-    assert overrides["task.repeat_dance_s"] is None and overrides["pair.da_latch"] is True
+    assert overrides["task.repeat_dance_s"] is None and overrides["task.da_latch"] is True
     assert overrides["task.dance_bearing_deg"] == pytest.approx(40.0)          # 20 deg scaled with the 1.2 s window
     assert overrides["task.repeat_crash_s"] == 0.1 and overrides["task.repeat_crash_until_apart"] is True
     _, brain, _ = search.build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
     assert brain.noise_reference == "signal" and brain.snr_db == 10.0 and brain.dy_time_unit_s == 0.05
     config = search.pair_config(overrides, t_learn_s=60.0)
-    assert config.da_latch and config.start_separation == 0.3
+    assert config.task.da_latch and config.start_separation == 0.3
 
 
 def _study_with(optuna, params, overrides, value=-40.0, constraint=0.5):
