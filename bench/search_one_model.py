@@ -201,16 +201,24 @@ class Screen:
 HARDEST = (0.5, -1.0)     # every reading that met the mechanism so far lost this condition first
 
 
-def evaluate(overrides: dict, scale: float = 1.0, screen: Screen | None = None) -> dict:
-    """Every term of the objective on the search seeds. With a screen the vat and the (0.5, -1) condition run
-    first and a trial that misses either cut-off raises Screened; the measurements are the same either way (each
-    part has its own seeds)."""
+def search_sizes(scale: float = 1.0) -> dict:
+    """Runs per part of a search trial (vat, isolated pairs, naive pairs of Fig. 6.2, pairs per Fig. 6.3 condition)."""
+    return {"vat": 10, "pairs": max(4, round(20 * scale)), "emergence": max(4, round(40 * scale)),
+            "conditions": max(4, round(20 * scale))}
+
+
+def evaluate(overrides: dict, scale: float = 1.0, screen: Screen | None = None, seeds: dict = SEEDS,
+             sizes: dict | None = None) -> dict:
+    """Every term of the objective, on the search seeds unless ``seeds`` gives each part's first seed (and
+    ``sizes`` its runs: search_sizes). With a screen the vat and the (0.5, -1) condition run first and a trial
+    that misses either cut-off raises Screened; the measurements are the same either way (each part has its own
+    seeds)."""
     t0 = time.perf_counter()
     _, brain, _ = build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
-    n_vat, n_pairs = 10, max(4, round(20 * scale))
-    n_em, n_cond = max(4, round(40 * scale)), max(4, round(20 * scale))
+    sizes = sizes or search_sizes(scale)
+    n_vat, n_pairs, n_em, n_cond = sizes["vat"], sizes["pairs"], sizes["emergence"], sizes["conditions"]
     out = {}
-    vat_seeds = range(SEEDS["vat"], SEEDS["vat"] + n_vat)
+    vat_seeds = range(seeds["vat"], seeds["vat"] + n_vat)
     vat, _ = run_vat(vat_seeds, ["R"] * n_vat, VatConfig(minutes=10), brain)
     full = sum(response_rates(r.responses, 540, 600)["R"] == 1.0 for r in vat)
     t_wmax = [None if r.t_wmax_s is None else r.t_wmax_s / 60 for r in vat]
@@ -223,7 +231,7 @@ def evaluate(overrides: dict, scale: float = 1.0, screen: Screen | None = None) 
 
     def condition(r, p):
         cond = dataclasses.replace(hour, task=dataclasses.replace(hour.task, da_reward=r, da_punish=p))
-        found = run_emergence(range(SEEDS["conditions"], SEEDS["conditions"] + n_cond), cond, brain, 0.8)
+        found = run_emergence(range(seeds["conditions"], seeds["conditions"] + n_cond), cond, brain, 0.8)
         return [d.discovered_s for d in found]
 
     times_of = {}
@@ -233,14 +241,14 @@ def evaluate(overrides: dict, scale: float = 1.0, screen: Screen | None = None) 
         if got < screen.half_reward_min_found:
             out["fig63_hardest"] = {"found": got, "n": n_cond}
             raise Screened(f"{got}/{n_cond} discover at {HARDEST}", out)
-    seeds = list(range(SEEDS["pairs"], SEEDS["pairs"] + n_pairs))
-    runs, _ = run_pairs(seeds, ["R" if s % 2 == 0 else "L" for s in seeds], pair_config(overrides, t_learn_s=720.0),
+    pair_seeds = list(range(seeds["pairs"], seeds["pairs"] + n_pairs))
+    runs, _ = run_pairs(pair_seeds, ["R" if s % 2 == 0 else "L" for s in pair_seeds], pair_config(overrides, t_learn_s=720.0),
                         brain)
     pairs = {m: [success_at(r, m * 60) for r in runs] for m in THESIS_PAIRS}
     pairs = {m: [0.0 if math.isnan(v) else v for v in vals] for m, vals in pairs.items()}
     out["pairs"] = {m: float(np.mean(v)) for m, v in pairs.items()}
     kept = []
-    found = run_emergence(range(SEEDS["emergence"], SEEDS["emergence"] + n_em), hour, brain, 0.9, keep_runs=kept)
+    found = run_emergence(range(seeds["emergence"], seeds["emergence"] + n_em), hour, brain, 0.9, keep_runs=kept)
     times = [d.discovered_s for d in found]
     ends = [t for t, _ in kept[0].episode_success]
     mech = summarise_mechanism([pair_mechanism(r, ends, hour.t_reset_s) for r in kept])
