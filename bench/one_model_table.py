@@ -12,7 +12,7 @@ chain terms come from a `python -m chains run thesis` folder run on the same mod
 
 - Fig. 5.4: the binomial probability of the thesis's failed-chain counts by generation 9 (12 min: 4 of 10; 15
   and 20 min: none) under our fail share, and of "nearly all" (9 or 10 of 10) 1-minute chains failing at
-  generation 1 (add-half smoothed);
+  generation 1 (add-half smoothed; search_one_model.ll_chains, the terms the search scores candidates by);
 - Table 5.1: at how many of 7, 10, 12, 15 min the weight-ratio R² is above the success-rate R² (no likelihood:
   the thesis gives one value per time);
 - §6.2: the probability that all 8 long chains (4 at 12 min, 4 at 15 min here) first dance at generation 2-5,
@@ -33,7 +33,7 @@ from scipy import stats
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from search_one_model import CONDITIONS, THESIS_PAIRS, evaluate  # noqa: E402
+from search_one_model import CONDITIONS, THESIS_PAIRS, evaluate, ll_chains  # noqa: E402
 from chains.thesis_values import LONG_CHAIN_EARLY, THESIS_FAILED_BY_9  # noqa: E402
 
 HELD_OUT = {"vat": 0, "pairs": 0, "emergence": 0, "conditions": 2000}
@@ -47,18 +47,14 @@ def smoothed(k: int, n: int) -> float:
 def chain_terms(thesis: Path) -> list[tuple]:
     """(figure, thesis, ours, log-likelihood or None) rows from a `run thesis` folder."""
     load = lambda name: json.loads((thesis / name / "summary.json").read_text())  # noqa: E731
-    rows = []
     one = load("chain_1m")
     n = len(one["chains"])
     failed_1 = round(one["fail_rate_by_generation"][0] * n)
-    ll = float(np.log(stats.binom.sf(8, 10, smoothed(failed_1, n))))
-    rows.append(("Fig. 5.4: 1-min chains failed at generation 1", "nearly all", f"{failed_1}/{n}", ll))
-    for t, (k, total) in THESIS_FAILED_BY_9.items():
-        s = load(f"chain_{t}")
-        n = len(s["chains"])
-        ours = round(s["fail_rate_by_generation"][-1] * n)
-        ll = float(stats.binom.logpmf(k, total, smoothed(ours, n)))
-        rows.append((f"Fig. 5.4: {t} chains failed by generation 9", f"{k}/{total}", f"{ours}/{n}", ll))
+    by_9 = {t: round(load(f"chain_{t}")["fail_rate_by_generation"][-1] * n) for t in THESIS_FAILED_BY_9}
+    ll = iter(ll_chains(failed_1, by_9, n).values())
+    rows = [("Fig. 5.4: 1-min chains failed at generation 1", "nearly all", f"{failed_1}/{n}", next(ll))]
+    rows += [(f"Fig. 5.4: {t} chains failed by generation 9", f"{k}/{total}", f"{by_9[t]}/{n}", next(ll))
+             for t, (k, total) in THESIS_FAILED_BY_9.items()]
     above = []
     for t in ("7m", "10m", "12m", "15m"):
         inh = load(f"chain_{t}")["inheritance"]

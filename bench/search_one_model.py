@@ -49,14 +49,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from calibrate_emergence import CONDITIONS, THESIS_PAIRS, build, pair_config  # noqa: E402
 from calibrate_pair import success_at  # noqa: E402
+from chains.chain import run_chains  # noqa: E402
 from chains.diagnose import pair_mechanism, summarise_mechanism  # noqa: E402
+from chains.metrics import fail_rate_by_generation  # noqa: E402
+from chains.thesis_values import THESIS_FAILED_BY_9  # noqa: E402
 from chains.emergence import run_emergence  # noqa: E402
 from chains.metrics import response_rates  # noqa: E402
 from chains.pair import run_pairs  # noqa: E402
 from chains.vat import VatConfig, run_vat  # noqa: E402
 
 # Search seeds, disjoint from every seed set reported in docs/reproduction.md (0-4999).
-SEEDS = {"vat": 60_000, "pairs": 61_000, "emergence": 62_000, "conditions": 63_000}
+SEEDS = {"vat": 60_000, "pairs": 61_000, "emergence": 62_000, "conditions": 63_000, "chains": 64_000}
 FIG62_EDGES_MIN = (8.0, 22.0, 47.0, 60.0)
 FIG62_COUNTS = (0, 30, 30, 0, 0)          # thesis Fig. 6.2: first ~8, median 22, last ~47 min, 60/60
 THESIS_N = {"vat": 10, "pairs": 50, "fig63": 20}
@@ -177,6 +180,33 @@ def ll_fig63(conditions: list[list], n: int, reps: int = 400, seed: int = 0) -> 
         parts[label] = math.log((np.sum(m[slow] > m[fast]) + 1) / (reps + 1))
     total = sum(parts.values())
     return total, parts
+
+
+def ll_chains(failed_1m_gen1: int, failed_by_9: dict, n: int) -> dict:
+    """Fig. 5.4's terms from n chains per learning time: log P("nearly all", 9 or 10 of 10, 1-minute chains failed
+    at generation 1) and, per time the thesis counts (12 min: 4 of 10; 15 and 20 min: none), the binomial
+    log-probability of its count by generation 9, under our add-half smoothed shares."""
+    share = lambda k: (k + 0.5) / (n + 1)  # noqa: E731
+    parts = {"1m nearly all failed at generation 1": float(np.log(stats.binom.sf(8, 10, share(failed_1m_gen1))))}
+    for t, (k, total) in THESIS_FAILED_BY_9.items():
+        parts[f"{t} {k}/{total} failed by generation 9"] = float(stats.binom.logpmf(k, total, share(failed_by_9[t])))
+    return parts
+
+
+def measure_chains(overrides: dict, seed0: int = SEEDS["chains"], n: int = 10) -> dict:
+    """n expert-started chains (R and L alternating, chain i on seed0 + i) at 1 min (to generation 1) and at 12,
+    15 and 20 min (A0 and 9 learners, as `run thesis`): failed counts and ll_chains."""
+    _, brain, _ = build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
+    seeds = list(range(seed0, seed0 + n))
+    initials = ["R" if i % 2 == 0 else "L" for i in range(n)]
+
+    def failed(minutes: float, generations: int) -> int:
+        chains = run_chains(seeds, initials, generations, pair_config(overrides, t_learn_s=minutes * 60), brain)
+        return round(fail_rate_by_generation(chains)[-1] * n)
+
+    first = failed(1, 2)
+    by_9 = {t: failed(float(t.rstrip("m")), 10) for t in THESIS_FAILED_BY_9}
+    return {"failed_1m_gen1": first, "failed_by_9": by_9, "n": n, "ll": ll_chains(first, by_9, n)}
 
 
 # ---- one trial -------------------------------------------------------------------------------------------
@@ -372,6 +402,10 @@ def main() -> None:
     parser.add_argument("--enqueue", action="append", default=[], metavar="JSON",
                         help='a reading to measure next, before the sampler\'s own (the parameters of --space, e.g. '
                              '\'{"noise_reference": "signal", "snr_db_signal": 10, ...}\'); repeatable')
+    parser.add_argument("--chains", metavar="TRIALS",
+                        help="comma-separated trial numbers: measure Fig. 5.4's chain terms on the search seeds for each "
+                             "(kept in --chains-file) and print them beside the trial's objective")
+    parser.add_argument("--chains-file", default=str(Path(__file__).with_name("one_model_chains.json")))
     args = parser.parse_args()
     readings = []
     for text in args.enqueue:
@@ -422,6 +456,26 @@ def main() -> None:
                        callbacks=[stop_file])
     if args.table:
         print(table(study))
+    if args.chains:
+        print(chain_table(study, [int(x) for x in args.chains.split(",")], Path(args.chains_file)))
+
+
+def chain_table(study, numbers: list[int], path: Path) -> str:
+    """Each trial's objective and its chain terms (measured once, kept in ``path``), and their sum."""
+    kept = json.loads(path.read_text()) if path.exists() else {}
+    rows = ["| trial | objective | chains failed: 1 min at gen. 1 / 12, 15, 20 min by gen. 9 (of 10) | chain log-lik "
+            "| objective + chains |", "|---|---|---|---|---|"]
+    for number in numbers:
+        trial = study.trials[number]
+        key = f"{study.study_name}#{number}"
+        if key not in kept:
+            kept[key] = {"overrides": trial.user_attrs["overrides"], **measure_chains(trial.user_attrs["overrides"])}
+            path.write_text(json.dumps(kept, indent=1) + "\n")
+        c = kept[key]
+        ll = sum(c["ll"].values())
+        rows.append(f"| {number} | {trial.value:.1f} | {c['failed_1m_gen1']} / "
+                    f"{', '.join(str(v) for v in c['failed_by_9'].values())} | {ll:.1f} | {trial.value + ll:.1f} |")
+    return "\n".join(rows)
 
 
 if __name__ == "__main__":
