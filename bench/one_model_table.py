@@ -3,6 +3,7 @@
     python bench/one_model_table.py --thesis RUN_THESIS_DIR                      # the experiments' defaults
     python bench/one_model_table.py --trial 16 --thesis DIR                      # a trial of study one-model-v2
     python bench/one_model_table.py --thesis DIR --json table.json               # also the numbers, as JSON
+    python bench/one_model_table.py --result table.json --thesis DIR             # the table again, not re-measured
 
 The vat, isolated pairs, Fig. 6.2 and Fig. 6.3 terms are bench/search_one_model.py's objective (the same
 functions), measured on the reported seed sets instead of the search seeds: vats 0-19, isolated pairs 0-49 (the
@@ -99,6 +100,7 @@ def main() -> None:
     parser.add_argument("--journal", default=str(Path(__file__).with_name("one_model_study.jsonl")))
     parser.add_argument("--thesis", type=Path, help="a `run thesis` folder on the same model, for the chain terms")
     parser.add_argument("--json", type=Path, help="write the measurements here too")
+    parser.add_argument("--result", type=Path, help="the measurements of an earlier --json instead of measuring again")
     args = parser.parse_args()
     overrides = {}
     if args.trial is not None:
@@ -106,7 +108,11 @@ def main() -> None:
         from optuna.storages.journal import JournalFileBackend, JournalStorage
         study = optuna.load_study(study_name="one-model-v2", storage=JournalStorage(JournalFileBackend(args.journal)))
         overrides = study.trials[args.trial].user_attrs["overrides"]
-    result = evaluate(overrides, seeds=HELD_OUT, sizes=SIZES)
+    if args.result:
+        earlier = json.loads(args.result.read_text())
+        overrides, result = earlier["overrides"], earlier["result"]
+    else:
+        result = evaluate(overrides, seeds=HELD_OUT, sizes=SIZES)
     rows = rows_of(result) + (chain_terms(args.thesis) if args.thesis else [])
     total = sum(r[3] for r in rows if r[3] is not None)
     print("| figure | thesis | ours (held-out seeds) | log-likelihood |\n|---|---|---|---|")
