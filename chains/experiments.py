@@ -102,9 +102,8 @@ class _Options:
 
     @classmethod
     def base_brain(cls) -> BrainParams:
-        """The constants ``brain=None`` stands for: the embodied experiments' (chains.pair.PAIR_BRAIN)."""
-        from .pair import PAIR_BRAIN
-        return PAIR_BRAIN
+        """The constants ``brain=None`` stands for: the one brain of every experiment (controller/params.py)."""
+        return BrainParams()
 
     def brain_params(self) -> BrainParams:
         """The brain constants of the run: ``brain``, or the experiment's own."""
@@ -122,11 +121,6 @@ class VatOptions(_Options):
     minutes: float = 10.0
     learning: bool = True          # False: the weights stay frozen (a baseline)
     brain: BrainParams | None = None
-
-    @classmethod
-    def base_brain(cls) -> BrainParams:
-        """The vat's constants: the defaults of controller/params.py."""
-        return BrainParams()
 
 
 @dataclass(frozen=True)
@@ -147,7 +141,7 @@ class _Lab(_Bus):
 class PairOptions(_Lab):
     """`run pair` (thesis §4.2): ``runs`` learner-expert pairs (``expert`` "R", "L" or "both": alternating) for each
     learning time of ``t_learn_s``, reset every ``t_reset_s``; DA ``da_reward`` on a dance, ``da_punish`` on a crash,
-    a continuing dance rewarded again every ``repeat_dance_s`` (None: the calibrated 0.1 s)."""
+    a continuing dance judged again every ``repeat_dance_s`` (None: once per interaction, its DA latched: PAIR_TASK)."""
     experiment: ClassVar[str] = "pair"
     runs: int = 10
     seed: int = 0

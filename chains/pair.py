@@ -24,12 +24,12 @@ from .inprocess_rig import Delivery, EpisodeRecording, InProcessRig  # noqa: F40
 from .observer import TaskParams
 from .rig import TICK_S, Finals, Layout, Rig, RunInterrupted, episode_ends, run_episodes
 
-# Calibrated on the thesis's pair results (docs/model.md, "The isolated-pair calibration";
-# evidence in docs/pair-calibration-notes.md). The reward server rewards every tick while a dance
-# holds, judged over a 0.6 s window; the brain's dy unit and noise differ from the vat's, because no
-# single set of constants reproduces both the vat and the pair results in this model.
-PAIR_TASK = TaskParams(repeat_dance_s=TICK_S, dance_window_s=0.6, dance_bearing_deg=20.0, dance_heading_deg=10.0)
-PAIR_BRAIN = BrainParams(dy_time_unit_s=0.05, noise_reference="fixed", noise_reference_power=0.1)
+# The one model (docs/model.md, "One model"; chosen by the rule of docs/model.md, "One model"): the
+# reward server judges a dance over a 0.6 s window and its DA, latched, is delivered every tick until the
+# next judgement or the interaction's end; the brain is the vat's (controller/params.py defaults).
+PAIR_TASK = TaskParams(repeat_dance_s=None, da_latch=True, dance_window_s=0.6, dance_bearing_deg=20.0,
+                       dance_heading_deg=10.0)
+PAIR_BRAIN = BrainParams()     # the one brain: the same constants in every experiment
 
 
 @dataclass(frozen=True)

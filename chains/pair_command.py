@@ -15,7 +15,7 @@ def add_flags(parser) -> None:
                         help="expert direction (default both: half R, half L)")
     parser.add_argument("--no-learning", action="store_true", help="freeze the learner's weights (baseline)")
     parser.add_argument("--repeat-dance", type=seconds, default=None, metavar="DURATION",
-                        help="reward a continuing dance again every DURATION (default 0.1s: every tick)")
+                        help="judge a continuing dance again every DURATION (default: once per interaction, its DA latched)")
     parser.add_argument("--no-render", dest="render", action="store_false", help="skip the episode GIF/PNG renderings")
 
 

@@ -1,7 +1,9 @@
 """Constants of the CTRNN "tag & reward" brain (thesis §4.1).
 
 Every value here is documented, with its source or the evidence behind it,
-in docs/model.md. A BrainParams is shared by every agent of a batch.
+in docs/model.md. A BrainParams is shared by every agent of a batch. The
+defaults are the one brain of every experiment, the vat's and the embodied
+ones' alike (docs/model.md, "One model").
 """
 from __future__ import annotations
 
@@ -33,7 +35,7 @@ class BrainParams:
     noise_signal_weights: str = "initial"
     noise_correlation_s: float = 0.0  # 0: a fresh draw every tick; > 0: Ornstein-Uhlenbeck with this correlation time
     # Tag & reward (Eqs. 4.3-4.6)
-    dy_time_unit_s: float = 0.025    # dy in CA is the rate of change per this many seconds (h = per-step change)
+    dy_time_unit_s: float = 0.04     # dy in CA is the rate of change per this many seconds (h = per-step change)
     tau_c: float = 2.0              # eligibility-tag time constant, s
     tau_d: float = 0.2              # dopamine time constant, s
     w_max: float = 10.0             # weight magnitude ceiling

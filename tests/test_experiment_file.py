@@ -9,6 +9,7 @@ import pytest
 from chains import experiments, results
 from chains.cli import main
 from chains.results import HEADER_FIELDS
+from controller.params import BrainParams
 
 TINY = {
     "vat": ["run", "vat", "--runs", "2", "--minutes", "1.5", "--rewarded", "both", "--seed", "4"],
@@ -61,7 +62,7 @@ def test_the_experiment_file_holds_the_flags_as_options(tmp_path):
     assert isinstance(options, experiments.PairOptions)
     assert (options.runs, options.seed, options.t_learn_s, options.da_punish, options.render) == (2, 2, (20.0, 30.0),
                                                                                                   -1.0, False)
-    assert options.brain.tau_c == 3.0 and options.brain.dy_time_unit_s == 0.05     # the pair brain, --set applied
+    assert options.brain == BrainParams(tau_c=3.0)                               # the one brain, --set applied
 
 
 BAD_FILES = [

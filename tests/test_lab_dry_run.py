@@ -7,6 +7,7 @@ machine is no place for 5x); the 10-run reproduction at 10 minutes is measured o
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -19,7 +20,7 @@ pytestmark = pytest.mark.realtime      # wall-clock runs: run.sh runs them after
 from chains.cli import main  # noqa: E402
 from chains.lab_pairs import lab_stack  # noqa: E402
 from chains.pair import run_pairs  # noqa: E402
-from chains.pair import PairConfig  # noqa: E402
+from chains.pair import PAIR_TASK, PairConfig  # noqa: E402
 from chains.schemas import validate  # noqa: E402
 from controller import state_io  # noqa: E402
 
@@ -33,7 +34,9 @@ def test_experts_dance_in_the_dry_run_and_every_episode_starts_from_home():
     (seen on this 2-core machine with other work running) leaves the robots blind to each other
     (tracker perception) and the observer on predicted poses just as they meet, and they crash."""
     with lab_stack(LAB, clock_scale=1.0) as stack:
-        runs, finals = run_pairs([0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"],
+        # the dance judged every tick (not once per interaction, the model's), so its length is counted
+        every_tick = dataclasses.replace(PAIR_TASK, repeat_dance_s=0.1)
+        runs, finals = run_pairs([0], ["R"], PairConfig(t_learn_s=30.0, task=every_tick), partners=["R"],
                                     rig=stack.rig(log=lambda _: None))
         statuses = [stack.control(p, {"op": "status"}) for p in stack.prefixes]
     assert finals.state is None                                      # experts have no brain

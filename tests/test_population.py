@@ -1,6 +1,7 @@
 """Populations (chains.population): lifetimes and staggering, spawn policies, natural decoupling,
 experts replaced by learners, determinism, the command and its files."""
 import csv
+import dataclasses
 import json
 import math
 
@@ -70,9 +71,10 @@ def test_newcomers_are_placed_by_the_spawn_policy(spawn):
 
 def _dancing_experts(dance_max_s):
     """Two R experts placed facing each other: they meet at once and dance."""
+    from chains.pair import PAIR_BRAIN, PAIR_TASK
+    every_tick = dataclasses.replace(PAIR_TASK, repeat_dance_s=0.1, da_latch=False)   # dance_ticks: the dance's length
     config = PopulationConfig(n_agents=2, arena_size=(2.0, 2.0), lifetime_s=3600.0, duration_s=90.0,
-                              experts=(("R", 2),), dance_max_s=dance_max_s, sample_s=5.0)
-    from chains.pair import PAIR_BRAIN
+                              experts=(("R", 2),), dance_max_s=dance_max_s, sample_s=5.0, task=every_tick)
     run = _Run(config, 1, PAIR_BRAIN, in_process_rig(config, 1))
     run.rig.world.place(0, (0.875, 1.0, 0.0))
     run.rig.world.place(1, (1.125, 1.0, math.pi))

@@ -9,7 +9,7 @@ import pytest
 from chains.observer import OUTCOME_CRASH, RewardObserver, TaskParams, centre_distance
 from chains.bus_pairs import BusRig
 from chains.lab_pairs import LabRig
-from chains.pair import PAIR_BRAIN, PairConfig, Delivery, run_pairs
+from chains.pair import PAIR_BRAIN, PAIR_TASK, PairConfig, Delivery, run_pairs
 from controller.brain import Brain
 from controller.params import BrainParams
 from tests.conftest import QUIET
@@ -127,7 +127,10 @@ def test_signed_rule_is_validated_on_values():
         validate(state, brain.network, brain.params)
 
 
-def test_pair_brain_default_is_unchanged():
-    assert PAIR_BRAIN.weight_rule == "magnitude" and PAIR_BRAIN.noise_reference == "fixed"
-    assert PairConfig().da_delay_s == 0
+def test_one_brain_and_the_readings_of_the_one_model():
+    """One brain for every experiment (the defaults); the pairs' task latches DA, the other readings are off."""
+    assert PAIR_BRAIN == BrainParams()
+    assert PAIR_BRAIN.weight_rule == "magnitude" and PAIR_BRAIN.noise_reference == "signal"
+    assert PAIR_TASK.da_latch and PAIR_TASK.repeat_dance_s is None and PAIR_TASK.repeat_crash_s is None
+    assert PairConfig().da_delay_s == 0 and PairConfig().crash_stall_s == 0
     assert not TaskParams().repeat_crash_until_apart and not TaskParams().da_latch

@@ -66,6 +66,21 @@ def test_every_summary_of_every_experiment_matches_its_schema(run_folders):
             pytest.fail(f"{path}: {exc}")
 
 
+def _brains(summary):
+    """The brain configuration a summary records, if it records one (a sweep's is in its conditions' folders)."""
+    brain = summary.get("config", {}).get("brain")
+    return [] if brain is None else [brain]
+
+
+def test_every_experiment_records_the_one_brain(run_folders):
+    """One model (issue 13): the vat, pairs, chains, long chains, emergence and populations run on one brain."""
+    found = summaries(run_folders)
+    recorded = {(s["experiment"], json.dumps(b, sort_keys=True)) for s in found.values() for b in _brains(s)}
+    experiments = {e for e, _ in recorded}
+    assert {"vat", "pair", "chain", "long-chain", "emergence", "diagnose emergence", "population"} <= experiments
+    assert len({b for _, b in recorded}) == 1, sorted(recorded)
+
+
 def _one(found, experiment, sweep=False):
     return copy.deepcopy(next(s for s in found.values() if s["experiment"] == experiment
                               and ("conditions" in s) == sweep))

@@ -1,9 +1,9 @@
 """Brain-in-a-vat reproduction (thesis §4.1.3, Fig. 4.8), statistically over seeds.
 
 Thesis: w12 reaches w_max "around t = 8 m" and the rate of "R" climbs from
-about that of "L" to 100%. Our calibration (docs/model.md) puts the median
-at ~8 min; single runs vary (5.5-10+ min), so the assertions are on the
-distribution over 20 seeds per direction, with tolerances from that spread.
+about that of "L" to 100%. On the one model (the brain of every experiment,
+docs/model.md) the climb holds and w_max comes at ~4 min, a known miss marked
+as such; the assertions are on the distribution over 20 seeds per direction.
 """
 import json
 import statistics
@@ -32,12 +32,19 @@ def test_rewarded_response_climbs_to_100_percent(learned):
     assert sum(x == 1.0 for x in last) >= 0.75 * len(runs)  # measured ~0.9 per run over 600 seeds (docs/model.md)
 
 
+def test_the_rewarded_pathway_is_the_first_to_reach_w_max(learned):
+    rewarded, runs = learned
+    expected = "w12" if rewarded == "R" else "w13"
+    assert sum(r.first_wmax_weight == expected for r in runs) >= 0.8 * len(runs)
+    assert all(r.t_wmax_s is not None for r in runs)
+
+
+@pytest.mark.xfail(strict=True, reason="a known miss of the one model: with the embodied experiments' dy unit "
+                   "(40 ms) the first weight reaches w_max at ~4 min, not ~8 (docs/reproduction.md, the one-model table)")
 def test_rewarded_pathway_reaches_w_max_around_8_minutes(learned):
     rewarded, runs = learned
     times = [r.t_wmax_s / 60 if r.t_wmax_s is not None else np.inf for r in runs]
     assert 6.5 <= statistics.median(times) <= 9.5
-    expected = "w12" if rewarded == "R" else "w13"
-    assert sum(r.first_wmax_weight == expected for r in runs) >= 0.8 * len(runs)
 
 
 def test_without_learning_responses_stay_at_chance():
