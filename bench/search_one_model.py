@@ -417,8 +417,10 @@ def main() -> None:
             parser.error(f"--enqueue {text!r}: not a JSON object of parameters")
     name, suggest = SPACES[args.space]
     storage = JournalStorage(JournalFileBackend(args.journal))
-    study = optuna.create_study(study_name=args.study or name, storage=storage, direction="maximize",
-                                load_if_exists=True)
+    try:          # loading does not write to the journal; create_study(load_if_exists=True) appends a record each time
+        study = optuna.load_study(study_name=args.study or name, storage=storage)
+    except KeyError:
+        study = optuna.create_study(study_name=args.study or name, storage=storage, direction="maximize")
     # the sampler's random state is not stored: offset its seed by the trials so far, or a continued study
     # would draw its first trials again
     study.sampler = optuna.samplers.TPESampler(seed=args.sampler_seed + len(study.trials), multivariate=True,
