@@ -126,8 +126,29 @@ def _suggest_window_crash_start(trial, o: dict, max_window_s: float, max_separat
     return o
 
 
+def suggest_v3(trial) -> dict:
+    """v2 with the thesis's SNR of 10 dB kept (§4.1.1: "SNR = 10dB"): what is open is the reference the SNR is
+    measured against, a fixed power (MATLAB awgn's 0 dBW is 1) or each node's input signal; the objective adds
+    Fig. 5.4's chain terms (study "one-model-v3"; docs/model.md, "One model")."""
+    o = {"brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0, "brain.snr_db": 10.0}
+    ref = trial.suggest_categorical("noise_reference", ["fixed", "signal"])
+    o["brain.noise_reference"] = ref
+    if ref == "fixed":
+        o["brain.noise_reference_power"] = trial.suggest_float("noise_reference_power", 0.05, 5.0, log=True)
+    o["brain.dy_time_unit_s"] = trial.suggest_float("dy_time_unit_s", 0.02, 0.06)
+    reward = trial.suggest_categorical("reward", ["every 0.1 s", "latched"])
+    o["task.repeat_dance_s"] = 0.1 if reward == "every 0.1 s" else None
+    o["task.da_latch"] = reward == "latched"
+    o["pair.da_delay_s"] = trial.suggest_categorical("da_delay_s", [0.0, 1.0])
+    return _suggest_window_crash_start(trial, o, max_window_s=2.0, max_separation_m=0.5)
+
+
 V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
-SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2)}
+SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2), "v3": ("one-model-v3", suggest_v3)}
+SCORES_CHAINS = {"v3"}        # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
+# v3 starts from the one model (v2's trial 6), measured again with its chain terms
+V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latched", "da_delay_s": 0.0,
+            "dance_window_s": 0.6, "crash": "once", "start_separation": 0.25}
 
 
 # ---- log-likelihoods of the thesis's figures ----------------------------------------------------------
@@ -308,7 +329,7 @@ def constraints(mechanism: dict) -> dict:
             "ratio in band > half the time": 0.5 - (band if band is not None else 0.0)}
 
 
-def objective(trial, scale: float, suggest=suggest_v1, screen: Screen | None = None) -> float:
+def objective(trial, scale: float, suggest=suggest_v1, screen: Screen | None = None, chains: bool = False) -> float:
     import optuna
 
     overrides = suggest(trial)
@@ -329,10 +350,13 @@ def objective(trial, scale: float, suggest=suggest_v1, screen: Screen | None = N
         for key in constraints({"crash_to_dance": None, "band": None}):
             trial.set_constraint(key, 1.0)
         raise optuna.TrialPruned(stop.reason) from None
+    if chains:
+        result["chains"] = measure_chains(overrides)
+        result["ll_total_with_chains"] = result["ll_total"] + sum(result["chains"]["ll"].values())
     trial.set_user_attr("result", json.loads(json.dumps(result, default=float)))
     for key, value in constraints(result["mechanism"]).items():
         trial.set_constraint(key, value)
-    return result["ll_total"]
+    return result["ll_total_with_chains"] if chains else result["ll_total"]
 
 
 def copy_measured(study, source, numbers, suggest) -> None:
@@ -392,7 +416,8 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=10, help="trials to add to the study (default 10)")
     parser.add_argument("--journal", default=str(Path(__file__).with_name("one_model_study.jsonl")))
     parser.add_argument("--space", choices=sorted(SPACES), default="v1",
-                        help="v1: every reading (study one-model); v2: the space narrowed by v1 (study one-model-v2)")
+                        help="v1: every reading (study one-model); v2: the space narrowed by v1 (study one-model-v2); "
+                             "v3: v2 at the thesis's 10 dB, chain terms in the objective (study one-model-v3)")
     parser.add_argument("--study", help="study name (default: the space's)")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the per-trial sample sizes")
     parser.add_argument("--sampler-seed", type=int, default=13)
@@ -425,7 +450,9 @@ def main() -> None:
     # would draw its first trials again
     study.sampler = optuna.samplers.TPESampler(seed=args.sampler_seed + len(study.trials), multivariate=True,
                                                n_startup_trials=8)
-    screen = Screen() if args.space == "v2" and not args.no_screen else None
+    screen = Screen() if args.space in ("v2", "v3") and not args.no_screen else None
+    if args.space == "v3" and not study.trials:
+        study.enqueue_trial(V3_START)
     if args.space == "v1" and not study.trials:
         # the pair constants as they are, so every later trial is compared with today's model; and the same
         # with DA latched, the one reading alone that met the mechanism and still discovered (docs/reproduction.md)
@@ -454,7 +481,8 @@ def main() -> None:
             study.stop()
 
     if args.trials:
-        study.optimize(lambda t: objective(t, args.scale, suggest, screen), n_trials=args.trials,
+        study.optimize(lambda t: objective(t, args.scale, suggest, screen, args.space in SCORES_CHAINS),
+                       n_trials=args.trials,
                        callbacks=[stop_file])
     if args.table:
         print(table(study))

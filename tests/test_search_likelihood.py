@@ -118,3 +118,18 @@ def test_a_screened_trial_is_pruned_with_what_it_measured_and_ranked_infeasible(
     assert trial.intermediate_values[0] == pytest.approx(search.ll_vat(2, 10, [3.0] * 10))
     assert all(v > 0 for v in trial.constraints.values()) and len(trial.constraints) == 2
     assert "screened: vat 2/10" in search.table(study)
+
+
+def test_v3_space_keeps_the_thesis_10_db_and_starts_from_the_one_model():
+    optuna = pytest.importorskip("optuna")
+    overrides = search.suggest_v3(optuna.trial.FixedTrial(search.V3_START))
+    assert overrides["brain.snr_db"] == 10.0 and overrides["brain.noise_reference"] == "signal"
+    _, brain, _ = search.build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
+    config = search.pair_config(overrides, t_learn_s=60.0)
+    from chains.pair import PAIR_TASK, PairConfig
+    from controller.params import BrainParams
+    assert brain == BrainParams() and config.task == PAIR_TASK       # the start is the one model itself
+    assert config.start_separation == PairConfig().start_separation
+    fixed = search.suggest_v3(optuna.trial.FixedTrial({**search.V3_START, "noise_reference": "fixed",
+                                                       "noise_reference_power": 2.0}))
+    assert fixed["brain.snr_db"] == 10.0 and fixed["brain.noise_reference_power"] == 2.0
