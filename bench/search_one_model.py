@@ -23,13 +23,15 @@ thesis's own sample sizes, on the search seeds below (never the reported seed se
 - the mechanism of §6.1.2 as Optuna constraints (chains/diagnose.py on the naive pairs): crash decrease at
   least a third of the dance increase, weight ratio in [0.8, 1.25] more than half the pre-discovery time.
 
-The chain terms (Fig. 5.4's 4/10 failed 12-minute chains, Table 5.1) are not in the objective yet: a chain
-programme costs ~10x a trial. The study lives in a text journal (JSON lines) so later sessions continue it.
+The chain terms (Fig. 5.4's failed chains: search_one_model.ll_chains) cost about two trials; v3's objective
+has them, v1's and v2's do not. The study lives in a text journal (JSON lines) so later sessions continue it.
 
-Two spaces, one study each in the same journal: "v1" (study "one-model", every reading) and "v2" (study
-"one-model-v2", narrowed by v1's 35 trials: suggest_v2). v2 starts from v1's trials 0 and 1, copied with their
-measurements, and screens: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a trial far off
-either (Screen) is pruned with what it measured.
+Three spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
+"one-model-v2", narrowed by v1's 35 trials: suggest_v2) and "v3" (study "one-model-v3": v2 at the thesis's 10 dB,
+with Fig. 5.4's chain terms in the objective, from the one model). v2 starts from v1's trials 0 and 1, copied
+with their measurements; v2 and v3 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
+trial far off either (Screen) is pruned with what it measured. `--chains TRIALS` adds the chain terms to chosen
+trials of a study afterwards.
 """
 from __future__ import annotations
 
