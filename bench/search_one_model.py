@@ -107,6 +107,12 @@ def suggest_v2(trial) -> dict:
         o["brain.snr_db"] = trial.suggest_float("snr_db_signal", 5.0, 20.0)
     else:
         o["brain.snr_db"] = trial.suggest_float("snr_db_input", 18.0, 35.0)
+    return _suggest_v2_rest(trial, o)
+
+
+def _suggest_v2_rest(trial, o: dict) -> dict:
+    """What v2 and v3 draw beyond the noise: the dy unit, the reward (every tick or latched), its delay, and the
+    window, crash and start."""
     o["brain.dy_time_unit_s"] = trial.suggest_float("dy_time_unit_s", 0.02, 0.06)
     reward = trial.suggest_categorical("reward", ["every 0.1 s", "latched"])
     o["task.repeat_dance_s"] = 0.1 if reward == "every 0.1 s" else None
@@ -137,12 +143,7 @@ def suggest_v3(trial) -> dict:
     o["brain.noise_reference"] = ref
     if ref == "fixed":
         o["brain.noise_reference_power"] = trial.suggest_float("noise_reference_power", 0.05, 5.0, log=True)
-    o["brain.dy_time_unit_s"] = trial.suggest_float("dy_time_unit_s", 0.02, 0.06)
-    reward = trial.suggest_categorical("reward", ["every 0.1 s", "latched"])
-    o["task.repeat_dance_s"] = 0.1 if reward == "every 0.1 s" else None
-    o["task.da_latch"] = reward == "latched"
-    o["pair.da_delay_s"] = trial.suggest_categorical("da_delay_s", [0.0, 1.0])
-    return _suggest_window_crash_start(trial, o, max_window_s=2.0, max_separation_m=0.5)
+    return _suggest_v2_rest(trial, o)
 
 
 V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
