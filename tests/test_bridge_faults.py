@@ -76,6 +76,7 @@ def test_a_stuck_controller_is_stopped_by_the_watchdog_in_time():
 
 def test_a_pause_longer_than_the_retries_is_a_link_error_then_the_link_works_again():
     emu = Epuck1Emulator(seed=24)
+    emu.world.proximity(0)    # compiled here: in a fresh clone the first read after the pause waited for numba
     try:
         with HardwareBackend([emu.port], timeout=0.15, watchdog_s=None, quiet_s=0.1) as b:
             emu.pause(1.5)
