@@ -107,10 +107,17 @@ def main() -> None:
         import optuna
         from optuna.storages.journal import JournalFileBackend, JournalStorage
         study = optuna.load_study(study_name="one-model-v2", storage=JournalStorage(JournalFileBackend(args.journal)))
+        if not 0 <= args.trial < len(study.trials) or "overrides" not in study.trials[args.trial].user_attrs:
+            parser.error(f"--trial {args.trial}: not a trial of one-model-v2 (it has {len(study.trials)})")
         overrides = study.trials[args.trial].user_attrs["overrides"]
+    if args.thesis and not (args.thesis / "summary.json").is_file():
+        parser.error(f"--thesis {args.thesis}: not a finished `run thesis` folder (no summary.json)")
     if args.result:
-        earlier = json.loads(args.result.read_text())
-        overrides, result = earlier["overrides"], earlier["result"]
+        try:
+            earlier = json.loads(args.result.read_text())
+            overrides, result = earlier["overrides"], earlier["result"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            parser.error(f"--result {args.result}: not a table JSON written by --json ({exc!r})")
     else:
         result = evaluate(overrides, seeds=HELD_OUT, sizes=SIZES)
     rows = rows_of(result) + (chain_terms(args.thesis) if args.thesis else [])

@@ -490,7 +490,22 @@ def main() -> None:
     if args.table:
         print(table(study))
     if args.chains:
-        print(chain_table(study, [int(x) for x in args.chains.split(",")], Path(args.chains_file)))
+        print(chain_table(study, chain_trials(parser, study, args.chains), Path(args.chains_file)))
+
+
+def chain_trials(parser, study, text: str) -> list[int]:
+    """--chains' trial numbers, each a measured trial of the study; anything else ends in one parser error line."""
+    numbers = []
+    for item in text.split(","):
+        try:
+            number = int(item)
+        except ValueError:
+            parser.error(f"--chains {text!r}: {item!r} is not a trial number")
+        if not 0 <= number < len(study.trials) or study.trials[number].value is None:
+            parser.error(f"--chains: trial {number} of {study.study_name} is not a measured trial "
+                         f"(the study has {len(study.trials)}; screened ones have no objective)")
+        numbers.append(number)
+    return numbers
 
 
 def chain_table(study, numbers: list[int], path: Path) -> str:

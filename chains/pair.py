@@ -24,7 +24,7 @@ from .inprocess_rig import Delivery, EpisodeRecording, InProcessRig  # noqa: F40
 from .observer import TaskParams
 from .rig import TICK_S, Finals, Layout, Rig, RunInterrupted, episode_ends, run_episodes
 
-# The one model (docs/model.md, "One model"; chosen by the rule of docs/model.md, "One model"): the
+# The one model (docs/model.md, "One model", where the rule that chose it is): the
 # reward server judges a dance over a 0.6 s window and its DA, latched, is delivered every tick until the
 # next judgement or the interaction's end; the brain is the vat's (controller/params.py defaults).
 PAIR_TASK = TaskParams(repeat_dance_s=None, da_latch=True, dance_window_s=0.6, dance_bearing_deg=20.0,
