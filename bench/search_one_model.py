@@ -110,15 +110,15 @@ def suggest_v2(trial) -> dict:
     return _suggest_v2_rest(trial, o)
 
 
-def _suggest_v2_rest(trial, o: dict) -> dict:
-    """What v2 and v3 draw beyond the noise: the dy unit, the reward (every tick or latched), its delay, and the
-    window, crash and start."""
+def _suggest_v2_rest(trial, o: dict, max_window_s: float = 2.0, max_separation_m: float = 0.5) -> dict:
+    """What v2, v3 and v4 draw beyond the noise: the dy unit, the reward (every tick or latched), its delay, and
+    the window, crash and start."""
     o["brain.dy_time_unit_s"] = trial.suggest_float("dy_time_unit_s", 0.02, 0.06)
     reward = trial.suggest_categorical("reward", ["every 0.1 s", "latched"])
     o["task.repeat_dance_s"] = 0.1 if reward == "every 0.1 s" else None
     o["task.da_latch"] = reward == "latched"
     o["pair.da_delay_s"] = trial.suggest_categorical("da_delay_s", [0.0, 1.0])
-    return _suggest_window_crash_start(trial, o, max_window_s=2.0, max_separation_m=0.5)
+    return _suggest_window_crash_start(trial, o, max_window_s, max_separation_m)
 
 
 def _suggest_window_crash_start(trial, o: dict, max_window_s: float, max_separation_m: float) -> dict:
@@ -146,9 +146,25 @@ def suggest_v3(trial) -> dict:
     return _suggest_v2_rest(trial, o)
 
 
+def suggest_v4(trial) -> dict:
+    """v3 with the freeze of §4.1.1 read literally: only a weight holding the maximum value w_max (an excitatory
+    one at +10) stops the others increasing; an inhibitory weight is clipped at -w_max but does not freeze the
+    network (the thesis's examples reach w_max on a pathway weight: w12 at 8 min, w13 at 11, w_L "after around 20
+    minutes"; study "one-model-v4"; docs/model.md, decision 4). Start separation up to 0.6 m and dance windows up
+    to 3 s (the readings that slow a naive pair's first meetings and dances)."""
+    o = {"brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0, "brain.snr_db": 10.0,
+         "brain.freeze_on": "excitatory"}
+    ref = trial.suggest_categorical("noise_reference", ["fixed", "signal"])
+    o["brain.noise_reference"] = ref
+    if ref == "fixed":
+        o["brain.noise_reference_power"] = trial.suggest_float("noise_reference_power", 0.05, 5.0, log=True)
+    return _suggest_v2_rest(trial, o, max_window_s=3.0, max_separation_m=0.6)
+
+
 V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
-SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2), "v3": ("one-model-v3", suggest_v3)}
-SCORES_CHAINS = {"v3"}        # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
+SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2), "v3": ("one-model-v3", suggest_v3),
+          "v4": ("one-model-v4", suggest_v4)}
+SCORES_CHAINS = {"v3", "v4"}        # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
 # v3 starts from the one model (v2's trial 6), measured again with its chain terms
 V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latched", "da_delay_s": 0.0,
             "dance_window_s": 0.6, "crash": "once", "start_separation": 0.25}
@@ -420,7 +436,8 @@ def main() -> None:
     parser.add_argument("--journal", default=str(Path(__file__).with_name("one_model_study.jsonl")))
     parser.add_argument("--space", choices=sorted(SPACES), default="v1",
                         help="v1: every reading (study one-model); v2: the space narrowed by v1 (study one-model-v2); "
-                             "v3: v2 at the thesis's 10 dB, chain terms in the objective (study one-model-v3)")
+                             "v3: v2 at the thesis's 10 dB, chain terms in the objective (study one-model-v3); v4: v3 "
+                             "with the freeze on an excitatory weight at w_max only (study one-model-v4)")
     parser.add_argument("--study", help="study name (default: the space's)")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the per-trial sample sizes")
     parser.add_argument("--sampler-seed", type=int, default=13)
@@ -453,8 +470,8 @@ def main() -> None:
     # would draw its first trials again
     study.sampler = optuna.samplers.TPESampler(seed=args.sampler_seed + len(study.trials), multivariate=True,
                                                n_startup_trials=8)
-    screen = Screen() if args.space in ("v2", "v3") and not args.no_screen else None
-    if args.space == "v3" and not study.trials:
+    screen = Screen() if args.space in ("v2", "v3", "v4") and not args.no_screen else None
+    if args.space in ("v3", "v4") and not study.trials:
         study.enqueue_trial(V3_START)
     if args.space == "v1" and not study.trials:
         # the pair constants as they are, so every later trial is compared with today's model; and the same

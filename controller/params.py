@@ -13,6 +13,7 @@ from dataclasses import dataclass
 DA_SHAPES = ("tick", "impulse")
 NOISE_REFERENCES = ("signal", "fixed", "input")
 WEIGHT_RULES = ("magnitude", "signed")
+FREEZE_ON = ("any", "excitatory")
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,10 @@ class BrainParams:
     # Eq. 4.6 on each weight's magnitude within [|w_init|, w_max] (inhibitory weights grow more inhibitory), or
     # "signed": on its value within [w_init, w_max] (reward moves an inhibitory weight towards 0 and beyond)
     weight_rule: str = "magnitude"
+    # the freeze of §4.1.1 ("while any of the weights hold this maximum value, all weights in the network stop
+    # increasing"): "any" weight at |w| = w_max, or only an "excitatory" one holding +w_max (an inhibitory weight
+    # at -w_max is clipped there but does not stop the others); docs/model.md, decision 4
+    freeze_on: str = "any"
     # Output control (Eq. 4.2)
     theta_out: float = 0.3
     theta_diff: float = 1.1
@@ -64,6 +69,8 @@ class BrainParams:
                              f"got {self.noise_reference!r}")
         if self.weight_rule not in WEIGHT_RULES:
             raise ValueError(f"BrainParams.weight_rule must be one of {WEIGHT_RULES}, got {self.weight_rule!r}")
+        if self.freeze_on not in FREEZE_ON:
+            raise ValueError(f"BrainParams.freeze_on must be one of {FREEZE_ON}, got {self.freeze_on!r}")
         if self.noise_signal_weights not in ("initial", "current"):
             raise ValueError("BrainParams.noise_signal_weights must be 'initial' or 'current', "
                              f"got {self.noise_signal_weights!r}")

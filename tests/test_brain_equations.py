@@ -126,6 +126,27 @@ def test_freeze_blocks_every_increase_while_a_weight_sits_at_w_max(quiet_brain):
     assert s.w[0, 0, 2] > w13
 
 
+
+
+@pytest.mark.parametrize("freeze_on, frozen", [("any", True), ("excitatory", False)])
+def test_an_inhibitory_weight_at_w_max_freezes_only_under_the_any_reading(quiet_brain, freeze_on, frozen):
+    # §4.1.1: "while any of the weights hold this maximum value": |w23| = w_max freezes the others under "any";
+    # under "excitatory" only a weight holding +w_max does, and w23 itself stays clipped at -w_max
+    brain = quiet_brain(steps_per_tick=1, freeze_on=freeze_on)
+    run_ticks(brain, 100)
+    s = brain.state
+    s.w[0, 1, 2] = -QUIET.w_max
+    s.w[0, 0, 2] = 4.0
+    s.c[0] = 0.0
+    s.c[0, 0, 2] = s.c[0, 1, 2] = 1.0
+    s.d[0] = 1.0
+    brain.tick(np.array([False]))
+    assert (s.w[0, 0, 2] == 4.0) == frozen
+    assert s.w[0, 1, 2] == -QUIET.w_max
+    s.w[0, 0, 1] = QUIET.w_max                 # an excitatory weight at w_max freezes under both readings
+    w13 = s.w[0, 0, 2]
+    brain.tick(np.array([False]))
+    assert s.w[0, 0, 2] == w13
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**31),
