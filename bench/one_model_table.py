@@ -34,7 +34,7 @@ from scipy import stats
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from search_one_model import CONDITIONS, THESIS_PAIRS, evaluate, ll_chains  # noqa: E402
+from search_one_model import CONDITIONS, THESIS_PAIRS, evaluate, ll_chains, trial_overrides  # noqa: E402
 from chains.thesis_values import LONG_CHAIN_EARLY, THESIS_FAILED_BY_9  # noqa: E402
 
 HELD_OUT = {"vat": 0, "pairs": 0, "emergence": 0, "conditions": 2000}
@@ -96,7 +96,8 @@ def rows_of(result: dict) -> list[tuple]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--trial", type=int, help="a trial of study one-model-v2 (default: the experiments' constants)")
+    parser.add_argument("--trial", type=int, help="a trial of --study (default: the experiments' constants)")
+    parser.add_argument("--study", default="one-model-v2", help="the study of --trial (default one-model-v2)")
     parser.add_argument("--journal", default=str(Path(__file__).with_name("one_model_study.jsonl")))
     parser.add_argument("--thesis", type=Path, help="a `run thesis` folder on the same model, for the chain terms")
     parser.add_argument("--json", type=Path, help="write the measurements here too")
@@ -106,10 +107,13 @@ def main() -> None:
     if args.trial is not None:
         import optuna
         from optuna.storages.journal import JournalFileBackend, JournalStorage
-        study = optuna.load_study(study_name="one-model-v2", storage=JournalStorage(JournalFileBackend(args.journal)))
+        try:
+            study = optuna.load_study(study_name=args.study, storage=JournalStorage(JournalFileBackend(args.journal)))
+        except KeyError:
+            parser.error(f"--study {args.study}: no such study in {args.journal}")
         if not 0 <= args.trial < len(study.trials) or "overrides" not in study.trials[args.trial].user_attrs:
-            parser.error(f"--trial {args.trial}: not a trial of one-model-v2 (it has {len(study.trials)})")
-        overrides = study.trials[args.trial].user_attrs["overrides"]
+            parser.error(f"--trial {args.trial}: not a measured trial of {args.study} (it has {len(study.trials)})")
+        overrides = trial_overrides(study.trials[args.trial])
     if args.thesis and not (args.thesis / "summary.json").is_file():
         parser.error(f"--thesis {args.thesis}: not a finished `run thesis` folder (no summary.json)")
     if args.result:

@@ -69,10 +69,20 @@ VAT_WMAX_MIN = (6.5, 9.5)                 # §4.1.3: the first weight reaches w_
 BASE_WINDOW = (0.6, 20.0, 10.0)           # PAIR_TASK's dance window (s) and its bearing / heading thresholds (deg)
 
 
+# readings journaled before BrainParams.freeze_on existed ran under its first default, the freeze on any weight;
+# v1-v3 keep it (their trials measure the same again whatever the defaults become)
+FREEZE_BEFORE_V4 = {"brain.freeze_on": "any"}
+
+
+def trial_overrides(trial) -> dict:
+    """A journaled trial's overrides, with the freeze reading it was measured under."""
+    return {**FREEZE_BEFORE_V4, **trial.user_attrs["overrides"]}
+
+
 def suggest_v1(trial) -> dict:
     """One reading of every open choice, as "group.field" overrides of the experiments' constants (study
     "one-model", the first 35 trials)."""
-    o = {}
+    o = dict(FREEZE_BEFORE_V4)
     ref = trial.suggest_categorical("noise_reference", ["fixed", "signal", "input"])
     o["brain.noise_reference"] = ref
     if ref == "fixed":
@@ -97,7 +107,7 @@ def suggest_v2(trial) -> dict:
     noise (no OU correlation), no 3 s delay (a dance's reward runs into the next episode), no once-per-interaction
     or every-0.2 s reward (nothing discovers). Noise levels are drawn where the vat can still reach 100 %: fixed
     power at the thesis's 10 dB, the input-referenced SNR from 18 dB (sigma 1.26) up."""
-    o = {"brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0}
+    o = {**FREEZE_BEFORE_V4, "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0}
     ref = trial.suggest_categorical("noise_reference", ["fixed", "signal", "input"])
     o["brain.noise_reference"] = ref
     if ref == "fixed":
@@ -138,7 +148,7 @@ def suggest_v3(trial) -> dict:
     """v2 with the thesis's SNR of 10 dB kept (§4.1.1: "SNR = 10dB"): what is open is the reference the SNR is
     measured against, a fixed power (MATLAB awgn's 0 dBW is 1) or each node's input signal; the objective adds
     Fig. 5.4's chain terms (study "one-model-v3"; docs/model.md, "One model")."""
-    o = {"brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0, "brain.snr_db": 10.0}
+    o = {**FREEZE_BEFORE_V4, "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0, "brain.snr_db": 10.0}
     ref = trial.suggest_categorical("noise_reference", ["fixed", "signal"])
     o["brain.noise_reference"] = ref
     if ref == "fixed":
@@ -391,7 +401,7 @@ def copy_measured(study, source, numbers, suggest) -> None:
         probe.enqueue_trial({k: v for k, v in t.params.items()}, skip_if_exists=False)
         trial = probe.ask()
         overrides = suggest(trial)
-        if overrides != t.user_attrs["overrides"]:
+        if overrides != trial_overrides(t):
             raise ValueError(f"trial {t.number} of {source.study_name} is not a reading of this space")
         study.add_trial(optuna.trial.create_trial(
             params=trial.params, distributions=trial.distributions, value=t.value,
@@ -534,7 +544,7 @@ def chain_table(study, numbers: list[int], path: Path) -> str:
         trial = study.trials[number]
         key = f"{study.study_name}#{number}"
         if key not in kept:
-            kept[key] = {"overrides": trial.user_attrs["overrides"], **measure_chains(trial.user_attrs["overrides"])}
+            kept[key] = {"overrides": trial_overrides(trial), **measure_chains(trial_overrides(trial))}
             path.write_text(json.dumps(kept, indent=1) + "\n")
         c = kept[key]
         ll = sum(c["ll"].values())
