@@ -411,28 +411,32 @@ def copy_measured(study, source, numbers, suggest) -> None:
 
 def table(study) -> str:
     fmt = lambda x, d=1: "-" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.{d}f}"  # noqa: E731
-    rows = ["| trial | log-lik (vat / pairs / 6.2 / 6.3) | mechanism: crash/dance, band | vat 100 %, median t_wmax "
+    rows = ["| trial | objective: log-lik (vat / pairs / 6.2 / 6.3; + chains in v3, v4) | mechanism: crash/dance, band | vat 100 %, median t_wmax "
             "| pairs 5/7/10/12 | Fig. 6.2 found, first/median/last found (min) | Fig. 6.3 found of 20 (median) "
-            "| reading |", "|---" * 8 + "|"]
-    for t in sorted(study.trials, key=lambda t: -(t.value if t.value is not None else -math.inf)):
+            "| chains failed: 1 min gen. 1; 12 / 15 / 20 min by gen. 9 (log-lik) | reading |", "|---" * 9 + "|"]
+    # measured trials by objective, then the screened ones (their value is a partial log-likelihood)
+    for t in sorted(study.trials, key=lambda t: (t.user_attrs.get("result") is None,
+                                                 -(t.value if t.value is not None else -math.inf))):
         r = t.user_attrs.get("result")
         if r is None:
             part = t.user_attrs.get("partial")
             if part is not None:
                 rows.append(f"| {t.number} | screened: {t.user_attrs['screened']} | - | {part['vat']['full']}/"
-                            f"{part['vat']['n']}, {fmt(part['vat']['median_t_wmax_min'])} | - | - | - | "
+                            f"{part['vat']['n']}, {fmt(part['vat']['median_t_wmax_min'])} | - | - | - | - | "
                             f"{', '.join(f'{k}={v:.3g}' if isinstance(v, float) else f'{k}={v}' for k, v in t.params.items())} |")
             continue
         if t.user_attrs.get("copied_from"):
             t.number = f"{t.number} (= {t.user_attrs['copied_from']})"
-        ll, m, e = r["ll"], r["mechanism"], r["fig62"]
+        ll, m, e, ch = r["ll"], r["mechanism"], r["fig62"], r.get("chains")
+        chains = "-" if ch is None else (f"{ch['failed_1m_gen1']}; {' / '.join(str(v) for v in ch['failed_by_9'].values())}"
+                                          f" ({fmt(sum(ch['ll'].values()))})")
         rows.append(
-            f"| {t.number} | {fmt(r['ll_total'])} ({fmt(ll['vat'])} / {fmt(ll['pairs'])} / {fmt(ll['fig62'])} / "
+            f"| {t.number} | {fmt(t.value)} ({fmt(ll['vat'])} / {fmt(ll['pairs'])} / {fmt(ll['fig62'])} / "
             f"{fmt(ll['fig63'])}) | {fmt(m['crash_to_dance'], 3)}, {fmt(m['band'], 2)} | {r['vat']['full']}/{r['vat']['n']}, "
             f"{fmt(r['vat']['median_t_wmax_min'])} "
             f"| {' / '.join(fmt(r['pairs'][k], 2) for k in sorted(r['pairs'], key=float))} "
             f"| {e['found']}/{e['n']}, {fmt(e['first'])}/{fmt(e['median'])}/{fmt(e['last'])} "
-            f"| {', '.join('%d (%s)' % (c['found'], fmt(c['median'])) for c in r['fig63'])} "
+            f"| {', '.join('%d (%s)' % (c['found'], fmt(c['median'])) for c in r['fig63'])} | {chains} "
             f"| {', '.join(f'{k}={v:.3g}' if isinstance(v, float) else f'{k}={v}' for k, v in t.params.items())} |")
     return "\n".join(rows)
 
