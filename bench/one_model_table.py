@@ -4,6 +4,7 @@
     python bench/one_model_table.py --trial 16 --thesis DIR                      # a trial of study one-model-v2
     python bench/one_model_table.py --thesis DIR --json table.json               # also the numbers, as JSON
     python bench/one_model_table.py --result table.json --thesis DIR             # the table again, not re-measured
+    python bench/one_model_table.py --result new.json --beside "earlier=old.json"  # with other tables' columns
 
 The vat, isolated pairs, Fig. 6.2 and Fig. 6.3 terms are bench/search_one_model.py's objective (the same
 functions), measured on the reported seed sets instead of the search seeds: vats 0-19, isolated pairs 0-49 (the
@@ -102,7 +103,19 @@ def main() -> None:
     parser.add_argument("--thesis", type=Path, help="a `run thesis` folder on the same model, for the chain terms")
     parser.add_argument("--json", type=Path, help="write the measurements here too")
     parser.add_argument("--result", type=Path, help="the measurements of an earlier --json instead of measuring again")
+    parser.add_argument("--beside", action="append", default=[], metavar="LABEL=JSON",
+                        help="another table's --json, printed as two more columns (ours, log-likelihood); repeatable")
     args = parser.parse_args()
+    beside = []
+    for item in args.beside:
+        label, sep, path = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError("not LABEL=JSON")
+            earlier = json.loads(Path(path).read_text())
+            beside.append((label, {r[0]: r for r in earlier["rows"]}, earlier["joint"]))
+        except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+            parser.error(f"--beside {item!r}: not LABEL=a table JSON written by --json ({exc!r})")
     overrides = {}
     if args.trial is not None:
         import optuna
@@ -126,10 +139,12 @@ def main() -> None:
         result = evaluate(overrides, seeds=HELD_OUT, sizes=SIZES)
     rows = rows_of(result) + (chain_terms(args.thesis) if args.thesis else [])
     total = sum(r[3] for r in rows if r[3] is not None)
-    print("| figure | thesis | ours (held-out seeds) | log-likelihood |\n|---|---|---|---|")
+    head = "".join(f" {label} | log-lik |" for label, _, _ in beside)
+    print(f"| figure | thesis | ours (held-out seeds) | log-likelihood |{head}\n|---|---|---|---|" + "---|---|" * len(beside))
     for figure, thesis, ours, ll in rows:
-        print(f"| {figure} | {thesis} | {ours} | {fmt(ll)} |")
-    print(f"| **joint** | | | **{total:.1f}** |")
+        other = "".join(f" {b[figure][2]} | {fmt(b[figure][3])} |" if figure in b else " – | – |" for _, b, _ in beside)
+        print(f"| {figure} | {thesis} | {ours} | {fmt(ll)} |{other}")
+    print(f"| **joint** | | | **{total:.1f}** |" + "".join(f" | **{joint:.1f}** |" for _, _, joint in beside))
     if args.json:
         args.json.write_text(json.dumps({"overrides": overrides, "result": result, "rows": rows, "joint": total},
                                         indent=1, default=float))

@@ -175,9 +175,13 @@ V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, 
 SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2), "v3": ("one-model-v3", suggest_v3),
           "v4": ("one-model-v4", suggest_v4)}
 SCORES_CHAINS = {"v3", "v4"}        # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
-# v3 starts from the one model (v2's trial 6), measured again with its chain terms
+# v3 starts from the first one model (v2's trial 6), measured again with its chain terms; so does v4, with the
+# excitatory freeze
 V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latched", "da_delay_s": 0.0,
             "dance_window_s": 0.6, "crash": "once", "start_separation": 0.25}
+# the one model: v4's trial 71 chosen by the rule of docs/model.md ("One model"), T_dy and start rounded (trial 100)
+ONE_MODEL = {"noise_reference": "signal", "dy_time_unit_s": 0.0325, "reward": "latched", "da_delay_s": 0.0,
+             "dance_window_s": 0.6, "crash": "once", "start_separation": 0.385}
 
 
 # ---- log-likelihoods of the thesis's figures ----------------------------------------------------------

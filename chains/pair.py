@@ -38,7 +38,7 @@ class PairConfig:
     t_reset_s: float = 15.0
     learning: bool = True
     arena_size: tuple = (2.0, 2.0)       # m; large enough that walls are rarely met within an episode
-    start_separation: float = 0.25       # m between the robots' centres at each reset (gap 18 cm > IR range)
+    start_separation: float = 0.385      # m between the robots' centres at each reset (the one model; gap 31 cm)
     success_window: int = 10             # success = rolling mean of the last 10 responses
     final_window_s: float = 120.0        # final success = mean success over the last 2 minutes
     task: TaskParams = PAIR_TASK

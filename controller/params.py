@@ -36,7 +36,7 @@ class BrainParams:
     noise_signal_weights: str = "initial"
     noise_correlation_s: float = 0.0  # 0: a fresh draw every tick; > 0: Ornstein-Uhlenbeck with this correlation time
     # Tag & reward (Eqs. 4.3-4.6)
-    dy_time_unit_s: float = 0.04     # dy in CA is the rate of change per this many seconds (h = per-step change)
+    dy_time_unit_s: float = 0.0325   # dy in CA is the rate of change per this many seconds (h = per-step change)
     tau_c: float = 2.0              # eligibility-tag time constant, s
     tau_d: float = 0.2              # dopamine time constant, s
     w_max: float = 10.0             # weight magnitude ceiling
@@ -48,7 +48,7 @@ class BrainParams:
     # the freeze of §4.1.1 ("while any of the weights hold this maximum value, all weights in the network stop
     # increasing"): "any" weight at |w| = w_max, or only an "excitatory" one holding +w_max (an inhibitory weight
     # at -w_max is clipped there but does not stop the others); docs/model.md, decision 4
-    freeze_on: str = "any"
+    freeze_on: str = "excitatory"
     # Output control (Eq. 4.2)
     theta_out: float = 0.3
     theta_diff: float = 1.1

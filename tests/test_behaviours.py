@@ -79,9 +79,16 @@ def expert_pairs():
 @pytest.mark.parametrize("combo", [("R", "R"), ("L", "L"), ("R", "L"), ("L", "R")])
 def test_expert_pairs_dance_when_alike_and_crash_when_opposite(expert_pairs, combo):
     expected, verdicts = expert_pairs[combo]
-    first = [v[0] if v else None for v in verdicts]
-    rate = sum(x == expected for x in first) / len(first)
-    assert rate >= 0.95, (combo, first)
+    # the robots start 0.385 m apart: some 15 s episodes end before they meet (§4.2.1: a reset "usually"
+    # leads to an episode); every pair that meets must end judged by the directions alone. (Met at an
+    # angle, opposite experts can look like a dance for the 0.6 s window before they crash: the episode's
+    # last verdict is the crash; docs/task.md, "Oblique meetings".)
+    last = [v[-1] for v in verdicts if v]
+    assert len(last) >= 0.6 * len(verdicts), (combo, verdicts)
+    rate = sum(x == expected for x in last) / len(last)
+    assert rate >= 0.95, (combo, last)
+    if expected == "dance":
+        assert all(v == ["dance"] for v in verdicts if v)           # alike experts are never judged to crash
 
 
 def test_crash_stall_probe_halts_a_crashed_pair_and_keeps_punishing(tmp_path):

@@ -120,15 +120,27 @@ def test_a_screened_trial_is_pruned_with_what_it_measured_and_ranked_infeasible(
     assert "screened: vat 2/10" in search.table(study)
 
 
-def test_v3_space_keeps_the_thesis_10_db_and_starts_from_the_one_model():
+def test_v3_space_keeps_the_thesis_10_db_and_starts_from_the_first_one_model():
     optuna = pytest.importorskip("optuna")
     overrides = search.suggest_v3(optuna.trial.FixedTrial(search.V3_START))
     assert overrides["brain.snr_db"] == 10.0 and overrides["brain.noise_reference"] == "signal"
     _, brain, _ = search.build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
     config = search.pair_config(overrides, t_learn_s=60.0)
+    from chains.pair import PAIR_TASK
+    from controller.params import BrainParams
+    # the first one model: the freeze on any weight, T_dy 40 ms, the robots 0.25 m apart
+    assert brain == BrainParams(freeze_on="any", dy_time_unit_s=0.04) and config.task == PAIR_TASK
+    assert config.start_separation == 0.25
+
+
+def test_the_one_model_is_a_reading_of_v4():
+    optuna = pytest.importorskip("optuna")
+    overrides = search.suggest_v4(optuna.trial.FixedTrial(search.ONE_MODEL))
+    _, brain, _ = search.build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
+    config = search.pair_config(overrides, t_learn_s=60.0)
     from chains.pair import PAIR_TASK, PairConfig
     from controller.params import BrainParams
-    assert brain == BrainParams() and config.task == PAIR_TASK       # the start is the one model itself
+    assert brain == BrainParams() and brain.freeze_on == "excitatory" and config.task == PAIR_TASK
     assert config.start_separation == PairConfig().start_separation
     fixed = search.suggest_v3(optuna.trial.FixedTrial({**search.V3_START, "noise_reference": "fixed",
                                                        "noise_reference_power": 2.0}))
