@@ -1,13 +1,13 @@
-"""Fig. 6.3, paired: does stronger punishment slow emergence, pair by pair?
+"""Fig. 6.3, paired: do stronger punishment and lower reward slow emergence, pair by pair?
 
     python bench/punishment_paired.py --pairs 100 --seed 2000 --workers 2
 
 Every reward condition runs the same seeds, so pair k of one condition and pair k of another start
 from the same world, the same agents and the same noise keys. For two conditions that differ only in
-DA_p, each seed gives one comparison: discovered later (at 80%, the Fig. 6.3 rule) under the
-stronger punishment, earlier, or at the same episode end (a pair that never discovers counts as
-later than any that does). Printed: medians per condition and, for each punishment step, the
-counts later / earlier / tied with a two-sided sign-test p value.
+DA_p (or only in DA_r), each seed gives one comparison: discovered later (at 80%, the Fig. 6.3 rule) under
+the stronger punishment (the lower reward), earlier, or at the same episode end (a pair that never discovers
+counts as later than any that does). Printed: medians per condition and, for each punishment and reward step,
+the counts later / earlier / tied with a two-sided sign-test p value.
 """
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ from chains.stats import sign_test  # noqa: E402
 CONDITIONS = [(1.0, 0.0), (1.0, -0.5), (1.0, -1.0), (1.0, -2.0), (0.5, -0.5), (0.5, -1.0)]
 STEPS = [((1.0, 0.0), (1.0, -0.5)), ((1.0, -0.5), (1.0, -1.0)), ((1.0, -1.0), (1.0, -2.0)),
          ((1.0, 0.0), (1.0, -2.0)), ((0.5, -0.5), (0.5, -1.0))]
+REWARD_STEPS = [((1.0, -0.5), (0.5, -0.5)), ((1.0, -1.0), (0.5, -1.0))]    # Fig. 6.3's "lower reward" orderings
 
 
 def discovery_times(condition, seeds) -> list[float]:
@@ -51,8 +52,9 @@ def main() -> None:
         med = statistics.median(t)
         print(f"| {c[0]:g}, {c[1]:g} | {sum(math.isfinite(x) for x in t)}/{len(t)} | "
               f"{'> 60' if math.isinf(med) else f'{med / 60:.1f}'} |")
-    print("\n| weaker → stronger punishment | later | earlier | same episode | sign test p |\n|---|---|---|---|---|")
-    for weak, strong in STEPS:
+    print("\n| weaker → stronger punishment, or higher → lower reward | later | earlier | same episode | sign test p |"
+          "\n|---|---|---|---|---|")
+    for weak, strong in STEPS + REWARD_STEPS:
         pairs = list(zip(times[weak], times[strong]))
         later = sum(b > a for a, b in pairs)
         earlier = sum(b < a for a, b in pairs)
