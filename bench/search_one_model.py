@@ -23,13 +23,16 @@ thesis's own sample sizes, on the search seeds below (never the reported seed se
 - the mechanism of §6.1.2 as Optuna constraints (chains/diagnose.py on the naive pairs): crash decrease at
   least a third of the dance increase, weight ratio in [0.8, 1.25] more than half the pre-discovery time.
 
-The chain terms (Fig. 5.4's failed chains: search_one_model.ll_chains) cost about two trials; v3's objective
-has them, v1's and v2's do not. The study lives in a text journal (JSON lines) so later sessions continue it.
+The chain terms (Fig. 5.4's failed chains: search_one_model.ll_chains) cost about two trials; v3's and v4's
+objectives have them, v1's and v2's do not. The study lives in a text journal (JSON lines) so later sessions
+continue it.
 
-Three spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
-"one-model-v2", narrowed by v1's 35 trials: suggest_v2) and "v3" (study "one-model-v3": v2 at the thesis's 10 dB,
-with Fig. 5.4's chain terms in the objective, from the one model). v2 starts from v1's trials 0 and 1, copied
-with their measurements; v2 and v3 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
+Four spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
+"one-model-v2", narrowed by v1's 35 trials: suggest_v2), "v3" (study "one-model-v3": v2 at the thesis's 10 dB,
+with Fig. 5.4's chain terms in the objective, from the first one model) and "v4" (study "one-model-v4": v3 with
+the freeze on an excitatory weight only; its trial 71 is the one model). v1-v3 keep the freeze on any weight,
+the reading they were measured under. v2 starts from v1's trials 0 and 1, copied with their measurements; v2-v4
+screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
 trial far off either (Screen) is pruned with what it measured. `--chains TRIALS` adds the chain terms to chosen
 trials of a study afterwards.
 """
@@ -144,16 +147,23 @@ def _suggest_window_crash_start(trial, o: dict, max_window_s: float, max_separat
     return o
 
 
-def suggest_v3(trial) -> dict:
-    """v2 with the thesis's SNR of 10 dB kept (§4.1.1: "SNR = 10dB"): what is open is the reference the SNR is
-    measured against, a fixed power (MATLAB awgn's 0 dBW is 1) or each node's input signal; the objective adds
-    Fig. 5.4's chain terms (study "one-model-v3"; docs/model.md, "One model")."""
-    o = {**FREEZE_BEFORE_V4, "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0, "brain.snr_db": 10.0}
+def _suggest_10db(trial, freeze_on: str, max_window_s: float, max_separation_m: float) -> dict:
+    """v3's and v4's reading: the thesis's SNR of 10 dB against a fixed power or each node's input signal, then
+    _suggest_v2_rest."""
+    o = {"brain.freeze_on": freeze_on, "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0,
+         "brain.snr_db": 10.0}
     ref = trial.suggest_categorical("noise_reference", ["fixed", "signal"])
     o["brain.noise_reference"] = ref
     if ref == "fixed":
         o["brain.noise_reference_power"] = trial.suggest_float("noise_reference_power", 0.05, 5.0, log=True)
-    return _suggest_v2_rest(trial, o)
+    return _suggest_v2_rest(trial, o, max_window_s, max_separation_m)
+
+
+def suggest_v3(trial) -> dict:
+    """v2 with the thesis's SNR of 10 dB kept (§4.1.1: "SNR = 10dB"): what is open is the reference the SNR is
+    measured against, a fixed power (MATLAB awgn's 0 dBW is 1) or each node's input signal; the objective adds
+    Fig. 5.4's chain terms (study "one-model-v3"; docs/model.md, "One model")."""
+    return _suggest_10db(trial, FREEZE_BEFORE_V4["brain.freeze_on"], max_window_s=2.0, max_separation_m=0.5)
 
 
 def suggest_v4(trial) -> dict:
@@ -162,13 +172,7 @@ def suggest_v4(trial) -> dict:
     network (the thesis's examples reach w_max on a pathway weight: w12 at 8 min, w13 at 11, w_L "after around 20
     minutes"; study "one-model-v4"; docs/model.md, decision 4). Start separation up to 0.6 m and dance windows up
     to 3 s (the readings that slow a naive pair's first meetings and dances)."""
-    o = {"brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0, "brain.snr_db": 10.0,
-         "brain.freeze_on": "excitatory"}
-    ref = trial.suggest_categorical("noise_reference", ["fixed", "signal"])
-    o["brain.noise_reference"] = ref
-    if ref == "fixed":
-        o["brain.noise_reference_power"] = trial.suggest_float("noise_reference_power", 0.05, 5.0, log=True)
-    return _suggest_v2_rest(trial, o, max_window_s=3.0, max_separation_m=0.6)
+    return _suggest_10db(trial, "excitatory", max_window_s=3.0, max_separation_m=0.6)
 
 
 V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
