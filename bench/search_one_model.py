@@ -30,7 +30,8 @@ continue it.
 Four spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
 "one-model-v2", narrowed by v1's 35 trials: suggest_v2), "v3" (study "one-model-v3": v2 at the thesis's 10 dB,
 with Fig. 5.4's chain terms in the objective, from the first one model) and "v4" (study "one-model-v4": v3 with
-the freeze on an excitatory weight only; its trial 71 is the one model). v1-v3 keep the freeze on any weight,
+the freeze on an excitatory weight only; its trial 71 is the one model) and "v5" (study "one-model-v5":
+around trial 71, the noise measured through the initial or the current weights, 60 naive pairs a trial). v1-v3 keep the freeze on any weight,
 the reading they were measured under. v2 starts from v1's trials 0 and 1, copied with their measurements; v2-v4
 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
 trial far off either (Screen) is pruned with what it measured. `--chains TRIALS` adds the chain terms to chosen
@@ -75,11 +76,18 @@ BASE_WINDOW = (0.6, 20.0, 10.0)           # PAIR_TASK's dance window (s) and its
 # readings journaled before BrainParams.freeze_on existed ran under its first default, the freeze on any weight;
 # v1-v3 keep it (their trials measure the same again whatever the defaults become)
 FREEZE_BEFORE_V4 = {"brain.freeze_on": "any"}
+# readings journaled before v5 measured the noise's signal through the initial weights (the default then)
+NOISE_BEFORE_V5 = {"brain.noise_signal_weights": "initial"}
+
+
+def pinned(overrides: dict) -> dict:
+    """Overrides with the freeze and noise readings of the time filled in where they do not name them."""
+    return {**FREEZE_BEFORE_V4, **NOISE_BEFORE_V5, **overrides}
 
 
 def trial_overrides(trial) -> dict:
-    """A journaled trial's overrides, with the freeze reading it was measured under."""
-    return {**FREEZE_BEFORE_V4, **trial.user_attrs["overrides"]}
+    """A journaled trial's overrides, with the freeze and noise readings it was measured under."""
+    return pinned(trial.user_attrs["overrides"])
 
 
 def suggest_v1(trial) -> dict:
@@ -175,10 +183,33 @@ def suggest_v4(trial) -> dict:
     return _suggest_10db(trial, "excitatory", max_window_s=3.0, max_separation_m=0.6)
 
 
+def suggest_v5(trial) -> dict:
+    """Around v4's trial 71 (study "one-model-v5"): the freeze on an excitatory weight, noise 10 dB below each
+    hidden node's input signal, DA latched and no delay fixed; open are the weights the signal is measured
+    through (the initial ones, or the current ones: "SNR = 10dB via the external node input I_i", §4.1.1, names
+    no weights; decision 1), T_dy 24-40 ms, the dance window 0.6-1.6 s, the crash and the start 0.28-0.45 m.
+    Each trial runs 60 naive pairs for Fig. 6.2 (SPACE_SIZES), v4's largest and noisiest term at 40."""
+    o = {"brain.freeze_on": "excitatory", "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0,
+         "brain.snr_db": 10.0, "brain.noise_reference": "signal",
+         "brain.noise_signal_weights": trial.suggest_categorical("noise_weights", ["initial", "current"]),
+         "brain.dy_time_unit_s": trial.suggest_float("dy_time_unit_s", 0.024, 0.040),
+         "task.repeat_dance_s": None, "task.da_latch": True, "pair.da_delay_s": 0.0}
+    window = trial.suggest_float("dance_window_s", 0.6, 1.6, step=0.2)
+    o["task.dance_window_s"] = window
+    o["task.dance_bearing_deg"] = BASE_WINDOW[1] * window / BASE_WINDOW[0]
+    o["task.dance_heading_deg"] = BASE_WINDOW[2] * window / BASE_WINDOW[0]
+    crash = trial.suggest_categorical("crash", ["once", "while touching", "until apart"])
+    o["task.repeat_crash_s"] = None if crash == "once" else 0.1
+    o["task.repeat_crash_until_apart"] = crash == "until apart"
+    o["pair.start_separation"] = trial.suggest_float("start_separation", 0.28, 0.45)
+    return o
+
+
 V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
 SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2), "v3": ("one-model-v3", suggest_v3),
-          "v4": ("one-model-v4", suggest_v4)}
-SCORES_CHAINS = {"v3", "v4"}        # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
+          "v4": ("one-model-v4", suggest_v4), "v5": ("one-model-v5", suggest_v5)}
+SCORES_CHAINS = {"v3", "v4", "v5"}  # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
+SPACE_SIZES = {"v5": {"emergence": 60}}  # runs per part beyond search_sizes
 # v3 starts from the first one model (v2's trial 6), measured again with its chain terms; so does v4, with the
 # excitatory freeze
 V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latched", "da_delay_s": 0.0,
@@ -186,6 +217,10 @@ V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latc
 # the one model: v4's trial 71 chosen by the rule of docs/model.md ("One model"), T_dy and start rounded (trial 100)
 ONE_MODEL = {"noise_reference": "signal", "dy_time_unit_s": 0.0325, "reward": "latched", "da_delay_s": 0.0,
              "dance_window_s": 0.6, "crash": "once", "start_separation": 0.385}
+# v5 starts from the one model, then the same with its noise measured through the current weights
+V5_START = ({"noise_weights": "initial", **{k: ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "crash",
+                                                                         "start_separation")}},)
+V5_START += ({**V5_START[0], "noise_weights": "current"},)
 
 
 # ---- log-likelihoods of the thesis's figures ----------------------------------------------------------
@@ -366,13 +401,14 @@ def constraints(mechanism: dict) -> dict:
             "ratio in band > half the time": 0.5 - (band if band is not None else 0.0)}
 
 
-def objective(trial, scale: float, suggest=suggest_v1, screen: Screen | None = None, chains: bool = False) -> float:
+def objective(trial, scale: float, suggest=suggest_v1, screen: Screen | None = None, chains: bool = False,
+              sizes: dict | None = None) -> float:
     import optuna
 
     overrides = suggest(trial)
     trial.set_user_attr("overrides", overrides)
     try:
-        result = evaluate(overrides, scale, screen)
+        result = evaluate(overrides, scale, screen, sizes=sizes)
     except Screened as stop:
         # what was measured, and a partial log-likelihood for the sampler to rank the pruned trial by; marked
         # infeasible (the mechanism was not measured), so it ranks below every measured trial
@@ -409,7 +445,7 @@ def copy_measured(study, source, numbers, suggest) -> None:
         probe.enqueue_trial({k: v for k, v in t.params.items()}, skip_if_exists=False)
         trial = probe.ask()
         overrides = suggest(trial)
-        if overrides != trial_overrides(t):
+        if pinned(overrides) != trial_overrides(t):
             raise ValueError(f"trial {t.number} of {source.study_name} is not a reading of this space")
         study.add_trial(optuna.trial.create_trial(
             params=trial.params, distributions=trial.distributions, value=t.value,
@@ -459,7 +495,8 @@ def main() -> None:
     parser.add_argument("--space", choices=sorted(SPACES), default="v1",
                         help="v1: every reading (study one-model); v2: the space narrowed by v1 (study one-model-v2); "
                              "v3: v2 at the thesis's 10 dB, chain terms in the objective (study one-model-v3); v4: v3 "
-                             "with the freeze on an excitatory weight at w_max only (study one-model-v4)")
+                             "with the freeze on an excitatory weight at w_max only (study one-model-v4); v5: around v4's trial 71, "
+                             "noise through the initial or current weights (study one-model-v5)")
     parser.add_argument("--study", help="study name (default: the space's)")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the per-trial sample sizes")
     parser.add_argument("--sampler-seed", type=int, default=13)
@@ -492,9 +529,13 @@ def main() -> None:
     # would draw its first trials again
     study.sampler = optuna.samplers.TPESampler(seed=args.sampler_seed + len(study.trials), multivariate=True,
                                                n_startup_trials=8)
-    screen = Screen() if args.space in ("v2", "v3", "v4") and not args.no_screen else None
+    screen = Screen() if args.space != "v1" and not args.no_screen else None
     if args.space in ("v3", "v4") and not study.trials:
         study.enqueue_trial(V3_START)
+    if args.space == "v5" and not study.trials:
+        for reading in V5_START:
+            study.enqueue_trial(reading)
+    sizes = {**search_sizes(args.scale), **SPACE_SIZES.get(args.space, {})}
     if args.space == "v1" and not study.trials:
         # the pair constants as they are, so every later trial is compared with today's model; and the same
         # with DA latched, the one reading alone that met the mechanism and still discovered (docs/reproduction.md)
@@ -523,7 +564,7 @@ def main() -> None:
             study.stop()
 
     if args.trials:
-        study.optimize(lambda t: objective(t, args.scale, suggest, screen, args.space in SCORES_CHAINS),
+        study.optimize(lambda t: objective(t, args.scale, suggest, screen, args.space in SCORES_CHAINS, sizes),
                        n_trials=args.trials,
                        callbacks=[stop_file])
     if args.table:

@@ -104,7 +104,7 @@ def test_a_screened_trial_is_pruned_with_what_it_measured_and_ranked_infeasible(
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     vat = {"full": 2, "n": 10, "t_wmax_min": [3.0] * 10, "median_t_wmax_min": 3.0}
 
-    def screened(overrides, scale, screen):
+    def screened(overrides, scale, screen, sizes=None):
         assert screen == search.Screen()
         raise search.Screened("vat 2/10 at 100 %", {"vat": vat})
 
@@ -145,3 +145,20 @@ def test_the_one_model_is_a_reading_of_v4():
     fixed = search.suggest_v3(optuna.trial.FixedTrial({**search.V3_START, "noise_reference": "fixed",
                                                        "noise_reference_power": 2.0}))
     assert fixed["brain.snr_db"] == 10.0 and fixed["brain.noise_reference_power"] == 2.0
+
+
+def test_v5_starts_from_the_one_model_and_then_its_noise_through_the_current_weights():
+    optuna = pytest.importorskip("optuna")
+    from chains.pair import PairConfig
+    from controller.params import BrainParams
+    brains, tasks = [], []
+    for reading in search.V5_START:
+        overrides = search.suggest_v5(optuna.trial.FixedTrial(reading))
+        _, brain, _ = search.build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
+        config = search.pair_config(overrides, t_learn_s=60.0)
+        assert config.start_separation == PairConfig().start_separation
+        brains.append(brain)
+        tasks.append(config.task)
+    assert brains[0].noise_signal_weights == "initial" and brains[1].noise_signal_weights == "current"
+    assert brains[1] == brains[0].replace(noise_signal_weights="current") and tasks[0] == tasks[1]
+    assert search.SPACE_SIZES["v5"]["emergence"] == 60
