@@ -76,7 +76,7 @@ BASE_WINDOW = (0.6, 20.0, 10.0)           # PAIR_TASK's dance window (s) and its
 # readings journaled before BrainParams.freeze_on existed ran under its first default, the freeze on any weight;
 # v1-v3 keep it (their trials measure the same again whatever the defaults become)
 FREEZE_BEFORE_V4 = {"brain.freeze_on": "any"}
-# readings journaled before v5 measured the noise's signal through the initial weights (the default then)
+# v1-v4 measured the noise's signal through the initial weights (the default then), and keep that reading
 NOISE_BEFORE_V5 = {"brain.noise_signal_weights": "initial"}
 
 
@@ -93,7 +93,7 @@ def trial_overrides(trial) -> dict:
 def suggest_v1(trial) -> dict:
     """One reading of every open choice, as "group.field" overrides of the experiments' constants (study
     "one-model", the first 35 trials)."""
-    o = dict(FREEZE_BEFORE_V4)
+    o = {**FREEZE_BEFORE_V4, **NOISE_BEFORE_V5}
     ref = trial.suggest_categorical("noise_reference", ["fixed", "signal", "input"])
     o["brain.noise_reference"] = ref
     if ref == "fixed":
@@ -118,7 +118,7 @@ def suggest_v2(trial) -> dict:
     noise (no OU correlation), no 3 s delay (a dance's reward runs into the next episode), no once-per-interaction
     or every-0.2 s reward (nothing discovers). Noise levels are drawn where the vat can still reach 100 %: fixed
     power at the thesis's 10 dB, the input-referenced SNR from 18 dB (sigma 1.26) up."""
-    o = {**FREEZE_BEFORE_V4, "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0}
+    o = {**FREEZE_BEFORE_V4, **NOISE_BEFORE_V5, "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0}
     ref = trial.suggest_categorical("noise_reference", ["fixed", "signal", "input"])
     o["brain.noise_reference"] = ref
     if ref == "fixed":
@@ -158,8 +158,8 @@ def _suggest_window_crash_start(trial, o: dict, max_window_s: float, max_separat
 def _suggest_10db(trial, freeze_on: str, max_window_s: float, max_separation_m: float) -> dict:
     """v3's and v4's reading: the thesis's SNR of 10 dB against a fixed power or each node's input signal, then
     _suggest_v2_rest."""
-    o = {"brain.freeze_on": freeze_on, "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0,
-         "brain.snr_db": 10.0}
+    o = {**NOISE_BEFORE_V5, "brain.freeze_on": freeze_on, "brain.weight_rule": "magnitude",
+         "brain.noise_correlation_s": 0.0, "brain.snr_db": 10.0}
     ref = trial.suggest_categorical("noise_reference", ["fixed", "signal"])
     o["brain.noise_reference"] = ref
     if ref == "fixed":
@@ -188,6 +188,8 @@ def suggest_v5(trial) -> dict:
     hidden node's input signal, DA latched and no delay fixed; open are the weights the signal is measured
     through (the initial ones, or the current ones: "SNR = 10dB via the external node input I_i", §4.1.1, names
     no weights; decision 1), T_dy 24-40 ms, the dance window 0.6-1.6 s, the crash and the start 0.28-0.45 m.
+    (Under the latch the three crash readings deliver the same DA -- the held -0.5 until the robots part -- and
+    learn the same, bit for bit: the crash parameter only changes how often the outcome log records the crash.)
     Each trial runs 60 naive pairs for Fig. 6.2 (SPACE_SIZES), v4's largest and noisiest term at 40."""
     o = {"brain.freeze_on": "excitatory", "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0,
          "brain.snr_db": 10.0, "brain.noise_reference": "signal",
@@ -214,13 +216,20 @@ SPACE_SIZES = {"v5": {"emergence": 60}}  # runs per part beyond search_sizes
 # excitatory freeze
 V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latched", "da_delay_s": 0.0,
             "dance_window_s": 0.6, "crash": "once", "start_separation": 0.25}
-# the one model: v4's trial 71 chosen by the rule of docs/model.md ("One model"), T_dy and start rounded (trial 100)
-ONE_MODEL = {"noise_reference": "signal", "dy_time_unit_s": 0.0325, "reward": "latched", "da_delay_s": 0.0,
-             "dance_window_s": 0.6, "crash": "once", "start_separation": 0.385}
-# v5 starts from the one model, then the same with its noise measured through the current weights
-V5_START = ({"noise_weights": "initial", **{k: ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "crash",
-                                                                         "start_separation")}},)
+# the second one model: v4's trial 71 chosen by the rule of docs/model.md ("One model"), T_dy and start rounded
+# (v4's trial 100)
+V4_ONE_MODEL = {"noise_reference": "signal", "dy_time_unit_s": 0.0325, "reward": "latched", "da_delay_s": 0.0,
+                "dance_window_s": 0.6, "crash": "once", "start_separation": 0.385}
+# v5 starts from it, then the same with its noise measured through the current weights
+V5_START = ({"noise_weights": "initial", **{k: V4_ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "crash",
+                                                                            "start_separation")}},)
 V5_START += ({**V5_START[0], "noise_weights": "current"},)
+# the one model: v5's trial 35, the best of v5's five best trials measured again on fresh seeds
+# (bench/confirm_one_model.py), T_dy and start rounded; its crash "while touching" is written "once", the same
+# model: under the latch every crash reading delivers the same DA (test_observer's
+# test_under_the_latch_the_crash_readings_learn_the_same)
+ONE_MODEL = {"noise_weights": "current", "dy_time_unit_s": 0.0315, "dance_window_s": 0.8, "crash": "once",
+             "start_separation": 0.345}
 
 
 # ---- log-likelihoods of the thesis's figures ----------------------------------------------------------

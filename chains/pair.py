@@ -24,11 +24,12 @@ from .inprocess_rig import Delivery, EpisodeRecording, InProcessRig  # noqa: F40
 from .observer import TaskParams
 from .rig import TICK_S, Finals, Layout, Rig, RunInterrupted, episode_ends, run_episodes
 
-# The one model (docs/model.md, "One model", where the rule that chose it is): the
-# reward server judges a dance over a 0.6 s window and its DA, latched, is delivered every tick until the
-# next judgement or the interaction's end; the brain is the vat's (controller/params.py defaults).
-PAIR_TASK = TaskParams(repeat_dance_s=None, da_latch=True, dance_window_s=0.6, dance_bearing_deg=20.0,
-                       dance_heading_deg=10.0)
+# The one model (docs/model.md, "One model", where the rule that chose it is): the reward server judges a
+# dance over a 0.8 s window (its line and heading thresholds scaled from 20 and 10 degrees over 0.6 s) and its
+# DA, latched, is delivered every tick until the next judgement or the interaction's end (a crash's -0.5 too,
+# until the robots part); the brain is the vat's (controller/params.py defaults).
+PAIR_TASK = TaskParams(repeat_dance_s=None, da_latch=True, dance_window_s=0.8, dance_bearing_deg=20.0 * 0.8 / 0.6,
+                       dance_heading_deg=10.0 * 0.8 / 0.6)
 PAIR_BRAIN = BrainParams()     # the one brain: the same constants in every experiment
 
 
@@ -38,7 +39,7 @@ class PairConfig:
     t_reset_s: float = 15.0
     learning: bool = True
     arena_size: tuple = (2.0, 2.0)       # m; large enough that walls are rarely met within an episode
-    start_separation: float = 0.385      # m between the robots' centres at each reset (the one model; gap 31 cm)
+    start_separation: float = 0.345      # m between the robots' centres at each reset (the one model; gap 27 cm)
     success_window: int = 10             # success = rolling mean of the last 10 responses
     final_window_s: float = 120.0        # final success = mean success over the last 2 minutes
     task: TaskParams = PAIR_TASK

@@ -30,13 +30,14 @@ class BrainParams:
     # input node receives at the tick (I^2 under stimulus, so no noise without one)
     noise_reference: str = "signal"
     noise_reference_power: float = 1.0
-    # with noise_reference "signal": the node's input is measured through its initial weights ("initial": the noise
-    # follows the network's activity but not what it has learned) or through its current ones ("current", the
-    # earlier default); docs/model.md, decision 1 and "Why single vat runs fail"
-    noise_signal_weights: str = "initial"
+    # with noise_reference "signal": the node's input is measured through its current weights ("current": the
+    # signal the node receives now, so the noise grows with what it has learned; the one model) or through its
+    # initial ones ("initial": the noise follows the network's activity only; the default until study v5);
+    # docs/model.md, decision 1
+    noise_signal_weights: str = "current"
     noise_correlation_s: float = 0.0  # 0: a fresh draw every tick; > 0: Ornstein-Uhlenbeck with this correlation time
     # Tag & reward (Eqs. 4.3-4.6)
-    dy_time_unit_s: float = 0.0325   # dy in CA is the rate of change per this many seconds (h = per-step change)
+    dy_time_unit_s: float = 0.0315   # dy in CA is the rate of change per this many seconds (h = per-step change)
     tau_c: float = 2.0              # eligibility-tag time constant, s
     tau_d: float = 0.2              # dopamine time constant, s
     w_max: float = 10.0             # weight magnitude ceiling

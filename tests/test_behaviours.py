@@ -79,9 +79,9 @@ def expert_pairs():
 @pytest.mark.parametrize("combo", [("R", "R"), ("L", "L"), ("R", "L"), ("L", "R")])
 def test_expert_pairs_dance_when_alike_and_crash_when_opposite(expert_pairs, combo):
     expected, verdicts = expert_pairs[combo]
-    # the robots start 0.385 m apart: some 15 s episodes end before they meet (§4.2.1: a reset "usually"
+    # the robots start 0.345 m apart: some 15 s episodes end before they meet (§4.2.1: a reset "usually"
     # leads to an episode); every pair that meets must end judged by the directions alone. (Met at an
-    # angle, opposite experts can look like a dance for the 0.6 s window before they crash: the episode's
+    # angle, opposite experts can look like a dance for the 0.8 s window before they crash: the episode's
     # last verdict is the crash; docs/task.md, "Oblique meetings".)
     last = [v[-1] for v in verdicts if v]
     assert len(last) >= 0.6 * len(verdicts), (combo, verdicts)

@@ -204,6 +204,23 @@ def test_repeat_crash_punishes_every_tick_of_contact_and_only_contact():
     assert len(events(*run(seq))) == 1                           # the default: once
 
 
+def test_under_the_latch_the_crash_readings_deliver_the_same_da():
+    """With DA latched a judged crash's -0.5 is delivered every tick until the robots part, so punishing it again
+    while they touch, or until they part, delivers the same DA: the three crash readings of the one-model
+    search are one model under the latch (docs/reproduction.md, "Study v5"); only the outcome log differs."""
+    seq = head_on()                                   # stalled in contact, then backing off at 4.5 s
+    delivered, logged = [], []
+    for repeat, until_apart in ((None, False), (0.1, False), (0.1, True)):
+        params = TaskParams(da_latch=True, repeat_crash_s=repeat, repeat_crash_until_apart=until_apart)
+        obs = RewardObserver(1, params, TICK)
+        res = [obs.update(t, p[None]) for t, p in zip(np.arange(len(seq)) * TICK, seq)]
+        delivered.append(np.array([r.robot_da[0] for r in res]))
+        logged.append(sum(int(r.outcome[0] == OUTCOME_CRASH) for r in res))
+    assert (delivered[0] < 0).sum() > 10                           # the held punishment, tick after tick
+    assert np.array_equal(delivered[0], delivered[1]) and np.array_equal(delivered[0], delivered[2])
+    assert logged[0] == 1 and logged[1] > 10 and logged[2] >= logged[1]
+
+
 @pytest.mark.parametrize("first", [LEFT, RIGHT])       # L-R and R-L (Fig. 3.1 c, d)
 def test_opposite_dances_collide_obliquely_and_crash(first):
     seq = oblique_crash(first)

@@ -13,6 +13,12 @@ spec = importlib.util.spec_from_file_location("search_one_model", BENCH / "searc
 search = importlib.util.module_from_spec(spec)
 sys.modules["search_one_model"] = search     # dataclasses look their module up while the class is made
 spec.loader.exec_module(search)
+from chains.observer import TaskParams  # noqa: E402
+
+
+# the task of the one models before study v5: a dance judged over 0.6 s, a crash punished once
+V4_TASK = TaskParams(repeat_dance_s=None, da_latch=True, dance_window_s=0.6, dance_bearing_deg=20.0,
+                     dance_heading_deg=10.0)
 
 
 def minutes(values):
@@ -126,39 +132,41 @@ def test_v3_space_keeps_the_thesis_10_db_and_starts_from_the_first_one_model():
     assert overrides["brain.snr_db"] == 10.0 and overrides["brain.noise_reference"] == "signal"
     _, brain, _ = search.build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
     config = search.pair_config(overrides, t_learn_s=60.0)
-    from chains.pair import PAIR_TASK
     from controller.params import BrainParams
-    # the first one model: the freeze on any weight, T_dy 40 ms, the robots 0.25 m apart
-    assert brain == BrainParams(freeze_on="any", dy_time_unit_s=0.04) and config.task == PAIR_TASK
-    assert config.start_separation == 0.25
+    # the first one model: the freeze on any weight, noise through the initial weights, T_dy 40 ms, the robots
+    # 0.25 m apart, a dance judged over 0.6 s and a crash punished once
+    assert brain == BrainParams(freeze_on="any", noise_signal_weights="initial", dy_time_unit_s=0.04)
+    assert config.task == V4_TASK and config.start_separation == 0.25
 
 
-def test_the_one_model_is_a_reading_of_v4():
+def test_the_one_model_is_a_reading_of_v5_and_the_one_before_it_of_v4():
     optuna = pytest.importorskip("optuna")
-    overrides = search.suggest_v4(optuna.trial.FixedTrial(search.ONE_MODEL))
+    overrides = search.suggest_v5(optuna.trial.FixedTrial(search.ONE_MODEL))
     _, brain, _ = search.build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
     config = search.pair_config(overrides, t_learn_s=60.0)
     from chains.pair import PAIR_TASK, PairConfig
     from controller.params import BrainParams
-    assert brain == BrainParams() and brain.freeze_on == "excitatory" and config.task == PAIR_TASK
+    assert brain == BrainParams() and brain.noise_signal_weights == "current" and config.task == PAIR_TASK
     assert config.start_separation == PairConfig().start_separation
+    before = search.suggest_v4(optuna.trial.FixedTrial(search.V4_ONE_MODEL))
+    _, brain, _ = search.build({k: v for k, v in before.items() if not k.startswith("pair.")})
+    assert brain == BrainParams(noise_signal_weights="initial", dy_time_unit_s=0.0325)
+    assert search.pair_config(before, t_learn_s=60.0).task == V4_TASK
     fixed = search.suggest_v3(optuna.trial.FixedTrial({**search.V3_START, "noise_reference": "fixed",
                                                        "noise_reference_power": 2.0}))
     assert fixed["brain.snr_db"] == 10.0 and fixed["brain.noise_reference_power"] == 2.0
 
 
-def test_v5_starts_from_the_one_model_and_then_its_noise_through_the_current_weights():
+def test_v5_starts_from_the_one_model_of_v4_and_then_its_noise_through_the_current_weights():
     optuna = pytest.importorskip("optuna")
-    from chains.pair import PairConfig
-    from controller.params import BrainParams
     brains, tasks = [], []
     for reading in search.V5_START:
         overrides = search.suggest_v5(optuna.trial.FixedTrial(reading))
         _, brain, _ = search.build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
         config = search.pair_config(overrides, t_learn_s=60.0)
-        assert config.start_separation == PairConfig().start_separation
+        assert config.start_separation == 0.385
         brains.append(brain)
         tasks.append(config.task)
     assert brains[0].noise_signal_weights == "initial" and brains[1].noise_signal_weights == "current"
-    assert brains[1] == brains[0].replace(noise_signal_weights="current") and tasks[0] == tasks[1]
+    assert brains[1] == brains[0].replace(noise_signal_weights="current") and tasks[0] == tasks[1] == V4_TASK
     assert search.SPACE_SIZES["v5"]["emergence"] == 60

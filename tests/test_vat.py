@@ -2,8 +2,9 @@
 
 Thesis: w12 reaches w_max "around t = 8 m" and the rate of "R" climbs from
 about that of "L" to 100%. On the one model (the brain of every experiment,
-docs/model.md) the climb holds and w_max comes at ~4 min, a known miss marked
-as such; the assertions are on the distribution over 20 seeds per direction.
+docs/model.md) the climb holds, but w_max comes at ~5.5 min and about one run
+in four stays below 100 % in the last minute: known misses, marked as such; the
+assertions are on the distribution over 20 seeds per direction.
 """
 import json
 import statistics
@@ -29,7 +30,17 @@ def test_rewarded_response_climbs_to_100_percent(learned):
     last = [response_rates(r.responses, 540, 600)[rewarded] for r in runs]
     assert 0.35 < statistics.fmean(first) < 0.65          # starts near chance
     assert statistics.fmean(last) > 0.9
-    assert sum(x == 1.0 for x in last) >= 0.75 * len(runs)  # measured ~0.9 per run over 600 seeds (docs/model.md)
+    # measured 0.73 per run over 600 seeds per direction (docs/model.md, decision 1): the binomial 5th percentile of
+    # 20 such runs is 11
+    assert sum(x == 1.0 for x in last) >= 0.55 * len(runs)
+
+
+@pytest.mark.xfail(strict=True, reason="a known miss of the one model: its noise, measured through the current "
+                   "weights, keeps about one run in four below 100 % in the last minute (docs/model.md, decision 1)")
+def test_nine_of_ten_runs_reach_100_percent(learned):
+    rewarded, runs = learned
+    last = [response_rates(r.responses, 540, 600)[rewarded] for r in runs]
+    assert sum(x == 1.0 for x in last) >= 0.9 * len(runs)       # §4.1.3 read as "at least 9 of every 10 seeds"
 
 
 def test_the_rewarded_pathway_is_the_first_to_reach_w_max(learned):
@@ -40,7 +51,7 @@ def test_the_rewarded_pathway_is_the_first_to_reach_w_max(learned):
 
 
 @pytest.mark.xfail(strict=True, reason="a known miss of the one model: with the embodied experiments' dy unit "
-                   "(32.5 ms) the first weight reaches w_max at ~5 min, not ~8 (docs/reproduction.md, the one-model table)")
+                   "(31.5 ms) the first weight reaches w_max at ~6 min, not ~8 (docs/reproduction.md, the one-model table)")
 def test_rewarded_pathway_reaches_w_max_around_8_minutes(learned):
     rewarded, runs = learned
     times = [r.t_wmax_s / 60 if r.t_wmax_s is not None else np.inf for r in runs]

@@ -1,0 +1,110 @@
+"""A second stage of the one-model search: a study's best trials measured again on fresh seeds, at the sizes of
+the held-out table, before any of them is measured on a reported seed set.
+
+    nice -n 10 python bench/confirm_one_model.py --study one-model-v5 --top 5 --out confirm.jsonl
+    nice -n 10 python bench/confirm_one_model.py --study one-model-v5 --trials 56,35 --out confirm.jsonl  # a second worker
+    python bench/confirm_one_model.py --study one-model-v5 --table --out confirm.jsonl
+
+A search trial runs 10 vats, 20 isolated pairs, 40-60 naive pairs and 10 chains per learning time, so the best of
+fifty trials is an optimistic draw (docs/reproduction.md, "Study v5"). Here each candidate runs 20 vats, 50
+isolated pairs, 60 naive pairs, 20 pairs per Fig. 6.3 condition and 10 chains per learning time on the
+confirmation seeds (70000-74009: neither search seeds nor any reported seed set), and the rule is the search's:
+the best objective with the chain terms among the candidates that meet the mechanism. Each measurement is one
+JSON line of --out (trial, overrides, result), so two workers can share the work and a table can be printed
+from what is there.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from search_one_model import SPACES, constraints, evaluate, measure_chains, trial_overrides  # noqa: E402
+
+CONFIRM_SEEDS = {"vat": 70_000, "pairs": 71_000, "emergence": 72_000, "conditions": 73_000, "chains": 74_000}
+CONFIRM_SIZES = {"vat": 20, "pairs": 50, "emergence": 60, "conditions": 20}
+
+
+def measure(overrides: dict) -> dict:
+    """Every term of the search's objective, with the chain terms, on the confirmation seeds."""
+    result = evaluate(overrides, seeds=CONFIRM_SEEDS, sizes=CONFIRM_SIZES)
+    result["chains"] = measure_chains(overrides, seed0=CONFIRM_SEEDS["chains"])
+    result["ll_total_with_chains"] = result["ll_total"] + sum(result["chains"]["ll"].values())
+    result["meets_mechanism"] = all(v <= 0 for v in constraints(result["mechanism"]).values())
+    return result
+
+
+def best_trials(study, top: int) -> list[int]:
+    """The study's best measured trials that meet the mechanism, by objective."""
+    ok = [t for t in study.trials if t.user_attrs.get("result") and t.value is not None
+          and all(v <= 0 for v in t.constraints.values())]
+    return [t.number for t in sorted(ok, key=lambda t: -t.value)[:top]]
+
+
+def table(lines: list[dict], search_values: dict) -> str:
+    fmt = lambda x, d=1: "-" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.{d}f}"  # noqa: E731
+    rows = ["| trial | search objective | confirmation objective (vat / pairs / 6.2 / 6.3 / chains) | mechanism | vat 100 %, "
+            "median t_wmax | pairs 5/7/10/12 | Fig. 6.2 found, first/median/last | Fig. 6.3 found of 20 | chains failed "
+            "(1 min gen. 1; 12 / 15 / 20 min) |", "|---" * 9 + "|"]
+    for line in sorted(lines, key=lambda x: -x["result"]["ll_total_with_chains"]):
+        r = line["result"]
+        ll, e, ch, m = r["ll"], r["fig62"], r["chains"], r["mechanism"]
+        rows.append(
+            f"| {line['trial']} | {fmt(search_values.get(line['trial']))} | {fmt(r['ll_total_with_chains'])} "
+            f"({fmt(ll['vat'])} / {fmt(ll['pairs'])} / {fmt(ll['fig62'])} / {fmt(ll['fig63'])} / "
+            f"{fmt(sum(ch['ll'].values()))}) | {fmt(m['crash_to_dance'], 2)}, {fmt(m['band'], 2)}"
+            f"{'' if r['meets_mechanism'] else ' (fails)'} | {r['vat']['full']}/{r['vat']['n']}, "
+            f"{fmt(r['vat']['median_t_wmax_min'])} | {' / '.join(fmt(r['pairs'][k], 2) for k in sorted(r['pairs'], key=float))} "
+            f"| {e['found']}/{e['n']}, {fmt(e['first'])}/{fmt(e['median'])}/{fmt(e['last'])} "
+            f"| {', '.join(str(c['found']) for c in r['fig63'])} "
+            f"| {ch['failed_1m_gen1']}; {' / '.join(str(v) for v in ch['failed_by_9'].values())} |")
+    return "\n".join(rows)
+
+
+def main() -> None:
+    import optuna
+    from optuna.storages.journal import JournalFileBackend, JournalStorage
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--study", default=SPACES["v5"][0])
+    parser.add_argument("--journal", default=str(Path(__file__).with_name("one_model_study.jsonl")))
+    parser.add_argument("--top", type=int, help="measure the study's best N trials that meet the mechanism")
+    parser.add_argument("--trials", help="comma-separated trial numbers to measure (instead of --top)")
+    parser.add_argument("--out", type=Path, required=True, help="JSON lines, one per measured trial (appended)")
+    parser.add_argument("--table", action="store_true", help="print what --out holds as a markdown table")
+    args = parser.parse_args()
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        study = optuna.load_study(study_name=args.study, storage=JournalStorage(JournalFileBackend(args.journal)))
+    except KeyError:
+        parser.error(f"--study {args.study}: no such study in {args.journal}")
+    if args.trials:
+        try:
+            numbers = [int(x) for x in args.trials.split(",")]
+        except ValueError:
+            parser.error(f"--trials {args.trials!r}: not comma-separated trial numbers")
+        bad = [n for n in numbers if not 0 <= n < len(study.trials) or "overrides" not in study.trials[n].user_attrs]
+        if bad:
+            parser.error(f"--trials: {bad} are not measured trials of {args.study}")
+    else:
+        numbers = best_trials(study, args.top) if args.top else []
+    for n in numbers:
+        overrides = trial_overrides(study.trials[n])
+        result = measure(overrides)
+        with args.out.open("a") as f:
+            f.write(json.dumps({"study": args.study, "trial": n, "overrides": overrides, "result": result},
+                               default=float) + "\n")
+        print(f"trial {n}: {result['ll_total_with_chains']:.1f}", flush=True)
+    if args.table:
+        lines = [json.loads(x) for x in args.out.read_text().splitlines() if x.strip()] if args.out.exists() else []
+        lines = [x for x in lines if x["study"] == args.study]
+        print(table(lines, {t.number: t.value for t in study.trials}))
+
+
+if __name__ == "__main__":
+    main()
