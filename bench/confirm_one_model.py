@@ -17,14 +17,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from search_one_model import SPACES, constraints, evaluate, measure_chains, trial_overrides  # noqa: E402
+from search_one_model import (SPACES, constraints, evaluate, fmt, measure_chains, result_cells,  # noqa: E402
+                              trial_overrides)
 
 CONFIRM_SEEDS = {"vat": 70_000, "pairs": 71_000, "emergence": 72_000, "conditions": 73_000, "chains": 74_000}
 CONFIRM_SIZES = {"vat": 20, "pairs": 50, "emergence": 60, "conditions": 20}
@@ -47,20 +47,17 @@ def best_trials(study, top: int) -> list[int]:
 
 
 def table(lines: list[dict], search_values: dict) -> str:
-    fmt = lambda x, d=1: "-" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.{d}f}"  # noqa: E731
     rows = ["| trial | search objective | confirmation objective (vat / pairs / 6.2 / 6.3 / chains) | mechanism | vat 100 %, "
             "median t_wmax | pairs 5/7/10/12 | Fig. 6.2 found, first/median/last | Fig. 6.3 found of 20 | chains failed "
             "(1 min gen. 1; 12 / 15 / 20 min) |", "|---" * 9 + "|"]
     for line in sorted(lines, key=lambda x: -x["result"]["ll_total_with_chains"]):
         r = line["result"]
-        ll, e, ch, m = r["ll"], r["fig62"], r["chains"], r["mechanism"]
+        ll, ch, m = r["ll"], r["chains"], r["mechanism"]
         rows.append(
             f"| {line['trial']} | {fmt(search_values.get(line['trial']))} | {fmt(r['ll_total_with_chains'])} "
             f"({fmt(ll['vat'])} / {fmt(ll['pairs'])} / {fmt(ll['fig62'])} / {fmt(ll['fig63'])} / "
             f"{fmt(sum(ch['ll'].values()))}) | {fmt(m['crash_to_dance'], 2)}, {fmt(m['band'], 2)}"
-            f"{'' if r['meets_mechanism'] else ' (fails)'} | {r['vat']['full']}/{r['vat']['n']}, "
-            f"{fmt(r['vat']['median_t_wmax_min'])} | {' / '.join(fmt(r['pairs'][k], 2) for k in sorted(r['pairs'], key=float))} "
-            f"| {e['found']}/{e['n']}, {fmt(e['first'])}/{fmt(e['median'])}/{fmt(e['last'])} "
+            f"{'' if r['meets_mechanism'] else ' (fails)'} | {result_cells(r)} "
             f"| {', '.join(str(c['found']) for c in r['fig63'])} "
             f"| {ch['failed_1m_gen1']}; {' / '.join(str(v) for v in ch['failed_by_9'].values())} |")
     return "\n".join(rows)

@@ -142,7 +142,8 @@ def _suggest_v2_rest(trial, o: dict, max_window_s: float = 2.0, max_separation_m
     return _suggest_window_crash_start(trial, o, max_window_s, max_separation_m)
 
 
-def _suggest_window_crash_start(trial, o: dict, max_window_s: float, max_separation_m: float) -> dict:
+def _suggest_window_crash_start(trial, o: dict, max_window_s: float, max_separation_m: float,
+                                min_separation_m: float = 0.25) -> dict:
     """The dance window (its thresholds scaled with it), the crash punishment and the start separation."""
     window = trial.suggest_float("dance_window_s", 0.6, max_window_s, step=0.2)
     o["task.dance_window_s"] = window
@@ -151,7 +152,7 @@ def _suggest_window_crash_start(trial, o: dict, max_window_s: float, max_separat
     crash = trial.suggest_categorical("crash", ["once", "while touching", "until apart"])
     o["task.repeat_crash_s"] = None if crash == "once" else 0.1
     o["task.repeat_crash_until_apart"] = crash == "until apart"
-    o["pair.start_separation"] = trial.suggest_float("start_separation", 0.25, max_separation_m)
+    o["pair.start_separation"] = trial.suggest_float("start_separation", min_separation_m, max_separation_m)
     return o
 
 
@@ -196,15 +197,7 @@ def suggest_v5(trial) -> dict:
          "brain.noise_signal_weights": trial.suggest_categorical("noise_weights", ["initial", "current"]),
          "brain.dy_time_unit_s": trial.suggest_float("dy_time_unit_s", 0.024, 0.040),
          "task.repeat_dance_s": None, "task.da_latch": True, "pair.da_delay_s": 0.0}
-    window = trial.suggest_float("dance_window_s", 0.6, 1.6, step=0.2)
-    o["task.dance_window_s"] = window
-    o["task.dance_bearing_deg"] = BASE_WINDOW[1] * window / BASE_WINDOW[0]
-    o["task.dance_heading_deg"] = BASE_WINDOW[2] * window / BASE_WINDOW[0]
-    crash = trial.suggest_categorical("crash", ["once", "while touching", "until apart"])
-    o["task.repeat_crash_s"] = None if crash == "once" else 0.1
-    o["task.repeat_crash_until_apart"] = crash == "until apart"
-    o["pair.start_separation"] = trial.suggest_float("start_separation", 0.28, 0.45)
-    return o
+    return _suggest_window_crash_start(trial, o, max_window_s=1.6, max_separation_m=0.45, min_separation_m=0.28)
 
 
 V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
@@ -462,8 +455,20 @@ def copy_measured(study, source, numbers, suggest) -> None:
             constraints=t.constraints))
 
 
+def fmt(x, d: int = 1) -> str:
+    """A table cell's number: "-" for none or infinity."""
+    return "-" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.{d}f}"
+
+
+def result_cells(r: dict) -> str:
+    """The vat, isolated-pair and Fig. 6.2 cells of a measured result, as every table prints them."""
+    e = r["fig62"]
+    return (f"{r['vat']['full']}/{r['vat']['n']}, {fmt(r['vat']['median_t_wmax_min'])} "
+            f"| {' / '.join(fmt(r['pairs'][k], 2) for k in sorted(r['pairs'], key=float))} "
+            f"| {e['found']}/{e['n']}, {fmt(e['first'])}/{fmt(e['median'])}/{fmt(e['last'])}")
+
+
 def table(study) -> str:
-    fmt = lambda x, d=1: "-" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.{d}f}"  # noqa: E731
     rows = ["| trial | objective: log-lik (vat / pairs / 6.2 / 6.3; + chains in v3, v4) | mechanism: crash/dance, band | vat 100 %, median t_wmax "
             "| pairs 5/7/10/12 | Fig. 6.2 found, first/median/last found (min) | Fig. 6.3 found of 20 (median) "
             "| chains failed: 1 min gen. 1; 12 / 15 / 20 min by gen. 9 (log-lik) | reading |", "|---" * 9 + "|"]
@@ -480,15 +485,12 @@ def table(study) -> str:
             continue
         if t.user_attrs.get("copied_from"):
             t.number = f"{t.number} (= {t.user_attrs['copied_from']})"
-        ll, m, e, ch = r["ll"], r["mechanism"], r["fig62"], r.get("chains")
+        ll, m, ch = r["ll"], r["mechanism"], r.get("chains")
         chains = "-" if ch is None else (f"{ch['failed_1m_gen1']}; {' / '.join(str(v) for v in ch['failed_by_9'].values())}"
                                           f" ({fmt(sum(ch['ll'].values()))})")
         rows.append(
             f"| {t.number} | {fmt(t.value)} ({fmt(ll['vat'])} / {fmt(ll['pairs'])} / {fmt(ll['fig62'])} / "
-            f"{fmt(ll['fig63'])}) | {fmt(m['crash_to_dance'], 3)}, {fmt(m['band'], 2)} | {r['vat']['full']}/{r['vat']['n']}, "
-            f"{fmt(r['vat']['median_t_wmax_min'])} "
-            f"| {' / '.join(fmt(r['pairs'][k], 2) for k in sorted(r['pairs'], key=float))} "
-            f"| {e['found']}/{e['n']}, {fmt(e['first'])}/{fmt(e['median'])}/{fmt(e['last'])} "
+            f"{fmt(ll['fig63'])}) | {fmt(m['crash_to_dance'], 3)}, {fmt(m['band'], 2)} | {result_cells(r)} "
             f"| {', '.join('%d (%s)' % (c['found'], fmt(c['median'])) for c in r['fig63'])} | {chains} "
             f"| {', '.join(f'{k}={v:.3g}' if isinstance(v, float) else f'{k}={v}' for k, v in t.params.items())} |")
     return "\n".join(rows)
