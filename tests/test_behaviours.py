@@ -69,10 +69,16 @@ def expert_pairs():
     combos = {("R", "R"): "dance", ("L", "L"): "dance", ("R", "L"): "crash", ("L", "R"): "crash"}
     out = {}
     n = 40
-    config = PairConfig(t_learn_s=15.0)
+    config = PairConfig(t_learn_s=60.0)         # 4 episodes a run: 160 per combination
     for (a, b), expected in combos.items():
         runs, _ = run_pairs(range(500, 500 + n), [a] * n, config, partners=[b] * n)
-        out[(a, b)] = (expected, [[k for _, _, k, _ in r.outcomes] for r in runs])
+        verdicts = []                            # each episode's verdicts, in order ([] without a meeting)
+        for r in runs:
+            by_episode = [[] for _ in range(round(config.t_learn_s / config.t_reset_s))]
+            for _, episode, kind, _ in r.outcomes:
+                by_episode[episode].append(kind)
+            verdicts += by_episode
+        out[(a, b)] = (expected, verdicts)
     return out
 
 
@@ -82,7 +88,8 @@ def test_expert_pairs_dance_when_alike_and_crash_when_opposite(expert_pairs, com
     # the robots start 0.345 m apart: some 15 s episodes end before they meet (§4.2.1: a reset "usually"
     # leads to an episode); every pair that meets must end judged by the directions alone. (Met at an
     # angle, opposite experts can look like a dance for the 0.8 s window before they crash: the episode's
-    # last verdict is the crash; docs/task.md, "Oblique meetings".)
+    # last verdict is the crash, and about 1 % of opposite meetings end judged a dance only: 8 of 751 episodes
+    # in docs/task.md, "Oblique meetings".)
     last = [v[-1] for v in verdicts if v]
     assert len(last) >= 0.6 * len(verdicts), (combo, verdicts)
     rate = sum(x == expected for x in last) / len(last)
