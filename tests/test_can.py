@@ -246,7 +246,7 @@ def test_the_node_answers_get_variables_in_real_frames():
 
 def test_proximity_follows_the_simulated_body(rig):
     backend, (near, _) = rig(2)
-    near.body.place(0, (0.96, 0.5, 0.0))                             # facing the x = 1 wall, about 1 cm off
+    near.world.place(0, (0.96, 0.5, 0.0))                            # facing the x = 1 wall, about 1 cm off
     raw = backend.read_proximity()
     assert raw.shape == (2, 8) and raw.dtype == np.int32
     assert raw[0, 0] > 1000 and raw[0, 7] > 1000                     # ps0 and ps7 are the front sensors
@@ -298,7 +298,7 @@ def test_nodes_built_differently_each_get_their_own_addresses():
     backend = CanEpuck2Backend(node_ids=[42, 43], interface="virtual", channel=channel, ignore_config=True,
                                timeout=0.1)
     try:
-        b.body.place(0, (0.96, 0.5, 0.0))
+        b.world.place(0, (0.96, 0.5, 0.0))
         raw = backend.read_proximity()
         assert raw[1, 0] > 1000 and raw[0].max() < 300
         backend.set_wheel_speeds([[100, 100], [-200, 200]])

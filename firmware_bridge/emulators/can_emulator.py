@@ -71,7 +71,7 @@ class CanEpuck2Emulator:
         self.memory[0] = node_id                                   # _id
         self.world = world or EmulatedWorld(1, (1.0, 1.0), [(0.5, 0.5, 0.0)], seed=seed)
         self.robot = robot
-        self.body = self.world.sim
+        self.body = self.world.sim     # read-only outside the world's lock: move it with world.place (its thread steps it)
         self.speeds = np.zeros(2)
         self.lose_replies, self.garble, self.delay_s = lose_replies, garble, delay_s
         self.received: Counter = Counter()     # message kinds handled, plus "malformed frames"
