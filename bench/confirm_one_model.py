@@ -75,6 +75,19 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True, help="JSON lines, one per measured trial (appended)")
     parser.add_argument("--table", action="store_true", help="print what --out holds as a markdown table")
     args = parser.parse_args()
+    if args.top is not None and args.top < 1:
+        parser.error(f"--top {args.top}: must be at least 1")
+    if args.out.is_dir() or not args.out.parent.is_dir():
+        parser.error(f"--out {args.out}: not a file in an existing folder")
+    lines = []
+    if args.out.exists():
+        try:
+            lines = [json.loads(x) for x in args.out.read_text().splitlines() if x.strip()]
+            assert all(isinstance(x, dict) and {"study", "trial", "result"} <= set(x) for x in lines)
+        except (OSError, ValueError, AssertionError) as exc:
+            parser.error(f"--out {args.out}: not JSON lines written by this script ({exc!r}); nothing was added")
+    if not Path(args.journal).is_file():
+        parser.error(f"--journal {args.journal}: no such file")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
         study = optuna.load_study(study_name=args.study, storage=JournalStorage(JournalFileBackend(args.journal)))
@@ -93,14 +106,13 @@ def main() -> None:
     for n in numbers:
         overrides = trial_overrides(study.trials[n])
         result = measure(overrides)
+        line = {"study": args.study, "trial": n, "overrides": overrides, "result": result}
         with args.out.open("a") as f:
-            f.write(json.dumps({"study": args.study, "trial": n, "overrides": overrides, "result": result},
-                               default=float) + "\n")
+            f.write(json.dumps(line, default=float) + "\n")
+        lines.append(json.loads(json.dumps(line, default=float)))
         print(f"trial {n}: {result['ll_total_with_chains']:.1f}", flush=True)
     if args.table:
-        lines = [json.loads(x) for x in args.out.read_text().splitlines() if x.strip()] if args.out.exists() else []
-        lines = [x for x in lines if x["study"] == args.study]
-        print(table(lines, {t.number: t.value for t in study.trials}))
+        print(table([x for x in lines if x["study"] == args.study], {t.number: t.value for t in study.trials}))
 
 
 if __name__ == "__main__":

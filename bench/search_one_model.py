@@ -27,13 +27,14 @@ The chain terms (Fig. 5.4's failed chains: search_one_model.ll_chains) cost abou
 objectives have them, v1's and v2's do not. The study lives in a text journal (JSON lines) so later sessions
 continue it.
 
-Four spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
+Five spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
 "one-model-v2", narrowed by v1's 35 trials: suggest_v2), "v3" (study "one-model-v3": v2 at the thesis's 10 dB,
-with Fig. 5.4's chain terms in the objective, from the first one model) and "v4" (study "one-model-v4": v3 with
-the freeze on an excitatory weight only; its trial 71 is the one model) and "v5" (study "one-model-v5":
-around trial 71, the noise measured through the initial or the current weights, 60 naive pairs a trial). v1-v3 keep the freeze on any weight,
-the reading they were measured under. v2 starts from v1's trials 0 and 1, copied with their measurements; v2-v4
-screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
+with Fig. 5.4's chain terms in the objective, from the first one model), "v4" (study "one-model-v4": v3 with
+the freeze on an excitatory weight only; its trial 71 was the second one model) and "v5" (study "one-model-v5":
+around trial 71, the noise measured through the initial or the current weights, 60 naive pairs a trial; its trial
+35, confirmed by bench/confirm_one_model.py, is the one model). v1-v3 keep the freeze on any weight and v1-v4 the
+noise through the initial weights, the readings they were measured under. v2 starts from v1's trials 0 and 1,
+copied with their measurements; v2-v5 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
 trial far off either (Screen) is pruned with what it measured. `--chains TRIALS` adds the chain terms to chosen
 trials of a study afterwards.
 """
@@ -70,7 +71,7 @@ FIG62_EDGES_MIN = (8.0, 22.0, 47.0, 60.0)
 FIG62_COUNTS = (0, 30, 30, 0, 0)          # thesis Fig. 6.2: first ~8, median 22, last ~47 min, 60/60
 THESIS_N = {"vat": 10, "pairs": 50, "fig63": 20}
 VAT_WMAX_MIN = (6.5, 9.5)                 # §4.1.3: the first weight reaches w_max "around t = 8 m"
-BASE_WINDOW = (0.6, 20.0, 10.0)           # PAIR_TASK's dance window (s) and its bearing / heading thresholds (deg)
+BASE_WINDOW = (0.6, 20.0, 10.0)           # the dance window (s) and bearing / heading thresholds (deg) spaces scale from
 
 
 # readings journaled before BrainParams.freeze_on existed ran under its first default, the freeze on any weight;

@@ -51,7 +51,7 @@ def test_the_rewarded_pathway_is_the_first_to_reach_w_max(learned):
 
 
 @pytest.mark.xfail(strict=True, reason="a known miss of the one model: with the embodied experiments' dy unit "
-                   "(31.5 ms) the first weight reaches w_max at ~6 min, not ~8 (docs/reproduction.md, the one-model table)")
+                   "(31.5 ms) the first weight reaches w_max at ~5.5 min, not ~8 (docs/reproduction.md, the one-model table)")
 def test_rewarded_pathway_reaches_w_max_around_8_minutes(learned):
     rewarded, runs = learned
     times = [r.t_wmax_s / 60 if r.t_wmax_s is not None else np.inf for r in runs]
