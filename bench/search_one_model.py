@@ -27,12 +27,13 @@ The chain terms (Fig. 5.4's failed chains: search_one_model.ll_chains) cost abou
 objectives have them, v1's and v2's do not. The study lives in a text journal (JSON lines) so later sessions
 continue it.
 
-Five spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
+Six spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
 "one-model-v2", narrowed by v1's 35 trials: suggest_v2), "v3" (study "one-model-v3": v2 at the thesis's 10 dB,
 with Fig. 5.4's chain terms in the objective, from the first one model), "v4" (study "one-model-v4": v3 with
 the freeze on an excitatory weight only; its trial 71 was the second one model) and "v5" (study "one-model-v5":
 around trial 71, the noise measured through the initial or the current weights, 60 naive pairs a trial; its trial
-35, confirmed by bench/confirm_one_model.py, is the one model). v1-v3 keep the freeze on any weight and v1-v4 the
+35, confirmed by bench/confirm_one_model.py, is the one model) and "v6" (study "one-model-v6": around v5's
+trial 35, 50 isolated pairs and 60 naive pairs a trial). v1-v3 keep the freeze on any weight and v1-v4 the
 noise through the initial weights, the readings they were measured under. v2 starts from v1's trials 0 and 1,
 copied with their measurements; v2-v5 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
 trial far off either (Screen) is pruned with what it measured. `--chains TRIALS` adds the chain terms to chosen
@@ -201,11 +202,30 @@ def suggest_v5(trial) -> dict:
     return _suggest_window_crash_start(trial, o, max_window_s=1.6, max_separation_m=0.45, min_separation_m=0.28)
 
 
+def suggest_v6(trial) -> dict:
+    """Around the one model (v5's trial 35; study "one-model-v6"): v5 with the noise through the current weights
+    and the crash "once" fixed (under the latch every crash reading is the same model), T_dy 26-38 ms, the dance
+    window 0.6-1.2 s and the start 0.30-0.42 m open. Each trial runs 50 isolated pairs (SPACE_SIZES; the pairs
+    term moved most between v5's search and its held-out table) and 60 naive pairs."""
+    o = {"brain.freeze_on": "excitatory", "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0,
+         "brain.snr_db": 10.0, "brain.noise_reference": "signal", "brain.noise_signal_weights": "current",
+         "brain.dy_time_unit_s": trial.suggest_float("dy_time_unit_s", 0.026, 0.038),
+         "task.repeat_dance_s": None, "task.da_latch": True, "pair.da_delay_s": 0.0,
+         "task.repeat_crash_s": None, "task.repeat_crash_until_apart": False}
+    window = trial.suggest_float("dance_window_s", 0.6, 1.2, step=0.2)
+    o["task.dance_window_s"] = window
+    o["task.dance_bearing_deg"] = BASE_WINDOW[1] * window / BASE_WINDOW[0]
+    o["task.dance_heading_deg"] = BASE_WINDOW[2] * window / BASE_WINDOW[0]
+    o["pair.start_separation"] = trial.suggest_float("start_separation", 0.30, 0.42)
+    return o
+
+
 V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
 SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2), "v3": ("one-model-v3", suggest_v3),
-          "v4": ("one-model-v4", suggest_v4), "v5": ("one-model-v5", suggest_v5)}
-SCORES_CHAINS = {"v3", "v4", "v5"}  # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
-SPACE_SIZES = {"v5": {"emergence": 60}}  # runs per part beyond search_sizes
+          "v4": ("one-model-v4", suggest_v4), "v5": ("one-model-v5", suggest_v5),
+          "v6": ("one-model-v6", suggest_v6)}
+SCORES_CHAINS = {"v3", "v4", "v5", "v6"}  # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
+SPACE_SIZES = {"v5": {"emergence": 60}, "v6": {"emergence": 60, "pairs": 50}}  # runs per part beyond search_sizes
 # v3 starts from the first one model (v2's trial 6), measured again with its chain terms; so does v4, with the
 # excitatory freeze
 V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latched", "da_delay_s": 0.0,
@@ -508,7 +528,8 @@ def main() -> None:
                         help="v1: every reading (study one-model); v2: the space narrowed by v1 (study one-model-v2); "
                              "v3: v2 at the thesis's 10 dB, chain terms in the objective (study one-model-v3); v4: v3 "
                              "with the freeze on an excitatory weight at w_max only (study one-model-v4); v5: around v4's trial 71, "
-                             "noise through the initial or current weights (study one-model-v5)")
+                             "noise through the initial or current weights (study one-model-v5); v6: around v5's trial 35, "
+                             "50 isolated pairs a trial (study one-model-v6)")
     parser.add_argument("--study", help="study name (default: the space's)")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the per-trial sample sizes")
     parser.add_argument("--sampler-seed", type=int, default=13)
@@ -547,6 +568,8 @@ def main() -> None:
     if args.space == "v5" and not study.trials:
         for reading in V5_START:
             study.enqueue_trial(reading)
+    if args.space == "v6" and not study.trials:
+        study.enqueue_trial({k: ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "start_separation")})
     sizes = {**search_sizes(args.scale), **SPACE_SIZES.get(args.space, {})}
     if args.space == "v1" and not study.trials:
         # the pair constants as they are, so every later trial is compared with today's model; and the same
