@@ -7,7 +7,9 @@ Each spec is a set of "brain.field=value" overrides on PAIR_BRAIN (chains.pair),
 and bench/search_one_model.py start from; the spec "vat" is the vat's own default BrainParams(). Per spec, 10-minute
 vats rewarding R on the search's vat seeds (60000 on): runs at 100 % R in the last minute, the mean R and null
 shares in the last minute, the median time the first weight reaches w_max and which weight it was, and the mean
-final weights (the signed rule's failure shows there: w23, w32 turned excitatory). One markdown row per spec.
+final weights (the signed rule's failure shows there: w23, w32 turned excitatory), and w13 with the median time to w_max
+apart for the runs below 100 % and at 100 % (docs/model.md, decision 1: why the last minute misses). One markdown
+row per spec.
 """
 from __future__ import annotations
 
@@ -48,11 +50,18 @@ def row(spec: str, runs: int, seed0: int) -> str:
     t_wmax = [r.t_wmax_s / 60 for r in vats if r.t_wmax_s is not None]
     first = collections.Counter(r.first_wmax_weight or "none" for r in vats)
     final = np.mean([r.final_weights for r in vats], axis=0)
+    full = [x["R"] == 1.0 for x in rates]
+
+    def w13_t(runs_kept):  # the unrewarded pathway's weight and the time to w_max of a group of runs
+        w = [r.final_weights[0, 2] for r in runs_kept]
+        t = [r.t_wmax_s / 60 for r in runs_kept if r.t_wmax_s is not None]
+        return f"{np.mean(w):.2f}, {np.median(t):.1f}" if w and t else "-"
     cells = [spec or "(PAIR_BRAIN)", f"{sum(x['R'] == 1.0 for x in rates)}/{runs}",
              f"{np.mean([x['R'] for x in rates]):.2f}", f"{np.mean([x.get('N', 0.0) for x in rates]):.2f}",
              f"{np.median(t_wmax):.1f} ({len(t_wmax)})" if t_wmax else "- (0)",
              ", ".join(f"{k} {v}" for k, v in first.most_common())]
     cells += [f"{final[i, j]:.1f}" for _, i, j in WEIGHTS]
+    cells += [f"{w13_t([r for r, f in zip(vats, full) if not f])} / {w13_t([r for r, f in zip(vats, full) if f])}"]
     return "| " + " | ".join(cells) + " |"
 
 
@@ -63,8 +72,8 @@ def main() -> None:
     parser.add_argument("--seed0", type=int, default=SEED0)
     args = parser.parse_args()
     print("| brain | 100 % R, last min | R, last min | null, last min | median t_wmax (reached) | first at w_max | "
-          + " | ".join(name for name, _, _ in WEIGHTS) + " |")
-    print("|---" * (6 + len(WEIGHTS)) + "|")
+          + " | ".join(name for name, _, _ in WEIGHTS) + " | w13, median t_wmax: runs below 100 % / at 100 % |")
+    print("|---" * (7 + len(WEIGHTS)) + "|")
     for spec in args.spec or [""]:
         print(row(spec, args.runs, args.seed0), flush=True)
 
