@@ -30,12 +30,12 @@ continue it.
 Six spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
 "one-model-v2", narrowed by v1's 35 trials: suggest_v2), "v3" (study "one-model-v3": v2 at the thesis's 10 dB,
 with Fig. 5.4's chain terms in the objective, from the first one model), "v4" (study "one-model-v4": v3 with
-the freeze on an excitatory weight only; its trial 71 was the second one model) and "v5" (study "one-model-v5":
+the freeze on an excitatory weight only; its trial 71 was the second one model), "v5" (study "one-model-v5":
 around trial 71, the noise measured through the initial or the current weights, 60 naive pairs a trial; its trial
 35, confirmed by bench/confirm_one_model.py, is the one model) and "v6" (study "one-model-v6": around v5's
 trial 35, 50 isolated pairs and 60 naive pairs a trial). v1-v3 keep the freeze on any weight and v1-v4 the
 noise through the initial weights, the readings they were measured under. v2 starts from v1's trials 0 and 1,
-copied with their measurements; v2-v5 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
+copied with their measurements; v2-v6 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
 trial far off either (Screen) is pruned with what it measured. `--chains TRIALS` adds the chain terms to chosen
 trials of a study afterwards.
 """

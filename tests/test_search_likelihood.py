@@ -170,3 +170,16 @@ def test_v5_starts_from_the_one_model_of_v4_and_then_its_noise_through_the_curre
     assert brains[0].noise_signal_weights == "initial" and brains[1].noise_signal_weights == "current"
     assert brains[1] == brains[0].replace(noise_signal_weights="current") and tasks[0] == tasks[1] == V4_TASK
     assert search.SPACE_SIZES["v5"]["emergence"] == 60
+
+
+def test_v6_starts_from_the_one_model_and_keeps_the_current_weights_noise():
+    optuna = pytest.importorskip("optuna")
+    start = {k: search.ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "start_separation")}
+    overrides = search.suggest_v6(optuna.trial.FixedTrial(start))
+    assert search.pinned(overrides) == overrides == search.pinned(search.suggest_v5(optuna.trial.FixedTrial(search.ONE_MODEL)))
+    _, brain, _ = search.build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
+    from controller.params import BrainParams
+    assert brain == BrainParams()
+    far = search.suggest_v6(optuna.trial.FixedTrial({**start, "dance_window_s": 1.2}))
+    assert far["task.dance_bearing_deg"] == pytest.approx(40.0) and far["brain.noise_signal_weights"] == "current"
+    assert search.SPACE_SIZES["v6"] == {"emergence": 60, "pairs": 50}
