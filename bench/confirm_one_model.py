@@ -8,7 +8,8 @@ the held-out table, before any of them is measured on a reported seed set.
 A search trial runs 10 vats, 20 isolated pairs, 40-60 naive pairs and 10 chains per learning time, so the best of
 fifty trials is an optimistic draw (docs/reproduction.md, "Study v5"). Here each candidate runs 20 vats, 50
 isolated pairs, 60 naive pairs, 20 pairs per Fig. 6.3 condition and 10 chains per learning time on the
-confirmation seeds (70000-74009: neither search seeds nor any reported seed set), and the rule is the search's:
+confirmation seeds (70000-74009: neither search seeds nor any reported seed set; --seed-base 80000 a second set,
+80000-84009, for the same trials again), and the rule is the search's:
 the best objective with the chain terms among the candidates that meet the mechanism. Each measurement is one
 JSON line of --out (trial, overrides, result), so two workers can share the work and a table can be printed
 from what is there.
@@ -26,14 +27,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from search_one_model import (SPACES, constraints, evaluate, fmt, measure_chains, result_cells,  # noqa: E402
                               trial_overrides)
 
-CONFIRM_SEEDS = {"vat": 70_000, "pairs": 71_000, "emergence": 72_000, "conditions": 73_000, "chains": 74_000}
+CONFIRM_BASE = 70_000
+
+
+def confirm_seeds(base: int = CONFIRM_BASE) -> dict:
+    """Each part's first seed: base, base + 1000, ... (70000-74009 by default; 80000 on is a second set)."""
+    return {part: base + 1000 * k for k, part in enumerate(("vat", "pairs", "emergence", "conditions", "chains"))}
+
+
+CONFIRM_SEEDS = confirm_seeds()
 CONFIRM_SIZES = {"vat": 20, "pairs": 50, "emergence": 60, "conditions": 20}
 
 
-def measure(overrides: dict) -> dict:
+def measure(overrides: dict, seeds: dict = CONFIRM_SEEDS) -> dict:
     """Every term of the search's objective, with the chain terms, on the confirmation seeds."""
-    result = evaluate(overrides, seeds=CONFIRM_SEEDS, sizes=CONFIRM_SIZES)
-    result["chains"] = measure_chains(overrides, seed0=CONFIRM_SEEDS["chains"])
+    result = evaluate(overrides, seeds=seeds, sizes=CONFIRM_SIZES)
+    result["chains"] = measure_chains(overrides, seed0=seeds["chains"])
     result["ll_total_with_chains"] = result["ll_total"] + sum(result["chains"]["ll"].values())
     result["meets_mechanism"] = all(v <= 0 for v in constraints(result["mechanism"]).values())
     return result
@@ -47,20 +56,35 @@ def best_trials(study, top: int) -> list[int]:
 
 
 def table(lines: list[dict], search_values: dict) -> str:
-    rows = ["| trial | search objective | confirmation objective (vat / pairs / 6.2 / 6.3 / chains) | mechanism | vat 100 %, "
+    rows = ["| trial (seed set) | search objective | confirmation objective (vat / pairs / 6.2 / 6.3 / chains) | mechanism | vat 100 %, "
             "median t_wmax | pairs 5/7/10/12 | Fig. 6.2 found, first/median/last | Fig. 6.3 found of 20 | chains failed "
             "(1 min gen. 1; 12 / 15 / 20 min) |", "|---" * 9 + "|"]
     for line in sorted(lines, key=lambda x: -x["result"]["ll_total_with_chains"]):
         r = line["result"]
         ll, ch, m = r["ll"], r["chains"], r["mechanism"]
         rows.append(
-            f"| {line['trial']} | {fmt(search_values.get(line['trial']))} | {fmt(r['ll_total_with_chains'])} "
+            f"| {line['trial']} ({line.get('seed_base', CONFIRM_BASE)}) | {fmt(search_values.get(line['trial']))} | {fmt(r['ll_total_with_chains'])} "
             f"({fmt(ll['vat'])} / {fmt(ll['pairs'])} / {fmt(ll['fig62'])} / {fmt(ll['fig63'])} / "
             f"{fmt(sum(ch['ll'].values()))}) | {fmt(m['crash_to_dance'], 2)}, {fmt(m['band'], 2)}"
             f"{'' if r['meets_mechanism'] else ' (fails)'} | {result_cells(r)} "
             f"| {', '.join(str(c['found']) for c in r['fig63'])} "
             f"| {ch['failed_1m_gen1']}; {' / '.join(str(v) for v in ch['failed_by_9'].values())} |")
+    by_trial: dict = {}
+    for line in lines:
+        by_trial.setdefault(line["trial"], {})[line.get("seed_base", CONFIRM_BASE)] = line["result"]
+    if any(len(sets) > 1 for sets in by_trial.values()):
+        # the rule over several sets: the mean objective of the sets every compared trial was measured on
+        rows += ["", "| trial | confirmation objective, mean over the seed sets (each) | meets the mechanism on every set |",
+                 "|---|---|---|"]
+        for trial, sets in sorted(by_trial.items(), key=lambda kv: -mean_objective(kv[1])):
+            each = ", ".join(f"{b}: {fmt(r['ll_total_with_chains'])}" for b, r in sorted(sets.items()))
+            meets = "yes" if all(r["meets_mechanism"] for r in sets.values()) else "no"
+            rows.append(f"| {trial} | {fmt(mean_objective(sets))} ({each}) | {meets} |")
     return "\n".join(rows)
+
+
+def mean_objective(sets: dict) -> float:
+    return sum(r["ll_total_with_chains"] for r in sets.values()) / len(sets)
 
 
 def main() -> None:
@@ -74,7 +98,13 @@ def main() -> None:
     parser.add_argument("--trials", help="comma-separated trial numbers to measure (instead of --top)")
     parser.add_argument("--out", type=Path, required=True, help="JSON lines, one per measured trial (appended)")
     parser.add_argument("--table", action="store_true", help="print what --out holds as a markdown table")
+    parser.add_argument("--seed-base", type=int, default=CONFIRM_BASE,
+                        help=f"first seed of the confirmation set (default {CONFIRM_BASE}; each part 1000 further on; "
+                             "a multiple of 10000; a second set, e.g. 80000, measures the same trials again on other seeds)")
     args = parser.parse_args()
+    if args.seed_base % 10_000 or not 70_000 <= args.seed_base <= 1_000_000:
+        parser.error(f"--seed-base {args.seed_base}: a multiple of 10000 from 70000 to 1000000 (below are the search and "
+                     "the reported seed sets; between, two sets would share seeds)")
     if args.top is not None and args.top < 1:
         parser.error(f"--top {args.top}: must be at least 1")
     if args.out.is_dir() or not args.out.parent.is_dir():
@@ -105,8 +135,8 @@ def main() -> None:
         numbers = best_trials(study, args.top) if args.top else []
     for n in numbers:
         overrides = trial_overrides(study.trials[n])
-        result = measure(overrides)
-        line = {"study": args.study, "trial": n, "overrides": overrides, "result": result}
+        result = measure(overrides, confirm_seeds(args.seed_base))
+        line = {"study": args.study, "trial": n, "seed_base": args.seed_base, "overrides": overrides, "result": result}
         with args.out.open("a") as f:
             f.write(json.dumps(line, default=float) + "\n")
         lines.append(json.loads(json.dumps(line, default=float)))

@@ -183,3 +183,21 @@ def test_v6_starts_from_the_one_model_and_keeps_the_current_weights_noise():
     far = search.suggest_v6(optuna.trial.FixedTrial({**start, "dance_window_s": 1.2}))
     assert far["task.dance_bearing_deg"] == pytest.approx(40.0) and far["brain.noise_signal_weights"] == "current"
     assert search.SPACE_SIZES["v6"] == {"emergence": 60, "pairs": 50}
+
+
+def test_confirmation_seed_sets_are_disjoint_from_each_other_and_from_the_search_and_reported_seeds():
+    spec = importlib.util.spec_from_file_location("confirm_one_model", BENCH / "confirm_one_model.py")
+    confirm = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(confirm)
+    sizes = {**confirm.CONFIRM_SIZES, "chains": 10}
+
+    def used(seeds):
+        return {s for part, first in seeds.items() for s in range(first, first + sizes[part])}
+
+    first, second = used(confirm.confirm_seeds()), used(confirm.confirm_seeds(80_000))
+    search_seeds = used({part: first for part, first in search.SEEDS.items()})
+    assert confirm.confirm_seeds() == confirm.CONFIRM_SEEDS
+    assert not first & second and not (first | second) & search_seeds and min(first | second) >= 5000
+    lines = [{"trial": 3, "seed_base": b, "result": {"ll_total_with_chains": v, "meets_mechanism": True}}
+             for b, v in ((70_000, -30.0), (80_000, -40.0))]
+    assert confirm.mean_objective({line["seed_base"]: line["result"] for line in lines}) == -35.0
