@@ -2,13 +2,18 @@
 
     python bench/tag_budget.py                      # the one model, 20 vats and 20 pairs, first 3 minutes
     python bench/tag_budget.py --runs 40 --minutes 5
+    python bench/tag_budget.py --pathways 50       # and where 12 minutes of pair learning end up, per weight
+    python bench/tag_budget.py --pathways 50 --spec "brain.noise_signal_weights=initial"
 
 Eq. 4.6 moves a weight by c * d: the tag c of the connection (Eq. 4.4, fed by co-activation at a change of
 the input) times the dopamine d (Eq. 4.5). Per simulated minute of the first --minutes, averaged over the
 runs (R rewarded in the vat, R and L experts alternating in the pairs, the rewarded pathway's input weight
 w1x, x = 2 for R, 3 for L): stimulus onsets, the share of time under stimulus, ticks delivering DA > 0 and
 < 0, the integral of d above and below zero, the mean tag of w1x, the mean of c * d on it, and the change of
-w1x. docs/model.md, decision 2, "Tags and DA in the vat and in a pair", reads the table. Seeds: the search's
+w1x. With --pathways N: N isolated pairs learning for 12 minutes, the learner's weights at the end on the rewarded
+pathway (w1x, wx-out, the inhibition of the other hidden node) and on the other, and which weight reached w_max
+first (bench/calibrate_pair.first_wmax) at what median time. --spec "brain.field=value,..." changes the brain of
+both parts. docs/model.md, decision 2, "Tags and DA in the vat and in a pair", reads the tables. Seeds: the search's
 vat and pair seeds (bench/search_one_model.py).
 """
 from __future__ import annotations
@@ -21,10 +26,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from calibrate_pair import first_wmax, parse_spec  # noqa: E402
 from chains.pair import PairConfig, run_pairs  # noqa: E402
 from chains.vat import VatConfig, run_vat  # noqa: E402
 from controller.brain import Brain  # noqa: E402
+from controller.params import BrainParams  # noqa: E402
 
 VAT_SEED0, PAIR_SEED0 = 60_000, 61_000
 
@@ -65,21 +73,61 @@ def budget(ticks, minutes: float, tick_s: float) -> dict:
             "change of w1x": per_min((w[-1] - w[0]).sum())}
 
 
+def pathways(runs: int, brain: BrainParams) -> str:
+    """The learners' weights after 12 minutes with an expert, rewarded pathway against the other."""
+    seeds = list(range(PAIR_SEED0, PAIR_SEED0 + runs))
+    done, _ = run_pairs(seeds, ["R" if s % 2 == 0 else "L" for s in seeds], PairConfig(t_learn_s=720.0), brain)
+    right, left = (0, 1, 3, 1, 2), (0, 2, 4, 2, 1)   # w12, w24, w23 / w13, w35, w32 (pre, post indices)
+
+    def weights(w, nodes):
+        a, h, o, p, q = nodes
+        return w[a, h], w[h, o], w[p, q]
+
+    own = np.array([weights(r.final_weights, right if r.expert == "R" else left) for r in done])
+    other = np.array([weights(r.final_weights, left if r.expert == "R" else right) for r in done])
+    firsts = [first_wmax(r, brain.w_max) for r in done]
+    counts = {}
+    for name, _ in firsts:
+        counts[name or "none"] = counts.get(name or "none", 0) + 1
+    times = [t for _, t in firsts if t is not None]
+    rows = ["| after 12 min, %d pairs | input w1x | output wx-out | inhibition of the other hidden node |" % runs,
+            "|---|---|---|---|",
+            "| rewarded pathway | %.2f | %.2f | %.2f |" % tuple(own.mean(axis=0)),
+            "| other pathway | %.2f | %.2f | %.2f |" % tuple(other.mean(axis=0)),
+            "",
+            "first weight at w_max: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
+            + (f"; median {np.median(times):.1f} min" if times else "")]
+    return "\n".join(rows)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--minutes", type=float, default=3.0)
+    parser.add_argument("--pathways", type=int, default=0, metavar="N",
+                        help="also N 12-minute pairs: where their learning ends up, per weight")
+    parser.add_argument("--spec", default="", help='"brain.field=value,..." (default: the one model)')
     args = parser.parse_args()
-    if args.runs < 1 or not args.minutes > 0:
-        parser.error("--runs must be at least 1 and --minutes above 0")
+    if args.runs < 1 or not args.minutes > 0 or args.pathways < 0:
+        parser.error("--runs must be at least 1, --minutes above 0 and --pathways at least 0")
+    try:
+        overrides = parse_spec(args.spec)
+    except ValueError:
+        parser.error(f"--spec {args.spec!r}: not field=value pairs separated by commas")
+    if any(not k.startswith("brain.") for k in overrides):
+        parser.error(f"--spec {args.spec!r}: only brain.* fields")
+    try:
+        brain = BrainParams().replace(**{k.split(".", 1)[1]: v for k, v in overrides.items()})
+    except (TypeError, ValueError) as exc:
+        parser.error(f"--spec {args.spec!r}: {exc}")
     tick_s = 0.1
     with recording() as ticks:
-        run_vat(range(VAT_SEED0, VAT_SEED0 + args.runs), ["R"] * args.runs, VatConfig(minutes=args.minutes))
+        run_vat(range(VAT_SEED0, VAT_SEED0 + args.runs), ["R"] * args.runs, VatConfig(minutes=args.minutes), brain)
     rows = {"vat (R rewarded)": budget(ticks, args.minutes, tick_s)}
     seeds = list(range(PAIR_SEED0, PAIR_SEED0 + args.runs))
     experts = ["R" if s % 2 == 0 else "L" for s in seeds]
     with recording(np.array([1 if e == "R" else 2 for e in experts])) as ticks:
-        run_pairs(seeds, experts, PairConfig(t_learn_s=args.minutes * 60))
+        run_pairs(seeds, experts, PairConfig(t_learn_s=args.minutes * 60), brain)
     rows["isolated pair (learner)"] = budget(ticks, args.minutes, tick_s)
     names = list(next(iter(rows.values())))
     print("| per minute, first %g min, %d runs | " % (args.minutes, args.runs) + " | ".join(rows) + " | pair / vat |")
@@ -88,6 +136,9 @@ def main() -> None:
         a, b = (rows[r][name] for r in rows)
         ratio = f"{b / a:.2f}" if a else "-"
         print(f"| {name} | {a:.4g} | {b:.4g} | {ratio} |")
+    if args.pathways:
+        print()
+        print(pathways(args.pathways, brain))
 
 
 if __name__ == "__main__":
