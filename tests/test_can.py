@@ -475,7 +475,7 @@ def test_the_emulated_can_lab_opens_through_the_registry(monkeypatch):
         assert created == ["epuck2-can"] and isinstance(backend, CanEpuck2Backend)
         assert backend.robot_ids == ("emu-0", "emu-1") and backend.node_ids == (42, 43)
         t, poses = backend.emulated_world.poses()
-        assert np.allclose(poses[:, :2], [[0.875, 1.0], [1.125, 1.0]])      # the lab's start poses
+        assert np.allclose(poses[:, :2], [[0.8275, 1.0], [1.1725, 1.0]])      # the lab's start poses
         backend.set_wheel_speeds([[300, 300], [300, 300]])                    # towards each other
         backend.advance(0.5)
         backend.stop()

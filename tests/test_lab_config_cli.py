@@ -33,7 +33,7 @@ def broken_lab(tmp_path, robot_edit=None, lab_edit=None) -> Path:
      "lab.toml: start_poses: 1 given for 2 robots"),
     ("pair", None, lambda t: t[:t.index("[[start_poses]]")] + "[zenoh]\nmode = 'client'\n",
      "lab.toml: start_poses: 0 given for 2 robots"),
-    ("chain", None, lambda t: t.replace("x = 1.125", "x = 0.9"), "lab.toml: start_poses[1]: (0.9, 1.0) overlaps"),
+    ("chain", None, lambda t: t.replace("x = 1.1725", "x = 0.86"), "lab.toml: start_poses[1]: (0.86, 1.0) overlaps"),
     ("chain", lambda t: t.replace('kind = "serial"', 'kind = "can"'), None,
      "robots/emu-1.toml: transport.kind: is 'can', but the lab's backend 'epuck1' drives e-puck1 robots over serial"),
 ])
