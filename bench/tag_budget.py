@@ -9,8 +9,9 @@ Eq. 4.6 moves a weight by c * d: the tag c of the connection (Eq. 4.4, fed by co
 the input) times the dopamine d (Eq. 4.5). Per simulated minute of the first --minutes, averaged over the
 runs (R rewarded in the vat, R and L experts alternating in the pairs, the rewarded pathway's input weight
 w1x, x = 2 for R, 3 for L): stimulus onsets, the share of time under stimulus, ticks delivering DA > 0 and
-< 0, the integral of d above and below zero, the mean tag of w1x, the mean of c * d on it, and the change of
-w1x. With --pathways N: N isolated pairs learning for 12 minutes, the learner's weights at the end on the rewarded
+< 0, the integral of d above and below zero, the mean tag of w1x, the mean of c * d on it, the change of w1x, and
+the mean tags of w1x, of x's output weight and of x's inhibition of the other hidden node in the first second of a
+stimulus and once it has been held for 2 s. With --pathways N: N isolated pairs learning for 12 minutes, the learner's weights at the end on the rewarded
 pathway (w1x, wx-out, the inhibition of the other hidden node) and on the other, and which weight reached w_max
 first (bench/calibrate_pair.first_wmax) at what median time. --spec "brain.field=value,..." changes the brain of
 both parts. docs/model.md, decision 2, "Tags and DA in the vat and in a pair", reads the tables. Seeds: the search's
@@ -47,9 +48,9 @@ def recording(post: np.ndarray | None = None):
         events = original(self, proximity, da)
         s = self.state
         x = np.full(s.n_agents, 1) if post is None else post
-        rows = np.arange(s.n_agents)
+        rows, out, other = np.arange(s.n_agents), x + 2, 3 - x     # node x's output node and the other hidden node
         ticks.append((s.c[rows, 0, x].copy(), s.w[rows, 0, x].copy(), s.d.copy(), np.asarray(proximity, bool).copy(),
-                      np.asarray(da, float).copy()))
+                      np.asarray(da, float).copy(), s.c[rows, x, out].copy(), s.c[rows, x, other].copy()))
         return events
 
     Brain.tick = tick
@@ -60,9 +61,13 @@ def recording(post: np.ndarray | None = None):
 
 
 def budget(ticks, minutes: float, tick_s: float) -> dict:
-    c, w, d, prox, da = (np.array([t[k] for t in ticks]) for k in range(5))
     k = round(minutes * 60 / tick_s)
-    c, w, d, prox, da = c[:k], w[:k], d[:k], prox[:k], da[:k]
+    c, w, d, prox, da, c_out, c_other = (np.array([t[j] for t in ticks])[:k] for j in range(7))
+    since = np.zeros(c.shape)           # ticks since the stimulus began (0: no stimulus)
+    for j in range(1, len(prox)):
+        since[j] = np.where(prox[j], since[j - 1] + 1, 0)
+    since[0] = prox[0]
+    first_s, held = (since >= 1) & (since <= round(1 / tick_s)), since > round(2 / tick_s)
     n = c.shape[1]
     per_min = lambda x: float(x) / minutes / n  # noqa: E731
     return {"onsets": per_min((prox[1:] & ~prox[:-1]).sum() + prox[0].sum()), "stimulus share": float(prox.mean()),
@@ -70,7 +75,9 @@ def budget(ticks, minutes: float, tick_s: float) -> dict:
             "d above 0 (integral)": per_min(np.clip(d, 0, None).sum() * tick_s),
             "d below 0 (integral)": per_min(np.clip(d, None, 0).sum() * tick_s),
             "mean tag c1x": float(c.mean()), "mean c1x * d": float((c * d).mean()),
-            "change of w1x": per_min((w[-1] - w[0]).sum())}
+            "change of w1x": per_min((w[-1] - w[0]).sum()),
+            **{f"mean tag {name}: first second of a stimulus / held over 2 s": f"{t[first_s].mean():.4f} / {t[held].mean():.4f}"
+               if held.any() else "-" for name, t in (("c1x", c), ("cx-out", c_out), ("cx-other", c_other))}}
 
 
 def pathways(runs: int, brain: BrainParams) -> str:
@@ -134,6 +141,9 @@ def main() -> None:
     print("|---|---|---|---|")
     for name in names:
         a, b = (rows[r][name] for r in rows)
+        if isinstance(a, str):
+            print(f"| {name} | {a} | {b} | - |")
+            continue
         ratio = f"{b / a:.2f}" if a else "-"
         print(f"| {name} | {a:.4g} | {b:.4g} | {ratio} |")
     if args.pathways:
