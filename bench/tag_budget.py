@@ -20,6 +20,7 @@ vat and pair seeds (bench/search_one_model.py).
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import sys
 from pathlib import Path
@@ -29,11 +30,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from calibrate_pair import first_wmax, parse_spec  # noqa: E402
+from calibrate_pair import first_wmax  # noqa: E402
 from chains.pair import PairConfig, run_pairs  # noqa: E402
 from chains.vat import VatConfig, run_vat  # noqa: E402
 from controller.brain import Brain  # noqa: E402
 from controller.params import BrainParams  # noqa: E402
+from vat_readings import brain_of  # noqa: E402
 
 VAT_SEED0, PAIR_SEED0 = 60_000, 61_000
 
@@ -61,8 +63,7 @@ def recording(post: np.ndarray | None = None):
 
 
 def budget(ticks, minutes: float, tick_s: float) -> dict:
-    k = round(minutes * 60 / tick_s)
-    c, w, d, prox, da, c_out, c_other = (np.array([t[j] for t in ticks])[:k] for j in range(7))
+    c, w, d, prox, da, c_out, c_other = (np.array([t[j] for t in ticks]) for j in range(7))
     since = np.zeros(c.shape)           # ticks since the stimulus began (0: no stimulus)
     for j in range(1, len(prox)):
         since[j] = np.where(prox[j], since[j - 1] + 1, 0)
@@ -93,16 +94,14 @@ def pathways(runs: int, brain: BrainParams) -> str:
     own = np.array([weights(r.final_weights, right if r.expert == "R" else left) for r in done])
     other = np.array([weights(r.final_weights, left if r.expert == "R" else right) for r in done])
     firsts = [first_wmax(r, brain.w_max) for r in done]
-    counts = {}
-    for name, _ in firsts:
-        counts[name or "none"] = counts.get(name or "none", 0) + 1
+    counts = collections.Counter(name or "none" for name, _ in firsts)
     times = [t for _, t in firsts if t is not None]
     rows = ["| after 12 min, %d pairs | input w1x | output wx-out | inhibition of the other hidden node |" % runs,
             "|---|---|---|---|",
             "| rewarded pathway | %.2f | %.2f | %.2f |" % tuple(own.mean(axis=0)),
             "| other pathway | %.2f | %.2f | %.2f |" % tuple(other.mean(axis=0)),
             "",
-            "first weight at w_max: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
+            "first weight at w_max: " + ", ".join(f"{k} {v}" for k, v in counts.most_common())
             + (f"; median {np.median(times):.1f} min" if times else "")]
     return "\n".join(rows)
 
@@ -115,19 +114,13 @@ def main() -> None:
                         help="also N 12-minute pairs: where their learning ends up, per weight")
     parser.add_argument("--spec", default="", help='"brain.field=value,..." (default: the one model)')
     args = parser.parse_args()
-    if args.runs < 1 or not args.minutes > 0 or args.pathways < 0:
-        parser.error("--runs must be at least 1, --minutes above 0 and --pathways at least 0")
-    try:
-        overrides = parse_spec(args.spec)
-    except ValueError:
-        parser.error(f"--spec {args.spec!r}: not field=value pairs separated by commas")
-    if any(not k.startswith("brain.") for k in overrides):
-        parser.error(f"--spec {args.spec!r}: only brain.* fields")
-    try:
-        brain = BrainParams().replace(**{k.split(".", 1)[1]: v for k, v in overrides.items()})
-    except (TypeError, ValueError) as exc:
-        parser.error(f"--spec {args.spec!r}: {exc}")
-    tick_s = 0.1
+    if args.runs < 1 or args.pathways < 0:
+        parser.error("--runs must be at least 1 and --pathways at least 0")
+    brain = brain_of(args.spec)
+    tick_s = brain.tick_s
+    ticks_per_run = args.minutes * 60 / tick_s
+    if not (args.minutes > 0 and abs(ticks_per_run - round(ticks_per_run)) < 1e-6):
+        parser.error(f"--minutes {args.minutes}: a positive whole number of {tick_s} s control ticks")
     with recording() as ticks:
         run_vat(range(VAT_SEED0, VAT_SEED0 + args.runs), ["R"] * args.runs, VatConfig(minutes=args.minutes), brain)
     rows = {"vat (R rewarded)": budget(ticks, args.minutes, tick_s)}

@@ -36,11 +36,17 @@ WEIGHTS = (("w12", 0, 1), ("w13", 0, 2), ("w24", 1, 3), ("w35", 2, 4), ("w23", 1
 def brain_of(spec: str) -> BrainParams:
     if spec.strip() == "vat":
         return BrainParams()
-    overrides = parse_spec(spec)
+    try:
+        overrides = parse_spec(spec)
+    except ValueError:
+        raise SystemExit(f"{Path(sys.argv[0]).name}: spec {spec!r}: not field=value pairs separated by commas") from None
     bad = [k for k in overrides if not k.startswith("brain.")]
     if bad:
-        raise SystemExit(f"vat_readings: only brain.* overrides apply to the vat, got {', '.join(bad)}")
-    return PAIR_BRAIN.replace(**{k.split(".", 1)[1]: v for k, v in overrides.items()})
+        raise SystemExit(f"{Path(sys.argv[0]).name}: only brain.* overrides apply here, got {', '.join(bad)}")
+    try:
+        return PAIR_BRAIN.replace(**{k.split(".", 1)[1]: v for k, v in overrides.items()})
+    except (TypeError, ValueError) as exc:
+        raise SystemExit(f"{Path(sys.argv[0]).name}: spec {spec!r}: {exc}") from None
 
 
 def row(spec: str, runs: int, seed0: int) -> str:
@@ -56,7 +62,7 @@ def row(spec: str, runs: int, seed0: int) -> str:
         w = [r.final_weights[0, 2] for r in runs_kept]
         t = [r.t_wmax_s / 60 for r in runs_kept if r.t_wmax_s is not None]
         return f"{np.mean(w):.2f}, {np.median(t):.1f}" if w and t else "-"
-    cells = [spec or "(PAIR_BRAIN)", f"{sum(x['R'] == 1.0 for x in rates)}/{runs}",
+    cells = [spec or "(PAIR_BRAIN)", f"{sum(full)}/{runs}",
              f"{np.mean([x['R'] for x in rates]):.2f}", f"{np.mean([x.get('N', 0.0) for x in rates]):.2f}",
              f"{np.median(t_wmax):.1f} ({len(t_wmax)})" if t_wmax else "- (0)",
              ", ".join(f"{k} {v}" for k, v in first.most_common())]
