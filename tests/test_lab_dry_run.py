@@ -51,13 +51,14 @@ def test_experts_dance_in_the_dry_run_and_every_episode_starts_from_home():
         assert 270 <= s["ticks"] <= 330 and s["dropped"] == 0, s
 
 
-def test_bare_epucks_on_their_own_ir_never_dance_in_the_dry_run():
+def test_bare_epucks_on_their_own_ir_crash_when_they_meet_in_the_dry_run():
     """The same two R experts, perceiving each other with their own IR through clear shells
     (hw_configs/emulated_lab_ir): a partner is seen only when touching, so a meeting is a crash.
 
-    Nearly always: in the in-process simulator 40 such pairs over 10 min met 1,195 times, 2 of them a
-    dance (docs/reproduction.md, "Perception between e-pucks"), and a fresh-clone CI run (2026-12-25) saw crash, dance, crash. With
-    the partner reflecting as a wall (the tracker's IR) the same pairs dance in every meeting."""
+    Nearly always: in the in-process simulator 40 such pairs over 10 min met 1,195 times, 2 of them
+    a dance (docs/reproduction.md, "Perception between e-pucks"), and a fresh-clone CI run
+    (2026-12-25) saw crash, dance, crash. With the partner reflecting as a wall (the tracker's IR)
+    the same pairs dance in every meeting."""
     with lab_stack(LAB.parent.parent / "emulated_lab_ir" / "lab.toml", clock_scale=2.0) as stack:
         runs, _ = run_pairs([0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"], rig=stack.rig(log=lambda _: None))
     outcomes = [(e, k) for _, e, k, _ in runs[0].outcomes]
