@@ -4,6 +4,7 @@
     python bench/tag_budget.py --runs 40 --minutes 5
     python bench/tag_budget.py --pathways 50       # and where 12 minutes of pair learning end up, per weight
     python bench/tag_budget.py --pathways 50 --spec "brain.noise_signal_weights=initial"
+    python bench/tag_budget.py --minutes 6 --phases 30   # each weight's change by stimulus phase and sign of d
 
 Eq. 4.6 moves a weight by c * d: the tag c of the connection (Eq. 4.4, fed by co-activation at a change of
 the input) times the dopamine d (Eq. 4.5). Per simulated minute of the first --minutes, averaged over the
@@ -13,7 +14,9 @@ w1x, x = 2 for R, 3 for L): stimulus onsets, the share of time under stimulus, t
 the mean tags of w1x, of x's output weight and of x's inhibition of the other hidden node in the first second of a
 stimulus and once it has been held for 2 s. With --pathways N: N isolated pairs learning for 12 minutes, the learner's weights at the end on the rewarded
 pathway (w1x, wx-out, the inhibition of the other hidden node) and on the other, and which weight reached w_max
-first (bench/calibrate_pair.first_wmax) at what median time. --spec "brain.field=value,..." changes the brain of
+first (bench/calibrate_pair.first_wmax) at what median time. With --phases N: N isolated pairs over --minutes,
+each weight's change split by the learner's stimulus phase (its first second, held beyond 1 s, absent) and the
+sign of d. --spec "brain.field=value,..." changes the brain of
 both parts. docs/model.md, decision 2, "Tags and DA in the vat and in a pair", reads the tables. Seeds: the search's
 vat and pair seeds (bench/search_one_model.py).
 """
@@ -81,6 +84,57 @@ def budget(ticks, minutes: float, tick_s: float) -> dict:
                if held.any() else "-" for name, t in (("c1x", c), ("cx-out", c_out), ("cx-other", c_other))}}
 
 
+PHASE_WEIGHTS = ("w1x", "wx-out", "w1z", "wz-out", "|wzx| (onto x)", "|wxz| (from x)")
+
+
+@contextlib.contextmanager
+def weight_changes(x: np.ndarray):
+    """Record every Brain.tick of the block: the change of the six weights of PHASE_WEIGHTS per agent (x the rewarded
+    hidden node, z the other, magnitudes for the inhibitions), the stimulus and d after the tick."""
+    ticks, original = [], Brain.tick
+    z, rows = 3 - x, np.arange(len(x))
+
+    def six(w):
+        return np.stack([w[rows, 0, x], w[rows, x, x + 2], w[rows, 0, z], w[rows, z, z + 2],
+                         np.abs(w[rows, z, x]), np.abs(w[rows, x, z])], 1)
+
+    def tick(self, proximity, da):
+        before = six(self.state.w)
+        events = original(self, proximity, da)
+        ticks.append((six(self.state.w) - before, np.asarray(proximity, bool).copy(), self.state.d.copy()))
+        return events
+
+    Brain.tick = tick
+    try:
+        yield ticks
+    finally:
+        Brain.tick = original
+
+
+def phases(runs: int, minutes: float, brain: BrainParams, tick_s: float) -> str:
+    """Where each weight's change comes from in isolated pairs: the learner's stimulus phase (its first second,
+    held beyond 1 s, absent) and the sign of d, summed over the first ``minutes`` and averaged per learner."""
+    seeds = list(range(PAIR_SEED0, PAIR_SEED0 + runs))
+    experts = ["R" if s % 2 == 0 else "L" for s in seeds]
+    with weight_changes(np.array([1 if e == "R" else 2 for e in experts])) as ticks:
+        run_pairs(seeds, experts, PairConfig(t_learn_s=minutes * 60), brain)
+    dw, prox, d = (np.array([t[j] for t in ticks]) for j in range(3))
+    since = np.zeros(prox.shape)
+    for j in range(1, len(prox)):
+        since[j] = np.where(prox[j], since[j - 1] + 1, 0)
+    since[0] = prox[0]
+    second = round(1 / tick_s)
+    where = {"first second": (since >= 1) & (since <= second), "held > 1 s": since > second, "no stimulus": since == 0}
+    rows = [f"| {runs} pairs, first {minutes:g} min: change per learner | " + " | ".join(PHASE_WEIGHTS) + " |",
+            "|---" * (len(PHASE_WEIGHTS) + 1) + "|"]
+    for phase, m in where.items():
+        for sign, ms in (("d > 0", d > 0), ("d < 0", d < 0)):
+            total = (dw * (m & ms)[:, :, None]).sum(axis=(0, 1)) / runs
+            rows.append(f"| {phase}, {sign} | " + " | ".join(f"{v:+.2f}" for v in total) + " |")
+    rows.append("| total | " + " | ".join(f"{v:+.2f}" for v in dw.sum(axis=(0, 1)) / runs) + " |")
+    return "\n".join(rows)
+
+
 def pathways(runs: int, brain: BrainParams) -> str:
     """The learners' weights after 12 minutes with an expert, rewarded pathway against the other."""
     seeds = list(range(PAIR_SEED0, PAIR_SEED0 + runs))
@@ -113,9 +167,11 @@ def main() -> None:
     parser.add_argument("--pathways", type=int, default=0, metavar="N",
                         help="also N 12-minute pairs: where their learning ends up, per weight")
     parser.add_argument("--spec", default="", help='"brain.field=value,..." (default: the one model)')
+    parser.add_argument("--phases", type=int, default=0, metavar="N",
+                        help="also N isolated pairs over --minutes: each weight's change by stimulus phase and sign of d")
     args = parser.parse_args()
-    if args.runs < 1 or args.pathways < 0:
-        parser.error("--runs must be at least 1 and --pathways at least 0")
+    if args.runs < 1 or args.pathways < 0 or args.phases < 0:
+        parser.error("--runs must be at least 1, --pathways and --phases at least 0")
     brain = brain_of(args.spec)
     tick_s = brain.tick_s
     ticks_per_run = args.minutes * 60 / tick_s
@@ -139,6 +195,9 @@ def main() -> None:
             continue
         ratio = f"{b / a:.2f}" if a else "-"
         print(f"| {name} | {a:.4g} | {b:.4g} | {ratio} |")
+    if args.phases:
+        print()
+        print(phases(args.phases, args.minutes, brain, tick_s))
     if args.pathways:
         print()
         print(pathways(args.pathways, brain))

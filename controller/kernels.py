@@ -108,6 +108,7 @@ def brain_constants(network, params) -> np.ndarray:
         "noise_input": p.noise_reference == "input",    # noise against the input node's stimulus current
         "signed_weights": p.weight_rule == "signed",    # Eq. 4.6 on the signed value
         "freeze_excitatory": p.freeze_on == "excitatory",   # only a weight at +w_max stops the others growing
+        "freeze_input": p.freeze_on == "input",             # only an input weight at w_max does (a diagnostic)
     })
 
 
@@ -181,7 +182,8 @@ def brain_tick(y, w, w_init, c, d, rng, noise, behaviour, engaged, proximity, da
                 c[a, i, j] += const.h * (ca - c[a, i, j] / const.tau_c)     # Eq. 4.4
                 if c[a, i, j] < _TINY:
                     c[a, i, j] = 0.0
-                if abs(w[a, i, j]) >= const.w_max and (w[a, i, j] > 0.0 or not const.freeze_excitatory):
+                if (abs(w[a, i, j]) >= const.w_max and (w[a, i, j] > 0.0 or not const.freeze_excitatory)
+                        and (i == const.input_node or not const.freeze_input)):
                     frozen = True
             if learns:
                 for e in range(n_edges):                              # Eq. 4.6

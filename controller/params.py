@@ -13,7 +13,7 @@ from dataclasses import dataclass
 DA_SHAPES = ("tick", "impulse")
 NOISE_REFERENCES = ("signal", "fixed", "input")
 WEIGHT_RULES = ("magnitude", "signed")
-FREEZE_ON = ("any", "excitatory")
+FREEZE_ON = ("any", "excitatory", "input")
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,8 @@ class BrainParams:
     weight_rule: str = "magnitude"
     # the freeze of §4.1.1 ("while any of the weights hold this maximum value, all weights in the network stop
     # increasing"): "any" weight at |w| = w_max, or only an "excitatory" one holding +w_max (an inhibitory weight
-    # at -w_max is clipped there but does not stop the others); docs/model.md, decision 4
+    # at -w_max is clipped there but does not stop the others); "input": only an input weight (from the input
+    # node) at w_max, a diagnostic, not a reading of the thesis; docs/model.md, decision 4
     freeze_on: str = "excitatory"
     # Output control (Eq. 4.2)
     theta_out: float = 0.3

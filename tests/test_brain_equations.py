@@ -147,6 +147,25 @@ def test_an_inhibitory_weight_at_w_max_freezes_only_under_the_any_reading(quiet_
     w13 = s.w[0, 0, 2]
     brain.tick(np.array([False]))
     assert s.w[0, 0, 2] == w13
+
+
+def test_under_the_input_diagnostic_only_an_input_weight_at_w_max_freezes(quiet_brain):
+    # freeze_on="input" (a diagnostic, docs/model.md decision 2): an output weight at +w_max no longer stops the
+    # others increasing; an input weight at w_max still does
+    brain = quiet_brain(steps_per_tick=1, freeze_on="input")
+    run_ticks(brain, 100)
+    s = brain.state
+    s.w[0, 1, 3] = QUIET.w_max                 # w24, an output weight
+    s.w[0, 0, 2] = 4.0
+    s.c[0] = 0.0
+    s.c[0, 0, 2] = 1.0
+    s.d[0] = 1.0
+    brain.tick(np.array([False]))
+    assert s.w[0, 0, 2] > 4.0
+    s.w[0, 0, 1] = QUIET.w_max                 # w12, an input weight
+    w13 = s.w[0, 0, 2]
+    brain.tick(np.array([False]))
+    assert s.w[0, 0, 2] == w13
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**31),
