@@ -38,7 +38,7 @@ CONDITIONS = [(1.0, -0.5), (1.0, -1.0), (0.5, -0.5), (0.5, -1.0)]
 
 
 def groups_of(overrides: dict) -> dict:
-    groups = {"task": {}, "brain": {}, "action": {}, "pair": {}}
+    groups = {"task": {}, "brain": {}, "action": {}, "pair": {}, "metric": {}}   # metric.*: how a result is read
     for key, value in overrides.items():
         if key == "pair.da_latch":           # its key in the trials journaled before the latch became the observer's
             key = "task.da_latch"

@@ -207,9 +207,14 @@ def suggest_v6(trial) -> dict:
     and the crash "once" fixed (under the latch every crash reading is the same model), T_dy 26-38 ms, the dance
     window 0.6-1.2 s and the start 0.30-0.42 m open. Each trial runs 50 isolated pairs (SPACE_SIZES; the pairs
     term moved most between v5's search and its held-out table) and 60 naive pairs."""
+    return _around_the_one_model(trial, trial.suggest_float("dy_time_unit_s", 0.026, 0.038))
+
+
+def _around_the_one_model(trial, dy_time_unit_s: float) -> dict:
+    """The one model's readings at this T_dy, with the dance window (0.6-1.2 s) and the start (0.30-0.42 m) open."""
     o = {"brain.freeze_on": "excitatory", "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0,
          "brain.snr_db": 10.0, "brain.noise_reference": "signal", "brain.noise_signal_weights": "current",
-         "brain.dy_time_unit_s": trial.suggest_float("dy_time_unit_s", 0.026, 0.038),
+         "brain.dy_time_unit_s": dy_time_unit_s,
          "task.repeat_dance_s": None, "task.da_latch": True, "pair.da_delay_s": 0.0,
          "task.repeat_crash_s": None, "task.repeat_crash_until_apart": False}
     window = trial.suggest_float("dance_window_s", 0.6, 1.2, step=0.2)
@@ -220,12 +225,22 @@ def suggest_v6(trial) -> dict:
     return o
 
 
+def suggest_v7(trial) -> dict:
+    """v6's space with Chapter 6's rate window open (study "one-model-v7"): an agent's rates over its last 10
+    responses (§4.2.1) or over its responses of the last 20 episodes (§6.1.2: "mean response rates are calculated
+    over a rolling window of 20 episodes of interaction"), for Fig. 6.2's and Fig. 6.3's discovery and the
+    mechanism's pre-discovery time (chains.emergence.RATES); T_dy 26-40 ms."""
+    o = _around_the_one_model(trial, trial.suggest_float("dy_time_unit_s", 0.026, 0.040))
+    o["metric.rates"] = trial.suggest_categorical("rates", ["10 responses", "20 episodes"])
+    return o
+
+
 V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
 SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2), "v3": ("one-model-v3", suggest_v3),
           "v4": ("one-model-v4", suggest_v4), "v5": ("one-model-v5", suggest_v5),
-          "v6": ("one-model-v6", suggest_v6)}
-SCORES_CHAINS = {"v3", "v4", "v5", "v6"}  # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
-SPACE_SIZES = {"v5": {"emergence": 60}, "v6": {"emergence": 60, "pairs": 50}}  # runs per part beyond search_sizes
+          "v6": ("one-model-v6", suggest_v6), "v7": ("one-model-v7", suggest_v7)}
+SCORES_CHAINS = {"v3", "v4", "v5", "v6", "v7"}  # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
+SPACE_SIZES = {"v5": {"emergence": 60}, "v6": {"emergence": 60, "pairs": 50}, "v7": {"emergence": 60, "pairs": 50}}  # runs per part beyond search_sizes
 # v3 starts from the first one model (v2's trial 6), measured again with its chain terms; so does v4, with the
 # excitatory freeze
 V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latched", "da_delay_s": 0.0,
@@ -361,6 +376,7 @@ def evaluate(overrides: dict, scale: float = 1.0, screen: Screen | None = None, 
     seeds)."""
     t0 = time.perf_counter()
     _, brain, _ = build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
+    rates = overrides.get("metric.rates", "10 responses")   # Chapter 6's rate window (chains.emergence.RATES)
     sizes = sizes or search_sizes(scale)
     n_vat, n_pairs, n_em, n_cond = sizes["vat"], sizes["pairs"], sizes["emergence"], sizes["conditions"]
     out = {}
@@ -377,7 +393,7 @@ def evaluate(overrides: dict, scale: float = 1.0, screen: Screen | None = None, 
 
     def condition(r, p):
         cond = dataclasses.replace(hour, task=dataclasses.replace(hour.task, da_reward=r, da_punish=p))
-        found = run_emergence(range(seeds["conditions"], seeds["conditions"] + n_cond), cond, brain, 0.8)
+        found = run_emergence(range(seeds["conditions"], seeds["conditions"] + n_cond), cond, brain, 0.8, rates=rates)
         return [d.discovered_s for d in found]
 
     times_of = {}
@@ -394,10 +410,11 @@ def evaluate(overrides: dict, scale: float = 1.0, screen: Screen | None = None, 
     pairs = {m: [0.0 if math.isnan(v) else v for v in vals] for m, vals in pairs.items()}
     out["pairs"] = {m: float(np.mean(v)) for m, v in pairs.items()}
     kept = []
-    found = run_emergence(range(seeds["emergence"], seeds["emergence"] + n_em), hour, brain, 0.9, keep_runs=kept)
+    found = run_emergence(range(seeds["emergence"], seeds["emergence"] + n_em), hour, brain, 0.9, keep_runs=kept,
+                          rates=rates)
     times = [d.discovered_s for d in found]
     ends = [t for t, _ in kept[0].episode_success]
-    mech = summarise_mechanism([pair_mechanism(r, ends, hour.t_reset_s) for r in kept])
+    mech = summarise_mechanism([pair_mechanism(r, ends, hour.t_reset_s, rates=rates) for r in kept])
     got = sorted(t for t in times if t is not None)
     out["fig62"] = {"found": len(got), "n": n_em, "first": got[0] / 60 if got else None,
                     "median": float(np.median([math.inf if t is None else t for t in times])) / 60,
@@ -529,7 +546,8 @@ def main() -> None:
                              "v3: v2 at the thesis's 10 dB, chain terms in the objective (study one-model-v3); v4: v3 "
                              "with the freeze on an excitatory weight at w_max only (study one-model-v4); v5: around v4's trial 71, "
                              "noise through the initial or current weights (study one-model-v5); v6: around v5's trial 35, "
-                             "50 isolated pairs a trial (study one-model-v6)")
+                             "50 isolated pairs a trial (study one-model-v6); v7: v6 with Chapter 6's rate window open "
+                             "(10 responses or 20 episodes; study one-model-v7)")
     parser.add_argument("--study", help="study name (default: the space's)")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the per-trial sample sizes")
     parser.add_argument("--sampler-seed", type=int, default=13)
@@ -570,6 +588,10 @@ def main() -> None:
             study.enqueue_trial(reading)
     if args.space == "v6" and not study.trials:
         study.enqueue_trial({k: ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "start_separation")})
+    if args.space == "v7" and not study.trials:      # the one model under each rate window
+        for rates in ("10 responses", "20 episodes"):
+            study.enqueue_trial({"dy_time_unit_s": ONE_MODEL["dy_time_unit_s"], "dance_window_s": ONE_MODEL["dance_window_s"],
+                                 "start_separation": ONE_MODEL["start_separation"], "rates": rates})
     sizes = {**search_sizes(args.scale), **SPACE_SIZES.get(args.space, {})}
     if args.space == "v1" and not study.trials:
         # the pair constants as they are, so every later trial is compared with today's model; and the same

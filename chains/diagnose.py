@@ -129,13 +129,13 @@ def agent_logs(run) -> list:
             if len(w)]
 
 
-def pair_mechanism(run, episode_ends, t_reset_s: float, threshold: float = 0.9, network: Network | None = None
-                   ) -> PairMechanism:
+def pair_mechanism(run, episode_ends, t_reset_s: float, threshold: float = 0.9, network: Network | None = None,
+                   rates: str = "10 responses") -> PairMechanism:
     """The mechanism measurements of one naive pair; "before discovery" means the episodes ending at or before
-    the pair's discovery at ``threshold`` (chains.emergence.discovery, the pair rule)."""
+    the pair's discovery at ``threshold`` (chains.emergence.discovery, the pair rule, its rates over ``rates``)."""
     ends = list(episode_ends)
-    t_found, _ = discovery(run, ends, threshold)
-    t_80, _ = discovery(run, ends, 0.8)
+    t_found, _ = discovery(run, ends, threshold, rates=rates)
+    t_80, _ = discovery(run, ends, 0.8, rates=rates)
     n_before = len(ends) if t_found is None else sum(t <= t_found + 1e-9 for t in ends)
     kinds = episode_kinds(run.outcomes, run.meetings, len(ends))[:n_before]
     dance, crash, band_rows = [], [], []

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import statistics
+from bisect import bisect_right
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +29,18 @@ from .pair import PairConfig, success_series
 ROLLING = 10          # §4.2.1: an agent's rate after an episode is over its last 10 responses
 WINDOW_S = 120.0      # §6.1.3: "mean response rates ... in the last 2 minutes"
 RULES = ("pair", "any-agent", "any-agent-raw")
+# What an agent's rate after an episode is computed over: §4.2.1's "rolling mean rate of the last 10 responses"
+# (Chapter 6 "switch[es] our terminology from 'agent success rates' to 'agent response rates'"), or §6.1.2's
+# "mean response rates are calculated over a rolling window of 20 episodes of interaction" (Fig. 6.1), the one
+# definition of Chapter 6's "mean response rates" (docs/metrics.md, "Emergence")
+RATES = {"10 responses": (10, "responses"), "20 episodes": (20, "episodes")}
+
+
+def rate_window(rates: str) -> tuple[int, str]:
+    """(size, unit) of a RATES name; ValueError naming the choices for anything else."""
+    if rates not in RATES:
+        raise ValueError(f"rates must be one of {', '.join(repr(r) for r in RATES)}, got {rates!r}")
+    return RATES[rates]
 
 
 @dataclass
@@ -37,23 +50,32 @@ class Discovery:
     direction: str | None
 
 
-def rolling_rates(responses, episode_ends, window: int = ROLLING) -> list[dict]:
-    """§4.2.1: after each episode end, the rate of R, L and N over the agent's last ``window`` responses.
+def rolling_rates(responses, episode_ends, window: int = ROLLING, unit: str = "responses") -> list[dict]:
+    """After each episode end, the rate of R, L and N over the agent's last ``window`` responses (§4.2.1), or
+    over its responses of the last ``window`` episodes (unit "episodes", §6.1.2).
 
     ``responses``: (t, episode, letter) in time order. Before the first response all rates are 0.
     """
     ends = list(episode_ends)
-    series = {d: success_series(responses, d, ends, window) for d in ("R", "L", "N")}
-    return [{d: series[d][i][1] or 0.0 for d in series} for i in range(len(ends))]
+    if unit == "responses":
+        series = {d: success_series(responses, d, ends, window) for d in ("R", "L", "N")}
+        return [{d: series[d][i][1] or 0.0 for d in series} for i in range(len(ends))]
+    times, out = [t for t, _, _ in responses], []
+    for i, t_end in enumerate(ends):
+        since = bisect_right(times, ends[i - window]) if i >= window else 0
+        past = [x for _, _, x in responses[since:bisect_right(times, t_end)]]
+        out.append({d: sum(x == d for x in past) / len(past) if past else 0.0 for d in ("R", "L", "N")})
+    return out
 
 
-def agent_rates(run, episode_ends, window_s: float = WINDOW_S, rolling: int = ROLLING) -> list[list[dict]]:
+def agent_rates(run, episode_ends, window_s: float = WINDOW_S, rolling: int = ROLLING,
+                unit: str = "responses") -> list[list[dict]]:
     """Per agent (agent0, agent1), after each episode: its rolling rates (``rolling_rates``) averaged
     over the episode ends in (t_end - window_s, t_end]."""
     ends = list(episode_ends)
     out = []
     for log in (run.agent0_responses, run.responses):
-        rolled, rates, lo = rolling_rates(log, ends, rolling), [], 0
+        rolled, rates, lo = rolling_rates(log, ends, rolling, unit), [], 0
         for i, t_end in enumerate(ends):
             while ends[lo] <= t_end - window_s + 1e-9:
                 lo += 1
@@ -62,15 +84,16 @@ def agent_rates(run, episode_ends, window_s: float = WINDOW_S, rolling: int = RO
     return out
 
 
-def pair_rates(run, episode_ends, window_s: float = WINDOW_S, rolling: int = ROLLING) -> list[tuple]:
+def pair_rates(run, episode_ends, window_s: float = WINDOW_S, rates: str = "10 responses") -> list[tuple]:
     """(t_end, {R, L, N}) after each episode: the pair's mean response rates over the last ``window_s``,
-    the mean of its two agents' ``agent_rates``."""
+    the mean of its two agents' ``agent_rates`` (each over the RATES window ``rates``)."""
     ends = list(episode_ends)
-    a, b = agent_rates(run, ends, window_s, rolling)
+    a, b = agent_rates(run, ends, window_s, *rate_window(rates))
     return [(t, {d: (x[d] + y[d]) / 2 for d in ("R", "L", "N")}) for t, x, y in zip(ends, a, b)]
 
 
-def discovery(run, episode_ends, threshold: float, window_s: float = WINDOW_S, rule: str = "pair") -> tuple:
+def discovery(run, episode_ends, threshold: float, window_s: float = WINDOW_S, rule: str = "pair",
+              rates: str = "10 responses") -> tuple:
     """(time, direction) of the first episode end, at least ``window_s`` in, at which the pair is dancing.
 
     ``rule="pair"``: the pair's mean R or L rate (``pair_rates``) exceeds ``threshold``.
@@ -81,7 +104,8 @@ def discovery(run, episode_ends, threshold: float, window_s: float = WINDOW_S, r
     """
     if rule in ("pair", "any-agent"):
         ends = list(episode_ends)
-        series = [[r for _, r in pair_rates(run, ends, window_s)]] if rule == "pair" else agent_rates(run, ends, window_s)
+        series = ([[r for _, r in pair_rates(run, ends, window_s, rates)]] if rule == "pair"
+                  else agent_rates(run, ends, window_s, *rate_window(rates)))
         for i, t_end in enumerate(ends):
             if t_end < window_s - 1e-9:
                 continue
@@ -112,17 +136,20 @@ def median_discovery_time(times, n_pairs: int):
 
 def run_emergence(seeds, config: PairConfig = PairConfig(t_learn_s=3600.0), brain_params=None,
                   threshold: float = 0.9, progress=None, pool=None, chunks: int = 1,
-                  bus: bool = False, rule: str = "pair", keep_runs: list | None = None) -> list[Discovery]:
-    """Discovery of every pair; ``keep_runs`` (a list) receives the PairRuns, e.g. for rate timelines."""
+                  bus: bool = False, rule: str = "pair", keep_runs: list | None = None,
+                  rates: str = "10 responses") -> list[Discovery]:
+    """Discovery of every pair (``rates``: the RATES window of an agent's rates); ``keep_runs`` (a list)
+    receives the PairRuns, e.g. for rate timelines."""
     from .batches import run_condition
 
+    rate_window(rates)
     seeds = list(seeds)
     runs, _, _ = run_condition(seeds, ["learner"] * len(seeds), config, brain_params, pool, chunks,
                                progress or (lambda k: None), record=[], bus=bus)
     ends = [t for t, _ in runs[0].episode_success]
     if keep_runs is not None:
         keep_runs.extend(runs)
-    return [Discovery(r.seed, *discovery(r, ends, threshold, rule=rule)) for r in runs]
+    return [Discovery(r.seed, *discovery(r, ends, threshold, rule=rule, rates=rates)) for r in runs]
 
 
 def summarise(found: list[Discovery], header: dict) -> dict:

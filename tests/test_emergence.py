@@ -28,6 +28,29 @@ def test_rolling_rates_are_over_the_last_10_responses():
     assert rolling_rates([], ENDS[:2]) == [{"R": 0.0, "L": 0.0, "N": 0.0}] * 2
 
 
+def test_rates_over_20_episodes_count_every_response_of_the_last_20_episodes():
+    # §6.1.2's window: two responses in each of the first 10 episodes (L, then R), then one R per episode
+    log = [(ENDS[k] - 6.0, k, "L") for k in range(10)] + [(ENDS[k] - 3.0, k, "R") for k in range(10)]
+    log = sorted(log + [(ENDS[k] - 5.0, k, "R") for k in range(10, 40)])
+    rates = rolling_rates(log, ENDS, 20, "episodes")
+    assert rates[9] == {"R": 0.5, "L": 0.5, "N": 0.0}                    # 20 responses in episodes 0..9
+    assert rates[19]["R"] == pytest.approx(20 / 30)                       # episodes 0..19: 10 L among 30
+    assert rates[29]["R"] == pytest.approx(1.0)                           # episodes 10..29: R only
+    assert rolling_rates(log, ENDS, 10)[19]["R"] == 1.0                   # the last 10 responses, for contrast
+    assert rolling_rates([], ENDS[:2], 20, "episodes") == [{"R": 0.0, "L": 0.0, "N": 0.0}] * 2
+
+
+def test_a_20_episode_window_finds_discovery_later_than_10_responses():
+    run = PairRun(seed=0, expert=None)
+    run.agent0_responses = one_per_episode(alternating_then("R", n_alt=8))
+    run.responses = one_per_episode(alternating_then("R", n_alt=8))
+    t10, d10 = discovery(run, ENDS, 0.9)
+    t20, d20 = discovery(run, ENDS, 0.9, rates="20 episodes")
+    assert d10 == d20 == "R" and t20 > t10
+    with pytest.raises(ValueError, match="rates must be one of"):
+        discovery(run, ENDS, 0.9, rates="7 days")
+
+
 def test_pair_rate_is_the_mean_of_both_agents_over_the_last_2_minutes():
     run = PairRun(seed=0, expert="learner")
     run.agent0_responses = one_per_episode(["L"] * 40)
