@@ -78,6 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     em.add_argument("--t-learn", type=seconds, default=EmergenceOptions.t_learn_s, help="interaction time (default 60m)")
     em.add_argument("--threshold", type=ft.open_fraction, default=EmergenceOptions.threshold,
                     help="discovery threshold (default 0.9, Fig. 6.2)")
+    from .emergence_command import rates_flag
+    rates_flag(em, EmergenceOptions.rates)
     for group, what in (("pair", "PairConfig"), ("task", "TaskParams"), ("action", "ActionParams")):
         em.add_argument(f"--{group}", action="append", default=[], metavar="NAME=VALUE",
                         help=f"change a field of {what} from the experiments' constants (repeatable)")
@@ -97,12 +99,13 @@ def run(args) -> dict:
     runs = []
     with executor(args.workers, args.dask) as (pool, chunks), \
             progress_bar(round(args.t_learn / 0.1), f"diagnose x{args.runs}", enabled=not args.no_progress) as update:
-        run_emergence(seeds, config, brain, args.threshold, progress=update, pool=pool, chunks=chunks, keep_runs=runs)
+        run_emergence(seeds, config, brain, args.threshold, progress=update, pool=pool, chunks=chunks, keep_runs=runs,
+                      rates=args.rates)
     ends = [t for t, _ in runs[0].episode_success]
-    pairs = [pair_mechanism(r, ends, config.t_reset_s, args.threshold) for r in runs]
+    pairs = [pair_mechanism(r, ends, config.t_reset_s, args.threshold, rates=args.rates) for r in runs]
     config_record = {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
                      "task": dataclasses.asdict(config.task), "action": dataclasses.asdict(config.action),
-                     "brain": brain.to_dict(), "runs": args.runs, "threshold": args.threshold}
+                     "brain": brain.to_dict(), "runs": args.runs, "threshold": args.threshold, "rates": args.rates}
     summary = {
         **results.header("diagnose emergence", results.command_line(), config_record), "seed": args.seed,
         **summarise_mechanism(pairs),

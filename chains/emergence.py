@@ -171,8 +171,9 @@ def config_of(options, config: PairConfig, params) -> dict:
     """The resolved configuration an emergence summary records."""
     return {"pair": {k: v for k, v in dataclasses.asdict(config).items() if k not in ("task", "action")},
             "task": dataclasses.asdict(config.task), "brain": params.to_dict(), "runs": options.runs,
-            "threshold": options.threshold,
-            "discovery": "pair's mean R or L rate over the last 2 min > threshold (docs/metrics.md)"}
+            "threshold": options.threshold, "rates": options.rates,
+            "discovery": f"pair's mean R or L rate over the last 2 min > threshold, each agent's rate over its last "
+                         f"{options.rates} (docs/metrics.md)"}
 
 
 def write_files(out: Path, summary: dict, found: list[Discovery], runs, t_learn_s: float) -> None:
@@ -180,9 +181,10 @@ def write_files(out: Path, summary: dict, found: list[Discovery], runs, t_learn_
     results.write_csv(out / "pairs.csv", ["seed", "discovered_s", "direction"],
                       ([d.seed, d.discovered_s, d.direction] for d in found))
     ends = [t for t, _ in runs[0].episode_success] if runs else []
+    rates = summary["config"]["rates"]
     results.write_csv(out / "rates.csv", ["seed", "t_s", "pair_R", "pair_L", "pair_N"],
                       ([r.seed, t, round(x["R"], 4), round(x["L"], 4), round(x["N"], 4)]
-                       for r in runs for t, x in pair_rates(r, ends)))
+                       for r in runs for t, x in pair_rates(r, ends, rates=rates)))
     from .emergence_figures import emergence_figure
 
     times = sorted(d.discovered_s for d in found if d.discovered_s is not None)

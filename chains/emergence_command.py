@@ -15,11 +15,20 @@ def add_flags(parser) -> None:
                         help="interaction time (default 60m)")
     parser.add_argument("--threshold", type=ft.open_fraction, default=EmergenceOptions.threshold,
                         help="discovered when the pair's mean R or L rate over 2 min exceeds this (Fig. 6.3: 0.8)")
+    rates_flag(parser, EmergenceOptions.rates)
+
+
+def rates_flag(parser, default: str) -> None:
+    from .emergence import RATES
+
+    parser.add_argument("--rates", choices=list(RATES), default=default,
+                        help="an agent's rate after an episode: over its last 10 responses (§4.2.1) or its responses "
+                             f"of the last 20 episodes (§6.1.2, Fig. 6.1) (default {default!r})")
 
 
 def options(args, brain) -> EmergenceOptions:
     return EmergenceOptions(runs=args.runs, seed=args.seed, t_learn_s=args.t_learn, threshold=args.threshold,
-                            t_reset_s=args.t_reset, da_reward=args.da_reward, da_punish=args.da_punish, brain=brain,
+                            rates=args.rates, t_reset_s=args.t_reset, da_reward=args.da_reward, da_punish=args.da_punish, brain=brain,
                             workers=args.workers, dask=args.dask, bus=args.bus)
 
 

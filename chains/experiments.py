@@ -200,6 +200,7 @@ class EmergenceOptions(_Bus):
     seed: int = 0
     t_learn_s: float = 3600.0
     threshold: float = 0.9
+    rates: str = "10 responses"     # an agent's rate over its last 10 responses or 20 episodes (chains.emergence.RATES)
     t_reset_s: float = 15.0
     da_reward: float = 1.0
     da_punish: float = -0.5
@@ -569,7 +570,7 @@ def emergence(options: EmergenceOptions | None = None, out=None, *, progress: bo
         with executor(options.workers, options.dask) as (pool, chunks), \
                 _progress(progress, round(options.t_learn_s / 0.1), f"emergence x{options.runs}") as update:
             found = found_by.run_emergence(seeds, config, params, options.threshold, progress=update, pool=pool,
-                                           chunks=chunks, bus=options.bus, keep_runs=runs)
+                                           chunks=chunks, bus=options.bus, keep_runs=runs, rates=options.rates)
         header = {**results.header("emergence", command, found_by.config_of(options, config, params)),
                   "seed": options.seed}
         summary = found_by.summarise(found, header)

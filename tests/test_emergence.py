@@ -106,6 +106,23 @@ def test_emergence_cli_writes_pair_rates(tmp_path):
     assert rows[0] == "seed,t_s,pair_R,pair_L,pair_N" and len(rows) == 1 + 2 * 8
 
 
+def test_emergence_cli_takes_the_20_episode_rates_and_records_them(tmp_path):
+    from chains.schemas import validate
+
+    runs = {}
+    for rates in ("10 responses", "20 episodes"):
+        out = tmp_path / rates.replace(" ", "_")
+        assert main(["run", "emergence", "--runs", "2", "--t-learn", "6m", "--rates", rates, "--out", str(out),
+                     "--no-progress"]) == 0
+        s = json.loads((out / "summary.json").read_text())
+        validate(s)
+        assert s["config"]["rates"] == rates and rates in s["config"]["discovery"]
+        runs[rates] = (out / "rates.csv").read_text().splitlines()
+    # the same simulation (the rate window only reads it), measured two ways: after the tenth episode the windows
+    # part, since a 10-response window no longer holds every response so far
+    assert runs["10 responses"][:2] == runs["20 episodes"][:2] and runs["10 responses"] != runs["20 episodes"]
+
+
 def test_median_discovery_time_counts_undiscovered_pairs_as_latest():
     from chains.emergence import median_discovery_time as _median_time
 
