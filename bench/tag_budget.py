@@ -44,18 +44,15 @@ VAT_SEED0, PAIR_SEED0 = 60_000, 61_000
 
 
 @contextlib.contextmanager
-def recording(post: np.ndarray | None = None):
-    """Record every Brain.tick of the block: (tag, weight) of w1x per agent (x from ``post``, default node 2),
-    d, the stimulus and the DA delivered."""
+def each_tick(row):
+    """Brain.tick patched for the block: after every tick, ``row(state, proximity, da, before)`` is appended to the
+    list the block gets (``before``: a copy of the weights before the tick)."""
     ticks, original = [], Brain.tick
 
     def tick(self, proximity, da):
+        before = self.state.w.copy()
         events = original(self, proximity, da)
-        s = self.state
-        x = np.full(s.n_agents, 1) if post is None else post
-        rows, out, other = np.arange(s.n_agents), x + 2, 3 - x     # node x's output node and the other hidden node
-        ticks.append((s.c[rows, 0, x].copy(), s.w[rows, 0, x].copy(), s.d.copy(), np.asarray(proximity, bool).copy(),
-                      np.asarray(da, float).copy(), s.c[rows, x, out].copy(), s.c[rows, x, other].copy()))
+        ticks.append(row(self.state, proximity, da, before))
         return events
 
     Brain.tick = tick
@@ -65,12 +62,29 @@ def recording(post: np.ndarray | None = None):
         Brain.tick = original
 
 
-def budget(ticks, minutes: float, tick_s: float) -> dict:
-    c, w, d, prox, da, c_out, c_other = (np.array([t[j] for t in ticks]) for j in range(7))
-    since = np.zeros(c.shape)           # ticks since the stimulus began (0: no stimulus)
+def recording(post: np.ndarray | None = None):
+    """Record every Brain.tick of the block: (tag, weight) of w1x per agent (x from ``post``, default node 2),
+    d, the stimulus and the DA delivered, and the tags of x's output weight and of its inhibition of the other."""
+    def row(s, proximity, da, _before):
+        x = np.full(s.n_agents, 1) if post is None else post
+        rows, out, other = np.arange(s.n_agents), x + 2, 3 - x     # node x's output node and the other hidden node
+        return (s.c[rows, 0, x].copy(), s.w[rows, 0, x].copy(), s.d.copy(), np.asarray(proximity, bool).copy(),
+                np.asarray(da, float).copy(), s.c[rows, x, out].copy(), s.c[rows, x, other].copy())
+    return each_tick(row)
+
+
+def ticks_since_onset(prox: np.ndarray) -> np.ndarray:
+    """Per tick and agent: ticks since the stimulus began (1 on its first tick; 0: no stimulus)."""
+    since = np.zeros(prox.shape)
+    since[0] = prox[0]
     for j in range(1, len(prox)):
         since[j] = np.where(prox[j], since[j - 1] + 1, 0)
-    since[0] = prox[0]
+    return since
+
+
+def budget(ticks, minutes: float, tick_s: float) -> dict:
+    c, w, d, prox, da, c_out, c_other = (np.array([t[j] for t in ticks]) for j in range(7))
+    since = ticks_since_onset(prox)
     first_s, held = (since >= 1) & (since <= round(1 / tick_s)), since > round(2 / tick_s)
     n = c.shape[1]
     per_min = lambda x: float(x) / minutes / n  # noqa: E731
@@ -87,28 +101,17 @@ def budget(ticks, minutes: float, tick_s: float) -> dict:
 PHASE_WEIGHTS = ("w1x", "wx-out", "w1z", "wz-out", "|wzx| (onto x)", "|wxz| (from x)")
 
 
-@contextlib.contextmanager
 def weight_changes(x: np.ndarray):
     """Record every Brain.tick of the block: the change of the six weights of PHASE_WEIGHTS per agent (x the rewarded
     hidden node, z the other, magnitudes for the inhibitions), the stimulus and d after the tick."""
-    ticks, original = [], Brain.tick
     z, rows = 3 - x, np.arange(len(x))
 
     def six(w):
         return np.stack([w[rows, 0, x], w[rows, x, x + 2], w[rows, 0, z], w[rows, z, z + 2],
                          np.abs(w[rows, z, x]), np.abs(w[rows, x, z])], 1)
 
-    def tick(self, proximity, da):
-        before = six(self.state.w)
-        events = original(self, proximity, da)
-        ticks.append((six(self.state.w) - before, np.asarray(proximity, bool).copy(), self.state.d.copy()))
-        return events
-
-    Brain.tick = tick
-    try:
-        yield ticks
-    finally:
-        Brain.tick = original
+    return each_tick(lambda s, proximity, _da, before: (six(s.w) - six(before), np.asarray(proximity, bool).copy(),
+                                                        s.d.copy()))
 
 
 def phases(runs: int, minutes: float, brain: BrainParams, tick_s: float) -> str:
@@ -119,10 +122,7 @@ def phases(runs: int, minutes: float, brain: BrainParams, tick_s: float) -> str:
     with weight_changes(np.array([1 if e == "R" else 2 for e in experts])) as ticks:
         run_pairs(seeds, experts, PairConfig(t_learn_s=minutes * 60), brain)
     dw, prox, d = (np.array([t[j] for t in ticks]) for j in range(3))
-    since = np.zeros(prox.shape)
-    for j in range(1, len(prox)):
-        since[j] = np.where(prox[j], since[j - 1] + 1, 0)
-    since[0] = prox[0]
+    since = ticks_since_onset(prox)
     second = round(1 / tick_s)
     where = {"first second": (since >= 1) & (since <= second), "held > 1 s": since > second, "no stimulus": since == 0}
     rows = [f"| {runs} pairs, first {minutes:g} min: change per learner | " + " | ".join(PHASE_WEIGHTS) + " |",
