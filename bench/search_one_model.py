@@ -27,15 +27,16 @@ The chain terms (Fig. 5.4's failed chains: search_one_model.ll_chains) cost abou
 objectives have them, v1's and v2's do not. The study lives in a text journal (JSON lines) so later sessions
 continue it.
 
-Six spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
+Eight spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
 "one-model-v2", narrowed by v1's 35 trials: suggest_v2), "v3" (study "one-model-v3": v2 at the thesis's 10 dB,
 with Fig. 5.4's chain terms in the objective, from the first one model), "v4" (study "one-model-v4": v3 with
 the freeze on an excitatory weight only; its trial 71 was the second one model), "v5" (study "one-model-v5":
 around trial 71, the noise measured through the initial or the current weights, 60 naive pairs a trial; its trial
-35, confirmed by bench/confirm_one_model.py, is the one model) and "v6" (study "one-model-v6": around v5's
-trial 35, 50 isolated pairs and 60 naive pairs a trial). v1-v3 keep the freeze on any weight and v1-v4 the
+35, confirmed by bench/confirm_one_model.py, is the one model), "v6" (study "one-model-v6": around v5's
+trial 35, 50 isolated pairs and 60 naive pairs a trial), "v7" (study "one-model-v7": v6 with Chapter 6's rate
+window open, 10 responses or 20 episodes) and "v8" (study "one-model-v8": v7 with the 20-episode window). v1-v3 keep the freeze on any weight and v1-v4 the
 noise through the initial weights, the readings they were measured under. v2 starts from v1's trials 0 and 1,
-copied with their measurements; v2-v6 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
+copied with their measurements; v2-v8 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
 trial far off either (Screen) is pruned with what it measured. `--chains TRIALS` adds the chain terms to chosen
 trials of a study afterwards.
 """
@@ -235,12 +236,22 @@ def suggest_v7(trial) -> dict:
     return o
 
 
+def suggest_v8(trial) -> dict:
+    """v7 with §6.1.2's 20-episode rates fixed (study "one-model-v8"): v7 drew them in 7 of 42 trials and 5 of
+    those failed the mechanism's band, so this looks for the points where they meet it; T_dy 24-40 ms."""
+    o = _around_the_one_model(trial, trial.suggest_float("dy_time_unit_s", 0.024, 0.040))
+    o["metric.rates"] = "20 episodes"
+    return o
+
+
 V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
 SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2), "v3": ("one-model-v3", suggest_v3),
           "v4": ("one-model-v4", suggest_v4), "v5": ("one-model-v5", suggest_v5),
-          "v6": ("one-model-v6", suggest_v6), "v7": ("one-model-v7", suggest_v7)}
-SCORES_CHAINS = {"v3", "v4", "v5", "v6", "v7"}  # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
-SPACE_SIZES = {"v5": {"emergence": 60}, "v6": {"emergence": 60, "pairs": 50}, "v7": {"emergence": 60, "pairs": 50}}  # runs per part beyond search_sizes
+          "v6": ("one-model-v6", suggest_v6), "v7": ("one-model-v7", suggest_v7),
+          "v8": ("one-model-v8", suggest_v8)}
+SCORES_CHAINS = {"v3", "v4", "v5", "v6", "v7", "v8"}  # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
+SPACE_SIZES = {"v5": {"emergence": 60}, "v6": {"emergence": 60, "pairs": 50}, "v7": {"emergence": 60, "pairs": 50},
+               "v8": {"emergence": 60, "pairs": 50}}  # runs per part beyond search_sizes
 # v3 starts from the first one model (v2's trial 6), measured again with its chain terms; so does v4, with the
 # excitatory freeze
 V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latched", "da_delay_s": 0.0,
@@ -547,7 +558,8 @@ def main() -> None:
                              "with the freeze on an excitatory weight at w_max only (study one-model-v4); v5: around v4's trial 71, "
                              "noise through the initial or current weights (study one-model-v5); v6: around v5's trial 35, "
                              "50 isolated pairs a trial (study one-model-v6); v7: v6 with Chapter 6's rate window open "
-                             "(10 responses or 20 episodes; study one-model-v7)")
+                             "(10 responses or 20 episodes; study one-model-v7); v8: v7 with the 20-episode rates fixed "
+                             "(study one-model-v8)")
     parser.add_argument("--study", help="study name (default: the space's)")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the per-trial sample sizes")
     parser.add_argument("--sampler-seed", type=int, default=13)
@@ -587,6 +599,8 @@ def main() -> None:
         for reading in V5_START:
             study.enqueue_trial(reading)
     if args.space == "v6" and not study.trials:
+        study.enqueue_trial({k: ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "start_separation")})
+    if args.space == "v8" and not study.trials:      # the one model under the 20-episode rates (v7's trial 1)
         study.enqueue_trial({k: ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "start_separation")})
     if args.space == "v7" and not study.trials:      # the one model under each rate window
         for rates in ("10 responses", "20 episodes"):
