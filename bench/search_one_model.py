@@ -62,7 +62,7 @@ from chains.chain import run_chains  # noqa: E402
 from chains.diagnose import pair_mechanism, summarise_mechanism  # noqa: E402
 from chains.metrics import fail_rate_by_generation  # noqa: E402
 from chains.thesis_values import THESIS_FAILED_BY_9  # noqa: E402
-from chains.emergence import run_emergence  # noqa: E402
+from chains.emergence import DEFAULT_RATES, run_emergence  # noqa: E402
 from chains.metrics import response_rates  # noqa: E402
 from chains.pair import run_pairs  # noqa: E402
 from chains.vat import VatConfig, run_vat  # noqa: E402
@@ -387,7 +387,7 @@ def evaluate(overrides: dict, scale: float = 1.0, screen: Screen | None = None, 
     seeds)."""
     t0 = time.perf_counter()
     _, brain, _ = build({k: v for k, v in overrides.items() if not k.startswith("pair.")})
-    rates = overrides.get("metric.rates", "10 responses")   # Chapter 6's rate window (chains.emergence.RATES)
+    rates = overrides.get("metric.rates", DEFAULT_RATES)   # Chapter 6's rate window (chains.emergence.RATES)
     sizes = sizes or search_sizes(scale)
     n_vat, n_pairs, n_em, n_cond = sizes["vat"], sizes["pairs"], sizes["emergence"], sizes["conditions"]
     out = {}

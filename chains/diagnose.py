@@ -16,7 +16,7 @@ import numpy as np
 
 from controller.network import Network, dancer_network
 
-from .emergence import discovery
+from .emergence import DEFAULT_RATES, discovery
 
 KINDS = ("dance", "crash", "meeting", "none")   # an episode's kind, the first that applies
 RATIO_BAND = (0.8, 1.25)                        # "a weight ratio close to 1"
@@ -130,7 +130,7 @@ def agent_logs(run) -> list:
 
 
 def pair_mechanism(run, episode_ends, t_reset_s: float, threshold: float = 0.9, network: Network | None = None,
-                   rates: str = "10 responses") -> PairMechanism:
+                   rates: str = DEFAULT_RATES) -> PairMechanism:
     """The mechanism measurements of one naive pair; "before discovery" means the episodes ending at or before
     the pair's discovery at ``threshold`` (chains.emergence.discovery, the pair rule, its rates over ``rates``)."""
     ends = list(episode_ends)

@@ -34,6 +34,7 @@ RULES = ("pair", "any-agent", "any-agent-raw")
 # "mean response rates are calculated over a rolling window of 20 episodes of interaction" (Fig. 6.1), the one
 # definition of Chapter 6's "mean response rates" (docs/metrics.md, "Emergence")
 RATES = {"10 responses": (10, "responses"), "20 episodes": (20, "episodes")}
+DEFAULT_RATES = "10 responses"
 
 
 def rate_window(rates: str) -> tuple[int, str]:
@@ -84,7 +85,7 @@ def agent_rates(run, episode_ends, window_s: float = WINDOW_S, rolling: int = RO
     return out
 
 
-def pair_rates(run, episode_ends, window_s: float = WINDOW_S, rates: str = "10 responses") -> list[tuple]:
+def pair_rates(run, episode_ends, window_s: float = WINDOW_S, rates: str = DEFAULT_RATES) -> list[tuple]:
     """(t_end, {R, L, N}) after each episode: the pair's mean response rates over the last ``window_s``,
     the mean of its two agents' ``agent_rates`` (each over the RATES window ``rates``)."""
     ends = list(episode_ends)
@@ -93,7 +94,7 @@ def pair_rates(run, episode_ends, window_s: float = WINDOW_S, rates: str = "10 r
 
 
 def discovery(run, episode_ends, threshold: float, window_s: float = WINDOW_S, rule: str = "pair",
-              rates: str = "10 responses") -> tuple:
+              rates: str = DEFAULT_RATES) -> tuple:
     """(time, direction) of the first episode end, at least ``window_s`` in, at which the pair is dancing.
 
     ``rule="pair"``: the pair's mean R or L rate (``pair_rates``) exceeds ``threshold``.
@@ -137,7 +138,7 @@ def median_discovery_time(times, n_pairs: int):
 def run_emergence(seeds, config: PairConfig = PairConfig(t_learn_s=3600.0), brain_params=None,
                   threshold: float = 0.9, progress=None, pool=None, chunks: int = 1,
                   bus: bool = False, rule: str = "pair", keep_runs: list | None = None,
-                  rates: str = "10 responses") -> list[Discovery]:
+                  rates: str = DEFAULT_RATES) -> list[Discovery]:
     """Discovery of every pair (``rates``: the RATES window of an agent's rates); ``keep_runs`` (a list)
     receives the PairRuns, e.g. for rate timelines."""
     from .batches import run_condition
