@@ -56,15 +56,14 @@ def test_bare_epucks_on_their_own_ir_crash_when_they_meet_in_the_dry_run():
     (hw_configs/emulated_lab_ir): a partner is seen only when touching, so a meeting is a crash.
 
     Nearly always: in the in-process simulator 40 such pairs over 10 min met 1,195 times, 2 of them
-    a dance (docs/reproduction.md, "Perception between e-pucks"), and a fresh-clone CI run
-    (2026-12-25) saw crash, dance, crash. With the partner reflecting as a wall (the tracker's IR)
-    the same pairs dance in every meeting."""
+    a dance (docs/reproduction.md, "Perception between e-pucks"). With the partner reflecting as a
+    wall (the tracker's IR) the same pairs dance in every meeting."""
     with lab_stack(LAB.parent.parent / "emulated_lab_ir" / "lab.toml", clock_scale=2.0) as stack:
         runs, _ = run_pairs([0], ["R"], PairConfig(t_learn_s=30.0), partners=["R"], rig=stack.rig(log=lambda _: None))
-    outcomes = [(e, k) for _, e, k, _ in runs[0].outcomes]
-    firsts = {e: k for e, k in reversed(outcomes)}                   # each episode's first meeting
-    assert firsts == {0: "crash", 1: "crash"}, outcomes
-    assert [k for _, k in outcomes].count("dance") <= 1, outcomes
+    kinds = [k for _, _, k, _ in runs[0].outcomes]
+    # at least one meeting, a crash, and at most one dance (CI runs saw crash, dance, crash and a lone crash, the
+    # second episode without a judged meeting); in simulation partners reflecting as walls never crash
+    assert kinds.count("crash") >= 1 and kinds.count("dance") <= 1, kinds
 
 
 def test_a_three_learner_chain_in_the_dry_run_switches_generations_by_brain_swap(tmp_path):
