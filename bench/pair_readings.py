@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import collections
 import contextlib
-import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -34,8 +33,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import controller.agent as agent_module  # noqa: E402
+from calibrate_emergence import build  # noqa: E402
 from calibrate_pair import first_wmax, parse_spec, success_at  # noqa: E402
-from chains.pair import PAIR_BRAIN, PAIR_TASK, PairConfig, run_pairs  # noqa: E402
+from chains.pair import PairConfig, run_pairs  # noqa: E402
 from controller.proximity import ProximityFilter  # noqa: E402
 
 PAIR_SEED0 = 61_000
@@ -45,12 +45,12 @@ MINUTES = (5, 7, 10, 12)
 @contextlib.contextmanager
 def flicker(p: float, seed: int):
     """Every Agents built inside the block detects through a filter whose detections drop out with probability p."""
-    generators = iter(np.random.SeedSequence(seed).spawn(1 << 16))
+    root = np.random.SeedSequence(seed)
 
     class Flickering(ProximityFilter):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
-            self._rng = np.random.default_rng(next(generators))
+            self._rng = np.random.default_rng(root.spawn(1)[0])     # the next child: one stream per filter
 
         def update(self, raw) -> np.ndarray:
             detected = super().update(raw)
@@ -68,15 +68,14 @@ def reading(spec: str):
     """The one model's brain and task with the --spec overrides."""
     if spec and not all("=" in item for item in spec.split(",") if item.strip()):
         raise SystemExit(f"pair_readings.py: --spec {spec!r}: not field=value pairs separated by commas")
-    try:
-        overrides = parse_spec(spec) if spec else {}
-        brain = PAIR_BRAIN.replace(**{k[6:]: v for k, v in overrides.items() if k.startswith("brain.")})
-        task = dataclasses.replace(PAIR_TASK, **{k[5:]: v for k, v in overrides.items() if k.startswith("task.")})
-    except (TypeError, ValueError) as exc:
-        raise SystemExit(f"pair_readings.py: --spec {spec!r}: {exc}") from None
+    overrides = parse_spec(spec) if spec else {}
     bad = [k for k in overrides if not k.startswith(("brain.", "task."))]
     if bad:
         raise SystemExit(f"pair_readings.py: --spec: only brain.* and task.* overrides apply, got {', '.join(bad)}")
+    try:
+        task, brain, _ = build(overrides)
+    except (TypeError, ValueError) as exc:
+        raise SystemExit(f"pair_readings.py: --spec {spec!r}: {exc}") from None
     return overrides, brain, task
 
 
@@ -109,14 +108,16 @@ def pairs(runs: int, brain, task) -> str:
             + ", ".join(f"{k} {v}" for k, v in counts.most_common())
             + (f"; median {np.median(times):.1f} min" if times else "") + " | "
             + (", ".join(f"{k} {v}" for k, v in kinds.most_common())
-               + f"; median {np.median([t for _, t, _ in frozen]):.1f} min, input gap {np.mean([g for _, _, g in frozen]):.2f}"
-               if frozen else "none"))
+               + f"; median {np.median([t for _, t, _ in frozen]):.1f} min, "
+                 f"input gap {np.mean([g for _, _, g in frozen]):.2f}" if frozen else "none"))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--spec", default="", help='"brain.field=value,task.field=value,..." (default: the one model)')
-    parser.add_argument("--flicker", type=float, default=0.0, metavar="P", help="detection dropout per tick (diagnostic)")
+    parser.add_argument("--spec", default="",
+                        help='"brain.field=value,task.field=value,..." (default: the one model)')
+    parser.add_argument("--flicker", type=float, default=0.0, metavar="P",
+                        help="detection dropout per tick (diagnostic)")
     parser.add_argument("--flicker-seed", type=int, default=0)
     parser.add_argument("--runs", type=int, default=40)
     parser.add_argument("--objective", action="store_true", help="also the search's objective under this reading")

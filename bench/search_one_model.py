@@ -34,8 +34,8 @@ the freeze on an excitatory weight only; its trial 71 was the second one model),
 around trial 71, the noise measured through the initial or the current weights, 60 naive pairs a trial; its trial
 35, confirmed by bench/confirm_one_model.py, is the one model), "v6" (study "one-model-v6": around v5's
 trial 35, 50 isolated pairs and 60 naive pairs a trial), "v7" (study "one-model-v7": v6 with Chapter 6's rate
-window open, 10 responses or 20 episodes) and "v8" (study "one-model-v8": v7 with the 20-episode window). v1-v3 keep the freeze on any weight and v1-v4 the
-noise through the initial weights, the readings they were measured under. v2 starts from v1's trials 0 and 1,
+window open, 10 responses or 20 episodes) and "v8" (study "one-model-v8": v7 with the 20-episode window). v1-v3
+keep the freeze on any weight and v1-v4 the noise through the initial weights, the readings they were measured under. v2 starts from v1's trials 0 and 1,
 copied with their measurements; v2-v8 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
 trial far off either (Screen) is pruned with what it measured. `--chains TRIALS` adds the chain terms to chosen
 trials of a study afterwards.
@@ -62,7 +62,7 @@ from chains.chain import run_chains  # noqa: E402
 from chains.diagnose import pair_mechanism, summarise_mechanism  # noqa: E402
 from chains.metrics import fail_rate_by_generation  # noqa: E402
 from chains.thesis_values import THESIS_FAILED_BY_9  # noqa: E402
-from chains.emergence import DEFAULT_RATES, run_emergence  # noqa: E402
+from chains.emergence import DEFAULT_RATES, RATES, run_emergence  # noqa: E402
 from chains.metrics import response_rates  # noqa: E402
 from chains.pair import run_pairs  # noqa: E402
 from chains.vat import VatConfig, run_vat  # noqa: E402
@@ -232,7 +232,7 @@ def suggest_v7(trial) -> dict:
     over a rolling window of 20 episodes of interaction"), for Fig. 6.2's and Fig. 6.3's discovery and the
     mechanism's pre-discovery time (chains.emergence.RATES); T_dy 26-40 ms."""
     o = _around_the_one_model(trial, trial.suggest_float("dy_time_unit_s", 0.026, 0.040))
-    o["metric.rates"] = trial.suggest_categorical("rates", ["10 responses", "20 episodes"])
+    o["metric.rates"] = trial.suggest_categorical("rates", list(RATES))
     return o
 
 
@@ -249,9 +249,10 @@ SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2), "
           "v4": ("one-model-v4", suggest_v4), "v5": ("one-model-v5", suggest_v5),
           "v6": ("one-model-v6", suggest_v6), "v7": ("one-model-v7", suggest_v7),
           "v8": ("one-model-v8", suggest_v8)}
-SCORES_CHAINS = {"v3", "v4", "v5", "v6", "v7", "v8"}  # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
-SPACE_SIZES = {"v5": {"emergence": 60}, "v6": {"emergence": 60, "pairs": 50}, "v7": {"emergence": 60, "pairs": 50},
-               "v8": {"emergence": 60, "pairs": 50}}  # runs per part beyond search_sizes
+# spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
+SCORES_CHAINS = {"v3", "v4", "v5", "v6", "v7", "v8"}
+AROUND_SIZES = {"emergence": 60, "pairs": 50}
+SPACE_SIZES = {"v5": {"emergence": 60}, "v6": AROUND_SIZES, "v7": AROUND_SIZES, "v8": AROUND_SIZES}  # beyond search_sizes
 # v3 starts from the first one model (v2's trial 6), measured again with its chain terms; so does v4, with the
 # excitatory freeze
 V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latched", "da_delay_s": 0.0,
@@ -598,14 +599,12 @@ def main() -> None:
     if args.space == "v5" and not study.trials:
         for reading in V5_START:
             study.enqueue_trial(reading)
-    if args.space == "v6" and not study.trials:
-        study.enqueue_trial({k: ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "start_separation")})
-    if args.space == "v8" and not study.trials:      # the one model under the 20-episode rates (v7's trial 1)
-        study.enqueue_trial({k: ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "start_separation")})
+    one_model = {k: ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "start_separation")}
+    if args.space in ("v6", "v8") and not study.trials:     # v8: the one model under the 20-episode rates
+        study.enqueue_trial(one_model)
     if args.space == "v7" and not study.trials:      # the one model under each rate window
-        for rates in ("10 responses", "20 episodes"):
-            study.enqueue_trial({"dy_time_unit_s": ONE_MODEL["dy_time_unit_s"], "dance_window_s": ONE_MODEL["dance_window_s"],
-                                 "start_separation": ONE_MODEL["start_separation"], "rates": rates})
+        for rates in RATES:
+            study.enqueue_trial({**one_model, "rates": rates})
     sizes = {**search_sizes(args.scale), **SPACE_SIZES.get(args.space, {})}
     if args.space == "v1" and not study.trials:
         # the pair constants as they are, so every later trial is compared with today's model; and the same

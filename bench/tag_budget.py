@@ -12,12 +12,12 @@ runs (R rewarded in the vat, R and L experts alternating in the pairs, the rewar
 w1x, x = 2 for R, 3 for L): stimulus onsets, the share of time under stimulus, ticks delivering DA > 0 and
 < 0, the integral of d above and below zero, the mean tag of w1x, the mean of c * d on it, the change of w1x, and
 the mean tags of w1x, of x's output weight and of x's inhibition of the other hidden node in the first second of a
-stimulus and once it has been held for 2 s. With --pathways N: N isolated pairs learning for 12 minutes, the learner's weights at the end on the rewarded
-pathway (w1x, wx-out, the inhibition of the other hidden node) and on the other, and which weight reached w_max
+stimulus and once it has been held for 2 s. With --pathways N: N isolated pairs learning for 12 minutes, the
+learner's weights at the end on the rewarded pathway (w1x, wx-out, the inhibition of the other hidden node) and
+on the other, and which weight reached w_max
 first (bench/calibrate_pair.first_wmax) at what median time. With --phases N: N isolated pairs over --minutes,
 each weight's change split by the learner's stimulus phase (its first second, held beyond 1 s, absent) and the
-sign of d. --spec "brain.field=value,..." changes the brain of
-both parts. docs/model.md, decision 2, "Tags and DA in the vat and in a pair", reads the tables. Seeds: the search's
+sign of d. --spec "brain.field=value,..." changes the brain of both parts. docs/model.md, decision 2, "Tags and DA in the vat and in a pair", reads the tables. Seeds: the search's
 vat and pair seeds (bench/search_one_model.py).
 """
 from __future__ import annotations
@@ -94,8 +94,9 @@ def budget(ticks, minutes: float, tick_s: float) -> dict:
             "d below 0 (integral)": per_min(np.clip(d, None, 0).sum() * tick_s),
             "mean tag c1x": float(c.mean()), "mean c1x * d": float((c * d).mean()),
             "change of w1x": per_min((w[-1] - w[0]).sum()),
-            **{f"mean tag {name}: first second of a stimulus / held over 2 s": f"{t[first_s].mean():.4f} / {t[held].mean():.4f}"
-               if held.any() else "-" for name, t in (("c1x", c), ("cx-out", c_out), ("cx-other", c_other))}}
+            **{f"mean tag {name}: first second of a stimulus / held over 2 s":
+               f"{t[first_s].mean():.4f} / {t[held].mean():.4f}" if held.any() else "-"
+               for name, t in (("c1x", c), ("cx-out", c_out), ("cx-other", c_other))}}
 
 
 PHASE_WEIGHTS = ("w1x", "wx-out", "w1z", "wz-out", "|wzx| (onto x)", "|wxz| (from x)")
@@ -168,7 +169,8 @@ def main() -> None:
                         help="also N 12-minute pairs: where their learning ends up, per weight")
     parser.add_argument("--spec", default="", help='"brain.field=value,..." (default: the one model)')
     parser.add_argument("--phases", type=int, default=0, metavar="N",
-                        help="also N isolated pairs over --minutes: each weight's change by stimulus phase and sign of d")
+                        help="also N isolated pairs over --minutes: each weight's change by stimulus phase and "
+                             "sign of d")
     args = parser.parse_args()
     if args.runs < 1 or args.pathways < 0 or args.phases < 0:
         parser.error("--runs must be at least 1, --pathways and --phases at least 0")

@@ -28,8 +28,8 @@ def rates_flag(parser, default: str) -> None:
 
 def options(args, brain) -> EmergenceOptions:
     return EmergenceOptions(runs=args.runs, seed=args.seed, t_learn_s=args.t_learn, threshold=args.threshold,
-                            rates=args.rates, t_reset_s=args.t_reset, da_reward=args.da_reward, da_punish=args.da_punish, brain=brain,
-                            workers=args.workers, dask=args.dask, bus=args.bus)
+                            rates=args.rates, t_reset_s=args.t_reset, da_reward=args.da_reward,
+                            da_punish=args.da_punish, brain=brain, workers=args.workers, dask=args.dask, bus=args.bus)
 
 
 def report(summary: dict) -> str:
