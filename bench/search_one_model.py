@@ -27,16 +27,17 @@ The chain terms (Fig. 5.4's failed chains: search_one_model.ll_chains) cost abou
 objectives have them, v1's and v2's do not. The study lives in a text journal (JSON lines) so later sessions
 continue it.
 
-Eight spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
+Nine spaces, one study each in the same journal: "v1" (study "one-model", every reading), "v2" (study
 "one-model-v2", narrowed by v1's 35 trials: suggest_v2), "v3" (study "one-model-v3": v2 at the thesis's 10 dB,
 with Fig. 5.4's chain terms in the objective, from the first one model), "v4" (study "one-model-v4": v3 with
 the freeze on an excitatory weight only; its trial 71 was the second one model), "v5" (study "one-model-v5":
 around trial 71, the noise measured through the initial or the current weights, 60 naive pairs a trial; its trial
 35, confirmed by bench/confirm_one_model.py, is the one model), "v6" (study "one-model-v6": around v5's
 trial 35, 50 isolated pairs and 60 naive pairs a trial), "v7" (study "one-model-v7": v6 with Chapter 6's rate
-window open, 10 responses or 20 episodes) and "v8" (study "one-model-v8": v7 with the 20-episode window). v1-v3
+window open, 10 responses or 20 episodes), "v8" (study "one-model-v8": v7 with the 20-episode window) and "v9"
+(study "one-model-v9": v6 with the action module's dance and crash recovery open). v1-v3
 keep the freeze on any weight and v1-v4 the noise through the initial weights, the readings they were measured under. v2 starts from v1's trials 0 and 1,
-copied with their measurements; v2-v8 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
+copied with their measurements; v2-v9 screen: the vat and the hardest Fig. 6.3 condition (0.5, -1) run first, and a
 trial far off either (Screen) is pruned with what it measured. `--chains TRIALS` adds the chain terms to chosen
 trials of a study afterwards.
 """
@@ -244,15 +245,28 @@ def suggest_v8(trial) -> dict:
     return o
 
 
+def suggest_v9(trial) -> dict:
+    """v6's space with the action module open (study "one-model-v9"; the thesis gives the "turning around" and
+    crash-recovery behaviours no numbers, §3.4.2 and line 762): the dance's orbit radius (8-14 cm) and speed
+    (40-60 mm/s), and the crash recovery's back-off time (0.4-1.6 s) and speed (30-60 mm/s); T_dy 26-38 ms."""
+    o = _around_the_one_model(trial, trial.suggest_float("dy_time_unit_s", 0.026, 0.038))
+    o["action.dance_orbit_radius"] = trial.suggest_float("dance_orbit_radius", 0.08, 0.14)
+    o["action.dance_speed"] = trial.suggest_float("dance_speed", 0.04, 0.06)
+    o["action.recovery_s"] = trial.suggest_float("recovery_s", 0.4, 1.6, step=0.1)
+    o["action.recovery_speed"] = trial.suggest_float("recovery_speed", 0.03, 0.06)
+    return o
+
+
 V2_START = ((23.0, 0.05), (20.0, 0.03))  # enqueued first in v2: (input SNR dB, dy unit s)
 SPACES = {"v1": ("one-model", suggest_v1), "v2": ("one-model-v2", suggest_v2), "v3": ("one-model-v3", suggest_v3),
           "v4": ("one-model-v4", suggest_v4), "v5": ("one-model-v5", suggest_v5),
           "v6": ("one-model-v6", suggest_v6), "v7": ("one-model-v7", suggest_v7),
-          "v8": ("one-model-v8", suggest_v8)}
+          "v8": ("one-model-v8", suggest_v8), "v9": ("one-model-v9", suggest_v9)}
 # spaces whose objective adds ll_chains (a chain programme costs about 2 trials)
-SCORES_CHAINS = {"v3", "v4", "v5", "v6", "v7", "v8"}
+SCORES_CHAINS = {"v3", "v4", "v5", "v6", "v7", "v8", "v9"}
 AROUND_SIZES = {"emergence": 60, "pairs": 50}
-SPACE_SIZES = {"v5": {"emergence": 60}, "v6": AROUND_SIZES, "v7": AROUND_SIZES, "v8": AROUND_SIZES}  # beyond search_sizes
+SPACE_SIZES = {"v5": {"emergence": 60}, "v6": AROUND_SIZES, "v7": AROUND_SIZES, "v8": AROUND_SIZES,
+               "v9": AROUND_SIZES}  # beyond search_sizes
 # v3 starts from the first one model (v2's trial 6), measured again with its chain terms; so does v4, with the
 # excitatory freeze
 V3_START = {"noise_reference": "signal", "dy_time_unit_s": 0.04, "reward": "latched", "da_delay_s": 0.0,
@@ -602,6 +616,9 @@ def main() -> None:
     one_model = {k: ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "start_separation")}
     if args.space in ("v6", "v8") and not study.trials:     # v8: the one model under the 20-episode rates
         study.enqueue_trial(one_model)
+    if args.space == "v9" and not study.trials:      # the one model: ActionParams() as they are
+        study.enqueue_trial({**one_model, "dance_orbit_radius": 0.10, "dance_speed": 0.05, "recovery_s": 0.8,
+                             "recovery_speed": 0.05})
     if args.space == "v7" and not study.trials:      # the one model under each rate window
         for rates in RATES:
             study.enqueue_trial({**one_model, "rates": rates})

@@ -53,6 +53,10 @@ class TaskParams:
     # interaction (the observer then sends 0), as a ROS topic's last value is read every tick (docs/model.md,
     # "Readings of the reward delivery"); off: delivered once, on the tick it is judged
     da_latch: bool = False
+    # a crash does not end the judging of its interaction: the robots, backing off, may meet again and dance,
+    # and that dance is rewarded (its DA replacing a latched crash's); off: after a crash only the contact is
+    # judged until the robots part (docs/task.md, "Decisions per interaction")
+    dance_after_crash: bool = False
     da_reward: float = 1.0            # DA to both robots on a dance
     da_punish: float = -0.5           # DA to both robots on a crash
 
@@ -241,6 +245,7 @@ def observer_constants(params: TaskParams, tick_s: float) -> np.ndarray:
         "repeat_dance_s": params.repeat_dance_s or -1.0,          # <= 0: one reward per interaction
         "repeat_crash_s": params.repeat_crash_s or -1.0,          # <= 0: one punishment per interaction
         "repeat_crash_until_apart": bool(params.repeat_crash_until_apart), "da_latch": bool(params.da_latch),
+        "dance_after_crash": bool(params.dance_after_crash),
         "da_reward": params.da_reward, "da_punish": params.da_punish,
         "dance_bearing_rad": math.radians(params.dance_bearing_deg),
         "dance_heading_rad": math.radians(params.dance_heading_deg), "min_speed": params.min_speed,
@@ -295,7 +300,8 @@ def _judge(t, poses, head, ring_t, ring_poses, ring_dist, pairs, n_in, danced, c
                         and (c.repeat_crash_until_apart or _touching(dist, head, hold_n, crash_d))):
                     outcome[k, q], da[k, q] = OUTCOME_CRASH, c.da_punish
                     last_da_t[k, q] = t
-                continue
+                if not c.dance_after_crash:
+                    continue
             if n_in[k, q] >= window_n:
                 for j in range(window_n):
                     window[j, 0] = ring_poses[k, order[j], a]
@@ -307,11 +313,14 @@ def _judge(t, poses, head, ring_t, ring_poses, ring_dist, pairs, n_in, danced, c
                                             and t - last_da_t[k, q] >= c.repeat_dance_s - c.tick_s / 2):
                         outcome[k, q], direction[k, q], da[k, q] = OUTCOME_DANCE, sense, c.da_reward
                         danced[k, q] = True
+                        crashed[k, q] = False                  # (dance_after_crash: the dance ends the crash)
                         last_da_t[k, q] = t
-            if (n_in[k, q] >= hold_n and t - last_dance_t[k, q] > c.dance_window_s
+            if (not crashed[k, q] and n_in[k, q] >= hold_n and t - last_dance_t[k, q] > c.dance_window_s
                     and _touching(dist, head, hold_n, crash_d)):
                 outcome[k, q], da[k, q] = OUTCOME_CRASH, c.da_punish   # contact held, not while dancing
                 crashed[k, q] = True
+                if c.dance_after_crash:
+                    danced[k, q] = False                       # a dance after this crash is rewarded anew
                 last_da_t[k, q] = t
         for r in range(robot_da.shape[1]):
             robot_da[k, r] = 0.0

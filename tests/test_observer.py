@@ -221,6 +221,37 @@ def test_under_the_latch_the_crash_readings_deliver_the_same_da():
     assert logged[0] == 1 and logged[1] > 10 and logged[2] >= logged[1]
 
 
+def crash_then_dance():
+    """A head-on crash, a short back-off (the robots stay in one interaction), then circling each other (LEFT)."""
+    crash = head_on(seconds=3.0, back_at=2.8)
+    circle = dance(LEFT, approach_s=0.0, circle_s=6.0, leave_s=0.0)
+    turn = -math.pi / 2                               # rotate the circling so robot 0 starts where it backed off to
+    c, s = math.cos(turn), math.sin(turn)
+    rotated = circle.copy()
+    rotated[..., 0], rotated[..., 1] = c * circle[..., 0] - s * circle[..., 1], s * circle[..., 0] + c * circle[..., 1]
+    rotated[..., 2] += turn
+    seq = np.concatenate([crash, rotated])
+    met = round(meet_time(seq) / TICK)
+    assert centre_distance(seq)[met:].max() < TaskParams().leave_distance     # one interaction from the meeting on
+    return seq
+
+
+def test_after_a_crash_only_contact_is_judged_unless_dance_after_crash():
+    seq = crash_then_dance()
+    assert [e[1] for e in events(*run(seq))] == [OUTCOME_CRASH]
+    latched = TaskParams(da_latch=True, dance_after_crash=True)
+    times, outcome, direction, da = run(seq, params=latched)
+    assert [e[1:] for e in events(times, outcome, direction, da)] == [(OUTCOME_CRASH, 0, -0.5),
+                                                                       (OUTCOME_DANCE, LEFT, 1.0)]
+    t_dance = times[np.flatnonzero(outcome[:, 0] == OUTCOME_DANCE)[0]]
+    assert 3.0 < t_dance <= 3.0 + WINDOW                            # judged on the circling, within a window of it
+    t_crash = times[np.flatnonzero(outcome[:, 0] == OUTCOME_CRASH)[0]]
+    obs = RewardObserver(1, latched, TICK)
+    delivered = np.array([obs.update(t, p[None]).robot_da[0] for t, p in zip(times, seq)])
+    assert set(delivered[(times >= t_crash) & (times < t_dance)].ravel()) == {-0.5}   # the crash's DA held ...
+    assert set(delivered[times >= t_dance].ravel()) == {1.0}                         # ... until the dance's
+
+
 @pytest.mark.parametrize("first", [LEFT, RIGHT])       # L-R and R-L (Fig. 3.1 c, d)
 def test_opposite_dances_collide_obliquely_and_crash(first):
     seq = oblique_crash(first)
