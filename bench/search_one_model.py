@@ -84,9 +84,14 @@ FREEZE_BEFORE_V4 = {"brain.freeze_on": "any"}
 NOISE_BEFORE_V5 = {"brain.noise_signal_weights": "initial"}
 
 
+# v1-v8 ran under the action module's defaults of the time (ActionParams()), and keep them whatever they become
+ACTION_BEFORE_V9 = {"action.dance_speed": 0.05, "action.dance_orbit_radius": 0.10, "action.recovery_s": 0.8,
+                    "action.recovery_speed": 0.05}
+
+
 def pinned(overrides: dict) -> dict:
-    """Overrides with the freeze and noise readings of the time filled in where they do not name them."""
-    return {**FREEZE_BEFORE_V4, **NOISE_BEFORE_V5, **overrides}
+    """Overrides with the freeze, noise and action readings of the time filled in where they do not name them."""
+    return {**FREEZE_BEFORE_V4, **NOISE_BEFORE_V5, **ACTION_BEFORE_V9, **overrides}
 
 
 def trial_overrides(trial) -> dict:
@@ -157,7 +162,7 @@ def _suggest_window_crash_start(trial, o: dict, max_window_s: float, max_separat
     o["task.repeat_crash_s"] = None if crash == "once" else 0.1
     o["task.repeat_crash_until_apart"] = crash == "until apart"
     o["pair.start_separation"] = trial.suggest_float("start_separation", min_separation_m, max_separation_m)
-    return o
+    return {**ACTION_BEFORE_V9, **o}
 
 
 def _suggest_10db(trial, freeze_on: str, max_window_s: float, max_separation_m: float) -> dict:
@@ -196,7 +201,8 @@ def suggest_v5(trial) -> dict:
     (Under the latch the three crash readings deliver the same DA -- the held -0.5 until the robots part -- and
     learn the same, bit for bit: the crash parameter only changes how often the outcome log records the crash.)
     Each trial runs 60 naive pairs for Fig. 6.2 (SPACE_SIZES), v4's largest and noisiest term at 40."""
-    o = {"brain.freeze_on": "excitatory", "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0,
+    o = {**ACTION_BEFORE_V9, "brain.freeze_on": "excitatory", "brain.weight_rule": "magnitude",
+         "brain.noise_correlation_s": 0.0,
          "brain.snr_db": 10.0, "brain.noise_reference": "signal",
          "brain.noise_signal_weights": trial.suggest_categorical("noise_weights", ["initial", "current"]),
          "brain.dy_time_unit_s": trial.suggest_float("dy_time_unit_s", 0.024, 0.040),
@@ -214,7 +220,8 @@ def suggest_v6(trial) -> dict:
 
 def _around_the_one_model(trial, dy_time_unit_s: float) -> dict:
     """The one model's readings at this T_dy, with the dance window (0.6-1.2 s) and the start (0.30-0.42 m) open."""
-    o = {"brain.freeze_on": "excitatory", "brain.weight_rule": "magnitude", "brain.noise_correlation_s": 0.0,
+    o = {**ACTION_BEFORE_V9, "brain.freeze_on": "excitatory", "brain.weight_rule": "magnitude",
+         "brain.noise_correlation_s": 0.0,
          "brain.snr_db": 10.0, "brain.noise_reference": "signal", "brain.noise_signal_weights": "current",
          "brain.dy_time_unit_s": dy_time_unit_s,
          "task.repeat_dance_s": None, "task.da_latch": True, "pair.da_delay_s": 0.0,
@@ -248,7 +255,10 @@ def suggest_v8(trial) -> dict:
 def suggest_v9(trial) -> dict:
     """v6's space with the action module open (study "one-model-v9"; the thesis gives the "turning around" and
     crash-recovery behaviours no numbers, §3.4.2 and line 762): the dance's orbit radius (8-14 cm) and speed
-    (40-60 mm/s), and the crash recovery's back-off time (0.4-1.6 s) and speed (30-60 mm/s); T_dy 26-38 ms."""
+    (40-60 mm/s), and the crash recovery's back-off time (0.4-1.6 s) and speed (30-60 mm/s); T_dy 26-38 ms.
+    Its objective does not see whether opposite experts still crash, and most of its best trials (a 0.4-0.5 s
+    back-off) keep only a third of those crashes: check a candidate with bench/opposite_experts.py
+    (docs/reproduction.md, "Study v9")."""
     o = _around_the_one_model(trial, trial.suggest_float("dy_time_unit_s", 0.026, 0.038))
     o["action.dance_orbit_radius"] = trial.suggest_float("dance_orbit_radius", 0.08, 0.14)
     o["action.dance_speed"] = trial.suggest_float("dance_speed", 0.04, 0.06)
@@ -282,7 +292,7 @@ V5_START += ({**V5_START[0], "noise_weights": "current"},)
 # the one model: v5's trial 35, the best of v5's five best trials measured again on fresh seeds
 # (bench/confirm_one_model.py), T_dy and start rounded; its crash "while touching" is written "once", the same
 # model: under the latch every crash reading delivers the same DA (test_observer's
-# test_under_the_latch_the_crash_readings_learn_the_same)
+# test_under_the_latch_the_crash_readings_learn_the_same). v6-v9 start from it.
 ONE_MODEL = {"noise_weights": "current", "dy_time_unit_s": 0.0315, "dance_window_s": 0.8, "crash": "once",
              "start_separation": 0.345}
 

@@ -185,6 +185,21 @@ def test_v6_starts_from_the_one_model_and_keeps_the_current_weights_noise():
     assert search.SPACE_SIZES["v6"] == {"emergence": 60, "pairs": 50}
 
 
+def test_spaces_before_v9_name_the_action_module_they_ran_under():
+    optuna = pytest.importorskip("optuna")
+    from controller.behaviours import ActionParams
+    assert search.build(search.ACTION_BEFORE_V9)[2] == ActionParams()          # today's defaults
+    start = {k: search.ONE_MODEL[k] for k in ("dy_time_unit_s", "dance_window_s", "start_separation")}
+    for overrides in (search.suggest_v6(optuna.trial.FixedTrial(start)), search.suggest_v8(optuna.trial.FixedTrial(start)),
+                      search.suggest_v5(optuna.trial.FixedTrial(search.ONE_MODEL))):
+        assert {k: overrides[k] for k in search.ACTION_BEFORE_V9} == search.ACTION_BEFORE_V9
+        journaled = {k: v for k, v in overrides.items() if not k.startswith("action.")}   # as v1-v8 wrote them
+        assert search.pinned(journaled) == search.pinned(overrides) == overrides
+    v9 = search.suggest_v9(optuna.trial.FixedTrial({**start, "dance_orbit_radius": 0.12, "dance_speed": 0.045,
+                                                    "recovery_s": 0.4, "recovery_speed": 0.054}))
+    assert v9["action.recovery_s"] == 0.4 and v9["action.dance_orbit_radius"] == 0.12 and search.pinned(v9) == v9
+
+
 def test_confirmation_seed_sets_are_disjoint_from_each_other_and_from_the_search_and_reported_seeds():
     spec = importlib.util.spec_from_file_location("confirm_one_model", BENCH / "confirm_one_model.py")
     confirm = importlib.util.module_from_spec(spec)
