@@ -584,7 +584,8 @@ def main() -> None:
                              "noise through the initial or current weights (study one-model-v5); v6: around v5's trial 35, "
                              "50 isolated pairs a trial (study one-model-v6); v7: v6 with Chapter 6's rate window open "
                              "(10 responses or 20 episodes; study one-model-v7); v8: v7 with the 20-episode rates fixed "
-                             "(study one-model-v8)")
+                             "(study one-model-v8); v9: v6 with the action module's dance and crash recovery open "
+                             "(study one-model-v9)")
     parser.add_argument("--study", help="study name (default: the space's)")
     parser.add_argument("--scale", type=float, default=1.0, help="fraction of the per-trial sample sizes")
     parser.add_argument("--sampler-seed", type=int, default=13)
@@ -627,8 +628,7 @@ def main() -> None:
     if args.space in ("v6", "v8") and not study.trials:     # v8: the one model under the 20-episode rates
         study.enqueue_trial(one_model)
     if args.space == "v9" and not study.trials:      # the one model: ActionParams() as they are
-        study.enqueue_trial({**one_model, "dance_orbit_radius": 0.10, "dance_speed": 0.05, "recovery_s": 0.8,
-                             "recovery_speed": 0.05})
+        study.enqueue_trial({**one_model, **{k.split(".", 1)[1]: v for k, v in ACTION_BEFORE_V9.items()}})
     if args.space == "v7" and not study.trials:      # the one model under each rate window
         for rates in RATES:
             study.enqueue_trial({**one_model, "rates": rates})
